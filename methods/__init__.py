@@ -1,0 +1,1 @@
+"""Built-in method plugins (installed as ``gabril_bench_methods``), written against the public plugin API."""
