@@ -27,6 +27,11 @@ class TaskInfo:
     discrete: bool
     num_actions: int  # size of the minimal action set, or the continuous action dimension
     name: str = ""
+    # Preprocessing the engine applies to the task's DemoSet (official Atari: drop the first sample of each
+    # episode; confounded: draw the previous action's digit on every stacked frame).
+    drop_first: bool = False
+    confounded: bool = False
+    val_ratio: float = 0.95  # fraction of shuffled frames used for training (official: 0.95 Atari, 0.9999 CARLA)
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -66,8 +71,10 @@ class Task(Protocol):
     def data_identity(self, request: DataRequest) -> dict[str, Any]:
         """Identity of the data a cell would train on (path, checksum or generator settings, source)."""
 
-    def load_training_data(self, request: DataRequest, progress: bool = True):
-        """Return a :class:`gabril_bench.training.data.TrainingData` (raises DataNotFoundError)."""
+    def load_demos(self, request: DataRequest, progress: bool = True):
+        """Return the task's :class:`gabril_bench.data.demos.DemoSet` (raises DataNotFoundError).
+
+        The training engine turns it into stacked, split training tensors using :meth:`info`."""
 
     def evaluate(self, policy: PolicyFn, *, episodes: int, seed: int, max_steps: int | None = None,
                  progress: bool = True) -> list[EpisodeResult]:

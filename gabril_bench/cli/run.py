@@ -1,0 +1,119 @@
+"""``gabril-bench run``: expand the grid, skip done cells, run the rest, then print the report."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def add_grid_arguments(p: argparse.ArgumentParser) -> None:
+    """Options shared by run, status and report for selecting a grid."""
+    p.add_argument("--tasks", default=None, help="suites, task ids or globs, comma separated (e.g. atari-confounded)")
+    p.add_argument("--methods", default=None, help="'all', a comma list, or grids like gabril[lam=1,10]")
+    p.add_argument("--seeds", default=None, help="e.g. 0-7, 0,3,5 (default: the suite's seeds, else 0)")
+    p.add_argument("--budget", default=None, choices=["smoke", "quick", "paper"], help="compute budget")
+    p.add_argument("--eval-episodes", type=int, default=None, help="override the budget's evaluation episodes")
+    p.add_argument("--eval-max-steps", type=int, default=None, help="override the budget's evaluation step cap")
+    p.add_argument("--data-root", default=None, help="demonstration data root (else $GABRIL_BENCH_DATA)")
+    p.add_argument("--store", default="results/default", help="result store folder (default results/default)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="train and evaluate methods on tasks (tasks x methods x seeds)")
+    add_grid_arguments(p)
+    p.add_argument("--config", default=None, help="YAML experiment file with the same keys as these flags")
+    p.add_argument("--dry-run", action="store_true", help="print the expanded grid with each cell's state")
+    p.add_argument("--force", action="store_true", help="recompute cells even if done")
+    p.add_argument("--retry-failed", action="store_true", help="rerun failed cells")
+    p.add_argument("--require-available", action="store_true",
+                   help="run (and fail) cells whose task needs something missing here, instead of skipping them")
+    p.add_argument("--executor", default="inprocess", help="inprocess (default)")
+    p.add_argument("--no-report", action="store_true", help="do not print the report at the end")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+
+
+def resolve_grid_args(args: argparse.Namespace) -> dict:
+    """Merge CLI flags, a YAML config and a suite's defaults (flags win)."""
+    from .. import registry
+    from ..errors import ConfigError
+    from ..runner.grid import split_top_level
+
+    cfg: dict = {}
+    if getattr(args, "config", None):
+        import yaml
+
+        with open(args.config) as fh:
+            cfg = yaml.safe_load(fh) or {}
+        unknown = set(cfg) - {"tasks", "methods", "seeds", "budget", "eval_episodes", "eval_max_steps",
+                              "data_root", "store"}
+        if unknown:
+            raise ConfigError(f"{args.config}: unknown keys {sorted(unknown)}")
+    get = lambda name: getattr(args, name) if getattr(args, name) is not None else cfg.get(name)  # noqa: E731
+    tasks = get("tasks")
+    if tasks is None:
+        raise ConfigError("no tasks given: use --tasks (e.g. --tasks atari-confounded); see `gabril-bench list`")
+    if isinstance(tasks, list):
+        tasks = ",".join(tasks)
+    suite = None
+    items = split_top_level(tasks)
+    if len(items) == 1 and items[0] in registry.suites:
+        suite = registry.suites.get(items[0])
+    methods = get("methods") or (",".join(suite.methods) if suite and suite.methods else "bc,gabril")
+    if isinstance(methods, list):
+        methods = ",".join(methods)
+    seeds = get("seeds")
+    if seeds is None:
+        seeds = list(suite.seeds) if suite and suite.seeds else [0]
+    budget = get("budget") or (suite.budget if suite and suite.budget else "quick")
+    store = args.store if args.store != "results/default" or "store" not in cfg else cfg["store"]
+    return {"tasks": tasks, "methods": methods, "seeds": seeds, "budget": budget,
+            "eval_episodes": get("eval_episodes"), "eval_max_steps": get("eval_max_steps"),
+            "data_root": get("data_root"), "store": store}
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..runner.executors import get_executor
+    from ..runner.grid import expand_grid
+    from ..runner.plan import plan, reset_for_force
+    from ..runner.store import ResultStore
+
+    grid = resolve_grid_args(args)
+    cells = expand_grid(grid["tasks"], grid["methods"], grid["seeds"], grid["budget"],
+                        eval_episodes=grid["eval_episodes"], eval_max_steps=grid["eval_max_steps"],
+                        data_root=grid["data_root"])
+    store = ResultStore(grid["store"])
+    planned = plan(cells, store, force=args.force, retry_failed=args.retry_failed, data_root=grid["data_root"],
+                   require_available=args.require_available)
+    if args.dry_run:
+        print_plan(planned)
+        return 0
+    to_run = [p.cell.key for p in planned if p.action == "run"]
+    skipped = [p for p in planned if p.action != "run"]
+    print(f"grid: {len(cells)} cells ({len(to_run)} to run, {len(skipped)} skipped) -> store {store.root}")
+    for p in skipped:
+        if p.action in ("skip-unavailable", "skip-failed"):
+            print(f"  skip {p.cell.label()}: {p.action[5:]} ({p.reason})")
+    if args.force:
+        reset_for_force(store, to_run)
+    results = get_executor(args.executor).run(store.root, to_run, progress=not args.quiet)
+    failed = [k for k, state in results.items() if state == "failed"]
+    for key in failed:
+        status = store.read_status(key)
+        print(f"  FAILED {store.read_spec(key)['label']}: {status.get('error')}", file=sys.stderr)
+    if not args.no_report:
+        from .report import print_default_report
+
+        print_default_report(store, allow_incomplete=True, cells=cells)
+    return 1 if failed else 0
+
+
+def print_plan(planned) -> None:
+    print(f"{'key':<16}  {'state':<8}  {'action':<16}  cell")
+    for p in planned:
+        note = f"  ({p.reason})" if p.reason else ""
+        print(f"{p.cell.key:<16}  {p.state:<8}  {p.action:<16}  {p.cell.label()}{note}")
+    counts: dict[str, int] = {}
+    for p in planned:
+        counts[p.action] = counts.get(p.action, 0) + 1
+    print("total:", ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))

@@ -1,0 +1,159 @@
+"""The method plugin API.
+
+A method is a :class:`torch.nn.Module` subclass of :class:`Method`, registered with a light
+:class:`~gabril_bench.registry.MethodSpec` whose ``factory`` points at the class. The framework:
+
+1. resolves the method's parameters (a frozen :class:`~gabril_bench.params.MethodParams`),
+2. builds shared artefacts it declares (``requirements``: gaze predictor, VQ-VAE) and passes them in,
+3. calls ``Method(params, info, artefacts)``, then :meth:`Method.prepare` once with the training data,
+4. for every batch calls :meth:`Method.loss` (inside ``train()``), and
+5. at evaluation calls :meth:`Method.act` on float observations in [0, 1] (inside ``eval()``).
+
+Batches expose human gaze only through :class:`Batch` accessors; reading them is recorded, so the
+conformance kit (:func:`gabril_bench.testing.check_method`) can verify that a method reads gaze only
+if it declares ``train_gaze``. ``act`` receives observations only: human gaze cannot reach a policy at
+test time; a method that needs gaze at test time runs its declared gaze predictor itself.
+
+Minimal example (behaviour cloning)::
+
+    class MyBC(EncoderPolicy):
+        def loss(self, batch):
+            out = self.head(self.features(batch.obs))
+            return LossOutput(self.action_loss(out, batch.actions))
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .nets.encoder import Encoder, PolicyHead, latent_shape, weight_init
+from .params import MethodParams
+from .registry import MethodRequirements
+from .task import TaskInfo
+
+
+@dataclass
+class Artefacts:
+    """Shared pretrained components handed to a method (built once per data slice, cached)."""
+
+    gaze_predictor: nn.Module | None = None  # obs in [0,1] (B,k,H,W) -> masks (B,k,H,W) in [0,1]
+    vqvae: nn.Module | None = None  # has .encoder and .quantizer
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class Batch:
+    """One training batch. Gaze accessors record that they were read."""
+
+    def __init__(self, data: Any, idx: torch.Tensor, obs_uint8: torch.Tensor, extras: dict[str, torch.Tensor],
+                 channels_last: bool = False):
+        self._data = data
+        self.idx = idx
+        self.obs_uint8 = obs_uint8
+        obs = obs_uint8.float().div_(255.0)
+        self.obs = obs.contiguous(memory_format=torch.channels_last) if channels_last else obs
+        self.actions = data.actions[idx]
+        self.extras = extras
+        self.gaze_reads: set[str] = set()
+
+    @property
+    def size(self) -> int:
+        return int(self.idx.shape[0])
+
+    def gaze_masks(self, current_only: bool = False) -> torch.Tensor:
+        """Human multimodal gaze masks ``(B, k, H, W)`` (or ``(B, 1, H, W)``), float32 in [0, 1]."""
+        self.gaze_reads.add("masks")
+        return self._data.gaze_masks(self.idx, current_only=current_only)
+
+    @property
+    def gaze_xy(self) -> torch.Tensor:
+        """Human gaze coordinates of the current frame ``(B, 2)``, normalised."""
+        self.gaze_reads.add("xy")
+        return self._data.gaze_xy[self.idx]
+
+    @property
+    def gaze_valid(self) -> torch.Tensor:
+        """Which samples have gaze (tracker valid and inside the cell's gaze fraction), bool ``(B,)``."""
+        self.gaze_reads.add("valid")
+        return self._data.gaze_valid[self.idx]
+
+
+@dataclass
+class LossOutput:
+    loss: torch.Tensor
+    logs: dict[str, float] = field(default_factory=dict)
+
+
+class Method(nn.Module):
+    """Base class of all methods. Subclasses set ``requirements`` and implement :meth:`loss`/:meth:`act`."""
+
+    requirements: ClassVar[MethodRequirements] = MethodRequirements()
+    #: names of per-sample tensors :meth:`prepare` returns; the engine gathers them into ``batch.extras``
+    extras: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, params: MethodParams, info: TaskInfo, artefacts: Artefacts | None = None):
+        super().__init__()
+        self.params = params
+        self.info = info
+        self.artefacts = artefacts or Artefacts()
+
+    @classmethod
+    def requirements_for(cls, params: MethodParams) -> MethodRequirements:
+        """Requirements under these parameters (e.g. GABRIL's teacher target needs a gaze predictor)."""
+        return cls.requirements
+
+    def prepare(self, data: Any) -> dict[str, torch.Tensor]:
+        """Called once before training; may precompute per-sample tensors (returned by name)."""
+        return {}
+
+    def loss(self, batch: Batch) -> LossOutput:
+        raise NotImplementedError
+
+    def act(self, obs: torch.Tensor) -> torch.Tensor:
+        """Greedy action: int64 ``(B,)`` (discrete) or the raw action vector ``(B, A)`` (continuous)."""
+        raise NotImplementedError
+
+    def attention(self, obs: torch.Tensor) -> torch.Tensor | None:
+        """The policy's spatial attention ``(B, h, w)`` for explanations, if it has one."""
+        return None
+
+
+class EncoderPolicy(Method):
+    """Encoder + policy head with the official init; the base of every built-in method."""
+
+    def __init__(self, params: MethodParams, info: TaskInfo, artefacts: Artefacts | None = None,
+                 in_channels: int | None = None):
+        super().__init__(params, info, artefacts)
+        k = info.obs_shape[0]
+        self.encoder = Encoder(in_channels or k, domain=info.domain)
+        c, h, w = latent_shape(info.domain)
+        self.head = PolicyHead(c * h * w, info.num_actions)
+        self.encoder.apply(weight_init)
+        self.head.apply(weight_init)
+
+    # Overridable pieces --------------------------------------------------
+    def encoder_input(self, obs: torch.Tensor) -> torch.Tensor:
+        return obs
+
+    def features(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.encoder(self.encoder_input(obs))
+
+    def action_loss(self, out: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Cross-entropy (Atari) or MSE over all action dimensions (driving)."""
+        if self.info.discrete:
+            return F.cross_entropy(out, actions)
+        return F.mse_loss(out, actions)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.head(self.features(obs))
+
+    def act(self, obs: torch.Tensor) -> torch.Tensor:
+        out = self.forward(obs)
+        return out.argmax(dim=1) if self.info.discrete else out
+
+    def attention(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.features(obs).abs().sum(dim=1)

@@ -1,0 +1,201 @@
+"""Grid expansion: tasks x methods x seeds -> cells with stable keys.
+
+Method expressions: ``all``, a comma list, and brackets for parameter grids::
+
+    bc,gabril[lam=1,10]            -> bc, gabril(lam=1), gabril(lam=10)
+    gabril[lam=1,10,beta=20,50]    -> 4 combinations (a token with '=' starts a new key)
+    gabril[preset=official-atari]
+
+Task expressions: suite names, task ids and shell-style globs (``*-confounded-v0``), comma separated.
+Seeds: ``0-7``, ``0,3,5`` or ``2``.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import hashlib
+import itertools
+import json
+import re
+from dataclasses import dataclass, field
+from typing import Any
+
+from .. import registry
+from ..errors import ConfigError
+from ..training.budgets import get_budget
+
+
+def split_top_level(text: str, sep: str = ",") -> list[str]:
+    """Split on ``sep`` outside brackets."""
+    parts, depth, cur = [], 0, []
+    for ch in text:
+        if ch == "[":
+            depth += 1
+        elif ch == "]":
+            depth -= 1
+            if depth < 0:
+                raise ConfigError(f"unbalanced ']' in {text!r}")
+        if ch == sep and depth == 0:
+            parts.append("".join(cur).strip())
+            cur = []
+        else:
+            cur.append(ch)
+    if depth != 0:
+        raise ConfigError(f"unbalanced '[' in {text!r}")
+    parts.append("".join(cur).strip())
+    return [p for p in parts if p]
+
+
+_METHOD_RE = re.compile(r"^([A-Za-z0-9_.+-]+)(?:\[(.*)\])?$")
+
+
+def parse_method_expr(expr: str) -> list[tuple[str, dict[str, Any]]]:
+    """``"bc,gabril[lam=1,10]"`` -> ``[("bc", {}), ("gabril", {"lam": "1"}), ("gabril", {"lam": "10"})]``."""
+    out: list[tuple[str, dict[str, Any]]] = []
+    for item in split_top_level(expr):
+        if item.lower() == "all":
+            out.extend((spec.name, {}) for spec in registry.methods.all())
+            continue
+        m = _METHOD_RE.match(item)
+        if not m:
+            raise ConfigError(f"cannot parse method expression {item!r}; expected name or name[key=v1,v2]")
+        name, inner = m.group(1), m.group(2)
+        registry.methods.get(name)  # fail early on unknown names
+        grid: dict[str, list[str]] = {}
+        last = None
+        for token in (t.strip() for t in (inner or "").split(",") if t.strip()):
+            if "=" in token:
+                last, _, value = token.partition("=")
+                last = last.strip()
+                grid.setdefault(last, []).append(value.strip())
+            elif last is None:
+                raise ConfigError(f"in {item!r}: value {token!r} has no key; write key=value")
+            else:
+                grid[last].append(token)
+        keys = list(grid)
+        for combo in itertools.product(*(grid[k] for k in keys)):
+            out.append((name, dict(zip(keys, combo))))
+    if not out:
+        raise ConfigError("no methods selected")
+    return out
+
+
+def parse_task_expr(expr: str) -> list[str]:
+    """Resolve suites, task ids and globs into an ordered, de-duplicated list of task ids."""
+    names: list[str] = []
+    all_tasks = registry.tasks.names()
+    for item in split_top_level(expr):
+        if item in registry.suites:
+            names.extend(registry.suites.get(item).tasks)
+        elif any(ch in item for ch in "*?["):
+            hits = [t for t in all_tasks if fnmatch.fnmatch(t, item)]
+            if not hits:
+                raise ConfigError(f"task pattern {item!r} matches no registered task (see `gabril-bench list tasks`)")
+            names.extend(hits)
+        elif item in registry.tasks:
+            names.append(registry.tasks.get(item).name)
+        else:
+            suites = ", ".join(registry.suites.names())
+            raise ConfigError(
+                f"unknown task or suite {item!r}. Suites: {suites}. See `gabril-bench list tasks`."
+            )
+    seen: set[str] = set()
+    return [n for n in names if not (n in seen or seen.add(n))]
+
+
+def parse_seeds(expr: str | int | list[int]) -> list[int]:
+    if isinstance(expr, int):
+        return [expr]
+    if isinstance(expr, list):
+        return [int(s) for s in expr]
+    seeds: list[int] = []
+    for part in split_top_level(str(expr)):
+        if re.fullmatch(r"\d+-\d+", part):
+            lo, hi = (int(x) for x in part.split("-"))
+            if hi < lo:
+                raise ConfigError(f"seed range {part!r} is empty")
+            seeds.extend(range(lo, hi + 1))
+        elif re.fullmatch(r"\d+", part):
+            seeds.append(int(part))
+        else:
+            raise ConfigError(f"cannot parse seeds {part!r}; use e.g. 0-7 or 0,3,5")
+    return sorted(set(seeds))
+
+
+def canonical_json(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
+
+
+def short_hash(obj: Any, n: int = 16) -> str:
+    return hashlib.sha256(canonical_json(obj).encode()).hexdigest()[:n]
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One (task, method+params, seed) run under a budget. ``key`` hashes the identity only."""
+
+    task: str
+    task_version: str
+    method: str
+    method_version: str
+    params: dict[str, Any]
+    seed: int
+    budget: str
+    eval: dict[str, Any]
+    data: dict[str, Any] = field(default_factory=dict)
+
+    def identity(self) -> dict[str, Any]:
+        return {"task": self.task, "task_version": self.task_version, "method": self.method,
+                "method_version": self.method_version, "params": self.params, "seed": self.seed,
+                "budget": self.budget, "eval": self.eval, "data": self.data}
+
+    @property
+    def key(self) -> str:
+        return short_hash(self.identity())
+
+    @property
+    def params_hash(self) -> str:
+        return short_hash({"method": self.method, "params": self.params}, 10)
+
+    def label(self) -> str:
+        params = ",".join(f"{k}={v}" for k, v in sorted(self.params.items()) if self._non_default(k))
+        name = f"{self.method}[{params}]" if params else self.method
+        return f"{self.task} / {name} / seed {self.seed}"
+
+    def _non_default(self, key: str) -> bool:
+        spec = registry.methods.get(self.method)
+        defaults = spec.params.resolve({}, domain=registry.tasks.get(self.task).domain).canonical()
+        return defaults.get(key) != self.params.get(key)
+
+
+def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: str,
+                *, eval_episodes: int | None = None, eval_max_steps: int | None = None,
+                data_root: str | None = None, with_data_identity: bool = True) -> list[Cell]:
+    """All cells of the grid; methods incompatible with a task's domain are skipped."""
+    b = get_budget(budget)
+    task_names = parse_task_expr(tasks)
+    method_items = parse_method_expr(methods)
+    seed_list = parse_seeds(seeds)
+    cells: list[Cell] = []
+    for task_name in task_names:
+        tspec = registry.tasks.get(task_name)
+        data_identity: dict[str, Any] = {}
+        if with_data_identity:
+            from .cell import data_request_for
+
+            task = tspec.load()
+            data_identity = task.data_identity(data_request_for(tspec, b, data_root))
+        for name, values in method_items:
+            mspec = registry.methods.get(name)
+            if tspec.domain not in mspec.requirements.domains:
+                continue
+            params = mspec.params.resolve(values, domain=tspec.domain).canonical()
+            for seed in seed_list:
+                cells.append(Cell(
+                    task=tspec.name, task_version=tspec.version, method=mspec.name,
+                    method_version=mspec.version, params=params, seed=seed, budget=b.name,
+                    eval={"episodes": eval_episodes or b.eval_episodes,
+                          "max_steps": eval_max_steps or b.eval_max_steps},
+                    data=data_identity,
+                ))
+    return cells

@@ -1,0 +1,213 @@
+"""A game-agnostic look-ahead expert for Atari, planning on the ALE emulator through state cloning.
+
+How it decides (no game-specific training, labels or RAM addresses):
+
+* **Rolling-horizon search with macro actions.** A *plan* is a sequence of macro actions (one action held for
+  2-6 agent steps). At each decision point the expert snapshots the emulator (``ale.cloneState()``), rolls out
+  a set of candidate plans on the emulator (raw frames, 4 per agent step, no sticky actions), restores the
+  snapshot and commits to the first macro of the best plan. Candidates: the previous best plan shifted by the
+  steps already executed, a few mutations of it, and one plan per action of the minimal action set (that action
+  held first, then a random continuation that tends to repeat its previous macro action).
+* **Score** of a rollout: discounted reward (divided by a running estimate of the game's typical non-zero reward,
+  so games with 1-point and 1000-point rewards weigh the same), plus a **novelty** bonus in the spirit of IW(1)
+  (Lipovetzky et al. 2015): the distinct (RAM byte, value) pairs visited by the rollout that the real trajectory
+  has not visited recently (counts decay exponentially), minus a **life-loss penalty** (``ale.lives()`` dropped or
+  game over), discounted by when it happens. The rollout stops at the loss. Novelty is what moves the expert in
+  reward-sparse games (Freeway's chicken climbing, Enduro's speed), because bytes the agent does not control
+  produce the same novelty for every candidate and cancel out.
+* **Human-like persistence.** Executing whole macros (2-6 agent steps) means the chosen action repeats over
+  several agent steps, as a human playing at 10-20 FPS does. A small bonus for keeping the current action breaks
+  ties in its favour.
+
+The caller records the *real* trajectory through the protocol env (sticky actions decided per raw frame by the
+env's own RNG); the expert only ever restores the emulator to the state it cloned, so planning never perturbs the
+recorded episode. ALE's sticky probability is 0 for ``<Game>NoFrameskip-v4`` (stickiness lives in the Python
+wrapper), so ``cloneState()`` without the RNG is an exact snapshot of everything the emulator uses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["PlannerConfig", "LookaheadExpert"]
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Parameters of :class:`LookaheadExpert` (all documented in docs/synthetic-data.md)."""
+
+    horizon: int = 32  # agent steps per rollout
+    frame_skip: int = 4  # raw frames per agent step (the protocol's)
+    macro_min: int = 2  # macro-action duration range, agent steps
+    macro_max: int = 6
+    commit_max: int = 4  # replan at least every this many agent steps
+    repeat_prob: float = 0.5  # continuation: probability a macro repeats the previous macro's action
+    n_mutations: int = 3  # mutated copies of the previous best plan per decision
+    gamma: float = 0.98  # per agent step
+    life_penalty: float = 10.0  # in units of a typical reward
+    novelty_weight: float = 0.05  # per novel (byte, value) pair
+    novelty_decay: float = 0.99  # per real agent step, of the visit counts
+    novelty_every: int = 2  # sample RAM every this many agent steps in a rollout
+    persist_bonus: float = 0.02  # tie-break in favour of keeping the current action
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class LookaheadExpert:
+    """Plans on ``ale`` (an ``ale_py.ALEInterface``) and returns indices into ``action_set``.
+
+    Use: call :meth:`reset` at the start of each episode, :meth:`act` before every real step (it plans when the
+    current macro is used up, leaving the emulator exactly as it found it), and :meth:`observe` after every real
+    step (it updates the novelty counts from the emulator's RAM).
+    """
+
+    def __init__(self, ale: Any, action_set: Any, *, config: PlannerConfig | None = None, seed: int = 0) -> None:
+        self.ale = ale
+        self.action_set = list(action_set)
+        self.n_actions = len(self.action_set)
+        self.cfg = config or PlannerConfig()
+        self.rng = np.random.default_rng(seed)
+        self.ram_size = int(ale.getRAMSize())
+        self._byte_offsets = np.arange(self.ram_size, dtype=np.int64) * 256
+        self.frames_simulated = 0
+        self.decisions = 0
+        self.reset()
+
+    # ------------------------------------------------------------------ episode state
+    def reset(self) -> None:
+        """Forget the plan and the novelty counts (call at every episode start)."""
+        self.counts = np.zeros(self.ram_size * 256, dtype=np.float64)
+        self.plan: list[int] = []  # one action index per agent step
+        self.commit = 0  # agent steps left before replanning
+        self.current = 0  # action being executed
+        self.reward_scale = 0.0  # running mean of |non-zero reward| seen in rollouts
+        self._reward_seen = 0
+        self.observe()
+
+    def observe(self) -> None:
+        """Add the emulator's current RAM to the (decaying) visit counts."""
+        self.counts *= self.cfg.novelty_decay
+        self.counts[self._byte_offsets + self.ale.getRAM()] += 1.0
+
+    # ------------------------------------------------------------------ plans
+    def _random_tail(self, plan: list[int], length: int, last: int | None) -> list[int]:
+        cfg, rng = self.cfg, self.rng
+        while len(plan) < length:
+            if last is not None and rng.random() < cfg.repeat_prob:
+                a = last
+            else:
+                a = int(rng.integers(self.n_actions))
+            d = int(rng.integers(cfg.macro_min, cfg.macro_max + 1))
+            plan.extend([a] * d)
+            last = a
+        return plan[:length]
+
+    def _mutate(self, plan: list[int]) -> list[int]:
+        """Change the action of one macro-length stretch, or resample the tail."""
+        cfg, rng = self.cfg, self.rng
+        out = list(plan)
+        if rng.random() < 0.5:
+            start = int(rng.integers(0, len(out)))
+            d = int(rng.integers(cfg.macro_min, cfg.macro_max + 1))
+            a = int(rng.integers(self.n_actions))
+            out[start:start + d] = [a] * len(out[start:start + d])
+        else:
+            cut = int(rng.integers(cfg.macro_min, len(out)))
+            out = self._random_tail(out[:cut], len(out), out[cut - 1])
+        return out
+
+    def _candidates(self) -> list[list[int]]:
+        cfg, rng = self.cfg, self.rng
+        H = cfg.horizon
+        cands: list[list[int]] = []
+        if self.plan:
+            base = self._random_tail(list(self.plan), H, self.plan[-1])
+            cands.append(base)
+            cands.extend(self._mutate(base) for _ in range(cfg.n_mutations))
+        for a in range(self.n_actions):
+            d = int(rng.integers(cfg.macro_min, cfg.macro_max + 1))
+            cands.append(self._random_tail([a] * d, H, a))
+        return cands
+
+    # ------------------------------------------------------------------ rollouts
+    def _rollout(self, root: Any, plan: list[int]) -> tuple[float, float, float, list[np.ndarray]]:
+        """Return (discounted reward, discounted loss weight, novelty, RAM samples) of ``plan`` from ``root``."""
+        ale, cfg = self.ale, self.cfg
+        ale.restoreState(root)
+        lives0 = ale.lives()
+        ret = 0.0
+        disc = 1.0
+        loss = 0.0
+        rams: list[np.ndarray] = []
+        fs = cfg.frame_skip
+        acts = self.action_set
+        every = cfg.novelty_every
+        frames = 0
+        for t, a in enumerate(plan):
+            A = acts[a]
+            r = 0
+            for _ in range(fs):
+                r += ale.act(A)
+            frames += fs
+            if r:
+                ret += disc * r
+                self._reward_seen += 1
+                self.reward_scale += (abs(r) - self.reward_scale) / min(self._reward_seen, 200)
+            if ale.game_over() or ale.lives() < lives0:
+                loss = disc
+                rams.append(ale.getRAM())
+                break
+            if t % every == every - 1:
+                rams.append(ale.getRAM())
+            disc *= cfg.gamma
+        self.frames_simulated += frames
+        return ret, loss, 0.0, rams
+
+    def _novelty(self, rams: list[np.ndarray]) -> float:
+        if not rams:
+            return 0.0
+        idx = (np.stack(rams).astype(np.int64) + self._byte_offsets).ravel()
+        idx = np.unique(idx)
+        # A pair counts fully when never (recently) visited, less as the decayed count grows.
+        return float(np.sum(1.0 / (1.0 + self.counts[idx])))
+
+    def _plan(self) -> None:
+        ale, cfg = self.ale, self.cfg
+        root = ale.cloneState()
+        cands = self._candidates()
+        raw = [self._rollout(root, p) for p in cands]
+        ale.restoreState(root)
+        scale = self.reward_scale if self.reward_scale > 0 else 1.0
+        scores = np.empty(len(cands))
+        for i, ((ret, loss, _, rams), p) in enumerate(zip(raw, cands)):
+            s = ret / scale - cfg.life_penalty * loss + cfg.novelty_weight * self._novelty(rams)
+            if p[0] == self.current:
+                s += cfg.persist_bonus
+            scores[i] = s
+        best = int(np.flatnonzero(scores >= scores.max() - 1e-9)[0])
+        plan = cands[best]
+        # Commit to the first macro (its run of equal actions), at most commit_max steps.
+        run = 1
+        while run < len(plan) and plan[run] == plan[0]:
+            run += 1
+        self.commit = min(run, cfg.commit_max)
+        self.plan = plan
+        self.decisions += 1
+
+    # ------------------------------------------------------------------ public step
+    def act(self) -> int:
+        """Action index for the next real step (plans first if the committed macro is used up)."""
+        if self.commit <= 0 or not self.plan:
+            self._plan()
+        a = self.plan.pop(0)
+        self.commit -= 1
+        self.current = a
+        return a
+
+    def stats(self) -> dict[str, Any]:
+        return {"frames_simulated": self.frames_simulated, "decisions": self.decisions,
+                "reward_scale": self.reward_scale}

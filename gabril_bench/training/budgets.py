@@ -1,0 +1,78 @@
+"""Named compute budgets and per-domain optimisation defaults (light module: no torch).
+
+* ``smoke``: seconds per cell; for tests and plugin CI.
+* ``quick``: minutes per cell on a laptop CPU; the quickstart.
+* ``paper``: the official schedule (500 epochs, 100 evaluation episodes of up to 5000 steps); a GPU job.
+
+Optimisation follows the official defaults per domain (notes 3.5): Atari Adam lr 1e-3, batch 512,
+StepLR halving every 100 epochs; driving Adam lr 5e-4, batch 128, StepLR every 50 epochs. Smaller
+budgets keep the optimiser and shrink epochs, scaling the StepLR period by the same factor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+from ..errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Budget:
+    name: str
+    epochs: int
+    max_updates_per_epoch: int | None  # None: full passes over the training frames
+    eval_episodes: int
+    eval_max_steps: int  # Atari: the official cap is 5000 agent steps
+    batch_size: int | None = None  # None: the domain's default
+    predictor_epochs: int = 1000  # gaze predictor pretraining (official Atari: 1000)
+    vqvae_epochs: int = 1000  # VQ-VAE pretraining (official Atari: 1000)
+    pretrain_max_updates_per_epoch: int | None = None
+    num_episodes: int | None = None  # demonstrations used; None: the task's default
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+BUDGETS: dict[str, Budget] = {
+    "smoke": Budget("smoke", epochs=1, max_updates_per_epoch=3, eval_episodes=2, eval_max_steps=60, batch_size=32,
+                    predictor_epochs=1, vqvae_epochs=1, pretrain_max_updates_per_epoch=2, num_episodes=2),
+    "quick": Budget("quick", epochs=15, max_updates_per_epoch=None, eval_episodes=10, eval_max_steps=2000,
+                    predictor_epochs=15, vqvae_epochs=15),
+    "paper": Budget("paper", epochs=500, max_updates_per_epoch=None, eval_episodes=100, eval_max_steps=5000),
+}
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    lr: float
+    batch_size: int
+    lr_step_epochs: int  # StepLR period at the paper budget
+    lr_gamma: float = 0.5
+    weight_decay: float = 0.0
+
+
+DOMAIN_OPTIM = {
+    "atari": OptimConfig(lr=1e-3, batch_size=512, lr_step_epochs=100),
+    "driving": OptimConfig(lr=5e-4, batch_size=128, lr_step_epochs=50),
+}
+PAPER_EPOCHS = 500
+
+# Pretraining schedules (notes 5.2 and 5.9): (lr, batch, StepLR period or None).
+PREDICTOR_OPTIM = {"atari": OptimConfig(lr=3e-4, batch_size=1024, lr_step_epochs=0),
+                   "driving": OptimConfig(lr=1e-3, batch_size=128, lr_step_epochs=50)}
+VQVAE_OPTIM = {"atari": OptimConfig(lr=3e-4, batch_size=1024, lr_step_epochs=0),
+               "driving": OptimConfig(lr=5e-4, batch_size=128, lr_step_epochs=50)}
+
+
+def get_budget(name: str) -> Budget:
+    try:
+        return BUDGETS[name]
+    except KeyError:
+        raise ConfigError(f"unknown budget {name!r}; choose one of {sorted(BUDGETS)}") from None
+
+
+def optim_for(domain: str, budget: Budget) -> OptimConfig:
+    """The domain's optimiser with the StepLR period scaled to the budget's epoch count."""
+    base = DOMAIN_OPTIM[domain]
+    step = max(1, round(base.lr_step_epochs * budget.epochs / PAPER_EPOCHS))
+    return replace(base, batch_size=budget.batch_size or base.batch_size, lr_step_epochs=step)

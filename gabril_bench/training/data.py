@@ -1,0 +1,184 @@
+"""Training tensors built from a :class:`DemoSet`, faithful to the official preprocessing (notes 1.4, 1.5).
+
+Instead of materialising stacked observations and float32 masks per stacked channel (the official
+layout, about 39 GB for CARLA), frames are kept once as uint8 and every sample stores the indices of
+its ``k`` stacked frames; batches are gathered by index. Human gaze masks are built once per frame
+(float16) from the coordinates and gathered the same way. The confounder digit is drawn per batch.
+
+Official steps reproduced here:
+1. per episode, frame stack ``k`` with ``k-1`` copies of frame 0 prepended, current frame last;
+2. confounded: sample ``j >= 1`` shows the digit of ``action[j-1]`` on all stacked frames;
+3. Atari: the first sample of every episode is dropped (normal and confounded alike);
+4. split: Python ``random`` seeded with the training seed shuffles sample indices; the first
+   ``val_ratio`` fraction trains, the rest is validation (never trained on);
+5. gaze fraction: only the first ``gaze_fraction`` of the *shuffled* training samples keep gaze.
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..data.demos import DemoSet
+from ..task import TaskInfo
+
+
+def _grayscale(frames: np.ndarray) -> np.ndarray:
+    if frames.ndim == 4:  # RGB -> plain channel mean, truncated (the official CARLA loader)
+        return (frames.astype(np.uint16).sum(axis=-1) // 3).astype(np.uint8)
+    return frames
+
+
+def stack_indices(lengths: np.ndarray, k: int) -> np.ndarray:
+    """Global frame indices ``(N, k)`` of each step's stack, oldest first, padded with frame 0."""
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    t = np.concatenate([np.arange(n) for n in lengths])  # step index within its episode
+    ep_start = np.repeat(starts, lengths)
+    offsets = np.arange(-(k - 1), 1)  # oldest ... current
+    local = np.maximum(t[:, None] + offsets[None, :], 0)
+    return (ep_start[:, None] + local).astype(np.int64)
+
+
+@dataclass
+class TrainingData:
+    """Index-addressable training set for one cell (one task, one data slice, one seed).
+
+    Per-sample arrays have length ``N`` (samples); ``frames`` and ``mask_frames`` are per *frame*.
+    """
+
+    frames: torch.Tensor  # uint8 (F, H, W)
+    stack_index: torch.Tensor  # int64 (N, k)
+    actions: torch.Tensor  # int64 (N,) or float32 (N, A)
+    prev_actions: torch.Tensor  # int64 (N,); -1 where no digit is drawn
+    gaze_xy: torch.Tensor  # float32 (N, 2) current frame
+    gaze_valid: torch.Tensor  # bool (N,) current frame has gaze and is inside the gaze fraction
+    frame_gaze_xy: np.ndarray  # float32 (F, 2), for building masks
+    frame_gaze_valid: np.ndarray  # bool (F,)
+    frame_lengths: np.ndarray  # episode lengths in frames
+    train_idx: torch.Tensor  # int64
+    val_idx: torch.Tensor  # int64
+    info: TaskInfo
+    confounded: bool = False
+    glyphs: torch.Tensor | None = None  # uint8 (A, H, W) digit images
+    meta: dict[str, Any] = field(default_factory=dict)
+    _mask_frames: torch.Tensor | None = None
+
+    # ----------------------------------------------------------------- sizes
+    @property
+    def num_samples(self) -> int:
+        return int(self.stack_index.shape[0])
+
+    @property
+    def stack(self) -> int:
+        return int(self.stack_index.shape[1])
+
+    # ------------------------------------------------------------- gathering
+    def obs_uint8(self, idx: torch.Tensor) -> torch.Tensor:
+        """Stacked uint8 observations ``(B, k, H, W)`` for sample indices ``idx``, digit drawn if confounded."""
+        obs = self.frames[self.stack_index[idx]]
+        if self.confounded and self.glyphs is not None:
+            prev = self.prev_actions[idx]
+            has = prev >= 0
+            if bool(has.any()):
+                glyph = self.glyphs[prev.clamp(min=0)].unsqueeze(1).to(torch.int16)  # (B,1,H,W)
+                drawn = (obs.to(torch.int16) + glyph * has.view(-1, 1, 1, 1)).clamp_(max=255)
+                obs = drawn.to(torch.uint8)
+        return obs
+
+    def mask_frames(self) -> torch.Tensor:
+        """Per-frame human gaze masks, float16 ``(F, H, W)``, built on first use."""
+        if self._mask_frames is None:
+            from ..gaze import multimodal_gaze_masks
+
+            params = self.meta["mask_params"]
+            _, h, w = self.frames.shape
+            out = torch.empty((self.frames.shape[0], h, w), dtype=torch.float16)
+            start = 0
+            for n in self.frame_lengths:
+                sl = slice(start, start + int(n))
+                valid = self.frame_gaze_valid[sl]
+                masks = multimodal_gaze_masks(self.frame_gaze_xy[sl], h, w, valid=valid, **params)
+                out[sl] = torch.from_numpy(np.asarray(masks)).to(torch.float16)
+                start += int(n)
+            self._mask_frames = out.to(self.frames.device)
+        return self._mask_frames
+
+    def gaze_masks(self, idx: torch.Tensor, current_only: bool = False) -> torch.Tensor:
+        """Human gaze masks float32 ``(B, k, H, W)`` (or ``(B, 1, H, W)`` for the current frame)."""
+        frames = self.stack_index[idx][:, -1:] if current_only else self.stack_index[idx]
+        return self.mask_frames()[frames].float()
+
+    def to(self, device: torch.device | str) -> TrainingData:
+        """Move tensors to ``device`` (the whole uint8 dataset fits on a GPU)."""
+        for name in ("frames", "stack_index", "actions", "prev_actions", "gaze_xy", "gaze_valid",
+                     "train_idx", "val_idx", "glyphs", "_mask_frames"):
+            value = getattr(self, name)
+            if value is not None:
+                setattr(self, name, value.to(device))
+        return self
+
+
+def build_training_data(demo: DemoSet, info: TaskInfo, *, seed: int, gaze_fraction: float = 1.0,
+                        mask_params: dict[str, Any] | None = None) -> TrainingData:
+    """Turn a demo set into training tensors for one training seed (see module docstring)."""
+    from ..gaze import DEFAULTS
+
+    k = info.obs_shape[0]
+    frames = _grayscale(demo.frames)
+    lengths = demo.lengths
+    idx = stack_indices(lengths, k)
+    t_in_ep = np.concatenate([np.arange(n) for n in lengths])
+    actions = demo.actions
+    prev = np.full(len(t_in_ep), -1, dtype=np.int64)
+    if info.confounded:
+        has_prev = t_in_ep >= 1
+        prev[has_prev] = np.asarray(actions)[np.nonzero(has_prev)[0] - 1]
+    keep = t_in_ep >= 1 if info.drop_first else np.ones(len(t_in_ep), dtype=bool)
+    keep_idx = np.nonzero(keep)[0]
+    n = len(keep_idx)
+
+    # Official split: random.seed(seed); random.shuffle(list(range(n))); train = first val_ratio.
+    order = list(range(n))
+    random.Random(seed).shuffle(order)
+    n_train = int(n * info.val_ratio)
+    train = np.asarray(order[:n_train], dtype=np.int64)
+    val = np.asarray(order[n_train:], dtype=np.int64)
+    gaze_valid = demo.gaze_valid[keep_idx].copy()
+    n_gaze = int(round(n_train * gaze_fraction))
+    in_fraction = np.zeros(n, dtype=bool)
+    in_fraction[train[:n_gaze]] = True
+    gaze_valid &= in_fraction
+
+    glyphs = None
+    if info.confounded:
+        from ..envs.confound import load_glyphs
+
+        glyphs = torch.from_numpy(load_glyphs())
+
+    params = dict(DEFAULTS[info.domain]) if mask_params is None else dict(mask_params)
+    params.pop("height", None)
+    params.pop("width", None)
+    act = torch.from_numpy(np.asarray(actions)[keep_idx])
+    act = act.long() if demo.discrete else act.float()
+    return TrainingData(
+        frames=torch.from_numpy(np.ascontiguousarray(frames)),
+        stack_index=torch.from_numpy(idx[keep_idx]),
+        actions=act,
+        prev_actions=torch.from_numpy(prev[keep_idx]),
+        gaze_xy=torch.from_numpy(demo.gaze_xy[keep_idx]).float(),
+        gaze_valid=torch.from_numpy(gaze_valid),
+        frame_gaze_xy=demo.gaze_xy,
+        frame_gaze_valid=demo.gaze_valid,
+        frame_lengths=np.asarray(lengths),
+        train_idx=torch.from_numpy(train),
+        val_idx=torch.from_numpy(val),
+        info=info,
+        confounded=info.confounded,
+        glyphs=glyphs,
+        meta={"mask_params": params, "source": demo.meta.get("source"), "seed": seed,
+              "gaze_fraction": gaze_fraction},
+    )

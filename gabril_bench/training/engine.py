@@ -1,0 +1,157 @@
+"""Training engine: uint8 dataset on the device, batches drawn by index, Adam + StepLR per epoch.
+
+Reproducibility: on CPU, a fixed seed gives bitwise-identical weights and scores (one generator
+drives the shuffles; deterministic algorithms are requested; the dataset split uses the official
+Python ``random`` shuffle). On a GPU the official code also forces deterministic cuDNN; we do the same.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..method import Batch, Method
+from .budgets import Budget, OptimConfig
+from .data import TrainingData
+
+
+class NonFiniteLossError(RuntimeError):
+    """The loss became NaN or infinite; the cell is marked failed with this message."""
+
+
+@dataclass
+class TrainResult:
+    epochs: int
+    updates: int
+    seconds: float
+    samples_per_second: float
+    final_logs: dict[str, float] = field(default_factory=dict)
+
+
+def default_device() -> torch.device:
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def seed_everything(seed: int) -> None:
+    import random
+
+    random.seed(seed)
+    np.random.seed(seed % (2**32))
+    torch.manual_seed(seed)
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    if torch.backends.cudnn.is_available():
+        torch.backends.cudnn.deterministic = True
+        torch.backends.cudnn.benchmark = False
+
+
+def gather_extras(extras: dict[str, torch.Tensor], idx: torch.Tensor) -> dict[str, torch.Tensor]:
+    return {name: value[idx] for name, value in extras.items()}
+
+
+def iterate_batches(train_idx: torch.Tensor, batch_size: int, generator: torch.Generator,
+                    max_updates: int | None = None):
+    """Shuffled index batches over one epoch (the last partial batch is kept, as the official loader)."""
+    perm = train_idx[torch.randperm(len(train_idx), generator=generator).to(train_idx.device)]
+    n_batches = math.ceil(len(perm) / batch_size)
+    if max_updates is not None:
+        n_batches = min(n_batches, max_updates)
+    for b in range(n_batches):
+        yield perm[b * batch_size:(b + 1) * batch_size]
+
+
+def use_channels_last(device: torch.device) -> bool:
+    # Measured on the project CPUs: the OREO encoder runs ~1.5x faster in channels_last (machine notes).
+    return True
+
+
+def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budget: Budget, seed: int,
+                 device: torch.device | None = None, progress: bool = True, log_path: Path | None = None,
+                 on_epoch: Callable[[int, dict[str, float]], None] | None = None) -> TrainResult:
+    """Train ``method`` in place on ``data.train_idx`` for ``budget.epochs`` epochs."""
+    from tqdm.auto import tqdm
+
+    device = device or default_device()
+    seed_everything(seed)
+    channels_last = use_channels_last(device)
+    method.to(device)
+    if channels_last:
+        method.to(memory_format=torch.channels_last)
+    data.to(device)
+    extras = {k: v.to(device) for k, v in method.prepare(data).items()}
+    params = [p for p in method.parameters() if p.requires_grad]
+    optimizer = torch.optim.Adam(params, lr=optim.lr, weight_decay=optim.weight_decay)
+    scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=optim.lr_step_epochs, gamma=optim.lr_gamma)
+    generator = torch.Generator().manual_seed(seed)
+
+    n_train = len(data.train_idx)
+    per_epoch = math.ceil(n_train / optim.batch_size)
+    if budget.max_updates_per_epoch is not None:
+        per_epoch = min(per_epoch, budget.max_updates_per_epoch)
+    total = per_epoch * budget.epochs
+    bar = tqdm(total=total, desc="train", unit="upd", disable=not progress, leave=False)
+    log_file = open(log_path, "w", newline="") if log_path else None  # noqa: SIM115 - closed below
+    writer = None
+    updates, samples, t0 = 0, 0, time.perf_counter()
+    logs: dict[str, float] = {}
+    method.train()
+    try:
+        for epoch in range(budget.epochs):
+            sums: dict[str, float] = {}
+            count = 0
+            for idx in iterate_batches(data.train_idx, optim.batch_size, generator, budget.max_updates_per_epoch):
+                batch = Batch(data, idx, data.obs_uint8(idx), gather_extras(extras, idx), channels_last)
+                out = method.loss(batch)
+                if not torch.isfinite(out.loss):
+                    raise NonFiniteLossError(
+                        f"loss became {float(out.loss)} at epoch {epoch + 1}, update {updates + 1} "
+                        f"(parts: {out.logs}); lower the learning rate or check the method's loss"
+                    )
+                optimizer.zero_grad(set_to_none=True)
+                out.loss.backward()
+                optimizer.step()
+                updates += 1
+                samples += batch.size
+                count += 1
+                for key, value in {"loss": float(out.loss.detach()), **out.logs}.items():
+                    sums[key] = sums.get(key, 0.0) + value
+                bar.update(1)
+            scheduler.step()
+            logs = {key: value / max(count, 1) for key, value in sums.items()}
+            bar.set_postfix({k: f"{v:.4g}" for k, v in logs.items()})
+            if log_file is not None:
+                row = {"epoch": epoch + 1, "lr": scheduler.get_last_lr()[0], **logs}
+                if writer is None:
+                    writer = csv.DictWriter(log_file, fieldnames=list(row))
+                    writer.writeheader()
+                writer.writerow(row)
+                log_file.flush()
+            if on_epoch is not None:
+                on_epoch(epoch + 1, logs)
+    finally:
+        bar.close()
+        if log_file is not None:
+            log_file.close()
+    seconds = time.perf_counter() - t0
+    method.eval()
+    return TrainResult(budget.epochs, updates, seconds, samples / max(seconds, 1e-9), logs)
+
+
+def policy_fn(method: Method, device: torch.device | None = None):
+    """Wrap a trained method as a batched numpy policy: uint8 ``(B,k,H,W)`` -> actions."""
+    device = device or next(method.parameters()).device
+    method.eval()
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            x = torch.from_numpy(np.ascontiguousarray(obs)).to(device).float().div_(255.0)
+            x = x.contiguous(memory_format=torch.channels_last)
+            return method.act(x).cpu().numpy()
+
+    return act

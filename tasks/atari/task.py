@@ -1,0 +1,91 @@
+"""The Atari task object: data lookup (real GABRIL files, else the embedded synthetic set) and evaluation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from gabril_bench.errors import DataNotFoundError
+from gabril_bench.task import DataRequest, EpisodeResult, PolicyFn, TaskInfo
+
+# Synthetic demonstrations per budget: (episodes, agent-step cap per episode).
+SYNTHETIC_SETTINGS = {"smoke": (2, 150), "quick": (4, 1500), "paper": (20, 5000)}
+FRAME_STACK = 1  # the official Atari default (notes 1.4)
+
+
+class AtariTask:
+    """One game in one variant. Real data wins when present under the data root."""
+
+    def __init__(self, spec):
+        self.spec = spec
+        self.game: str = spec.options["game"]
+        self.variant: str = spec.options["variant"]
+        self.stack: int = int(spec.options.get("stack", FRAME_STACK))
+
+    def info(self) -> TaskInfo:
+        from gabril_bench.envs.atari import num_actions
+
+        return TaskInfo(domain="atari", obs_shape=(self.stack, 84, 84), discrete=True,
+                        num_actions=num_actions(self.game), name=self.spec.name, drop_first=True,
+                        confounded=self.variant == "confounded", val_ratio=0.95)
+
+    def availability(self) -> tuple[bool, str]:
+        return True, ""
+
+    # ----------------------------------------------------------------- data
+    def _real_file(self, request: DataRequest) -> Path | None:
+        from gabril_bench.data.gabril_atari import find_gabril_atari
+        from gabril_bench.data.roots import data_root
+
+        root = data_root(request.data_root)
+        return find_gabril_atari(root / "gabril-atari", self.game) or find_gabril_atari(root, self.game)
+
+    def _synthetic_settings(self, request: DataRequest) -> dict[str, Any]:
+        episodes, max_steps = SYNTHETIC_SETTINGS.get(request.budget, SYNTHETIC_SETTINGS["quick"])
+        if request.num_episodes is not None:
+            episodes = request.num_episodes
+        return {"game": self.game, "episodes": episodes, "max_steps": max_steps, "seed": 0}
+
+    def data_identity(self, request: DataRequest) -> dict[str, Any]:
+        path = self._real_file(request)
+        if path is not None:
+            st = path.stat()
+            return {"source": "real", "file": path.name, "bytes": st.st_size,
+                    "num_episodes": request.num_episodes, "gaze_fraction": request.gaze_fraction}
+        try:
+            from gabril_bench.synthetic.generate import GENERATOR_VERSION
+        except ImportError:
+            GENERATOR_VERSION = "missing"
+        return {"source": "synthetic", "generator": GENERATOR_VERSION, **self._synthetic_settings(request),
+                "gaze_fraction": request.gaze_fraction}
+
+    def load_demos(self, request: DataRequest, progress: bool = True):
+        from gabril_bench.data.gabril_atari import read_gabril_atari
+        from gabril_bench.data.roots import data_root
+
+        path = self._real_file(request)
+        if path is None:
+            try:
+                from gabril_bench.synthetic.generate import ensure_synthetic_dataset
+            except ImportError:
+                root = data_root(request.data_root)
+                raise DataNotFoundError(
+                    f"no GABRIL Atari data for {self.game}: looked for {root}/<gabril-atari/>{self.game}/"
+                    f"num_episodes_<N>_fs4_human.pt. Put the official dataset there (or pass --data-root / set "
+                    f"GABRIL_BENCH_DATA), or generate data with `gabril-bench data synthesize`."
+                ) from None
+            s = self._synthetic_settings(request)
+            path = ensure_synthetic_dataset(self.game, episodes=s["episodes"], seed=s["seed"],
+                                            max_steps=s["max_steps"], data_root=request.data_root, progress=progress)
+        demo = read_gabril_atari(path)
+        n = request.num_episodes if request.num_episodes is not None else min(20, demo.num_episodes)
+        return demo.first_episodes(min(n, demo.num_episodes)) if n < demo.num_episodes else demo
+
+    # ------------------------------------------------------------ evaluation
+    def evaluate(self, policy: PolicyFn, *, episodes: int, seed: int, max_steps: int | None = None,
+                 progress: bool = True) -> list[EpisodeResult]:
+        from gabril_bench.envs.vector_eval import evaluate_atari
+
+        return evaluate_atari(policy, self.game, episodes=episodes, seed=seed, frame_stack=self.stack,
+                              confounded=self.variant == "confounded", max_episode_steps=max_steps or 5000,
+                              progress=progress)
