@@ -237,7 +237,7 @@ def port_open(host: str, port: int, timeout: float = 1.0) -> tuple[bool, str]:
     try:
         with socket.create_connection((host, port), timeout=timeout):
             return True, ""
-    except socket.timeout:
+    except TimeoutError:
         return False, f"no answer within {timeout:g} s"
     except OSError as exc:
         return False, exc.strerror or str(exc)

@@ -160,15 +160,14 @@ def _resolve_dtype(dtype: Any) -> tuple[Any, Any]:
     return np.dtype(name), table[name]
 
 
-@functools.lru_cache(maxsize=4)
+@functools.lru_cache(maxsize=2)
 def _profile_tables(height: int, width: int, sigma: float, alpha: float, beta: float, memory: int, device: str):
-    """1-D profiles of every component at every reachable integer centre, plus one all-zero row.
+    """1-D profiles of every component at every reachable integer centre, plus all-zero rows.
 
-    Returns ``(tab_y, tab_x)`` of shapes ``(K*(H+1) + 1, H)`` and ``(K*(W+1) + 1, W)``. Row ``k*(H+1) + c + 1`` of
-    ``tab_y`` is ``alpha**|d_k| * exp(-(r - c)**2 / (2 sigma_k**2))`` for ``r = 0..H-1`` and centre ``c = -1..H-1``
-    (the crop never puts a peak elsewhere); ``tab_x`` is the same without the weight. The last row is zero and
-    stands in for absent or invalid samples. Cached because CARLA-sized tables take tens of MB and every episode
-    reuses them.
+    Returns ``(tab_y, tab_x)`` of shapes ``(K*(H+2), H)`` and ``(K*(W+2), W)``. Row ``k*(H+2) + c + 1`` of ``tab_y``
+    is ``alpha**|d_k| * exp(-(r - c)**2 / (2 sigma_k**2))`` for ``r = 0..H-1`` and centre ``c = -1..H-1`` (the
+    crop never puts a peak elsewhere); ``tab_x`` is the same without the weight. Rows ``k*(H+2) + H + 1`` are zero
+    and stand in for absent or invalid samples. Cached: CARLA-sized tables take ~90 MB and every episode reuses them.
     """
     import torch
 
@@ -177,11 +176,13 @@ def _profile_tables(height: int, width: int, sigma: float, alpha: float, beta: f
     inv2s2 = (beta ** (2 * d)) / (2.0 * sigma * sigma)  # 1 / (2 sigma_k^2) with sigma_k = sigma / beta^|d|
 
     def table(n: int, weight: np.ndarray) -> torch.Tensor:
-        by_dist = np.exp(-(np.arange(n + 1, dtype=np.float64)[None, :] ** 2) * inv2s2[:, None])  # (K, n+1)
-        dist = np.abs(np.arange(n)[None, :] - np.arange(-1, n)[:, None])  # (n+1 centres, n pixels)
-        tab = np.zeros((K * (n + 1) + 1, n), dtype=np.float32)
-        tab[:-1] = (weight[:, None, None] * by_dist[:, dist]).reshape(K * (n + 1), n)
-        return torch.from_numpy(tab).to(device)
+        # by_dist[k, j]: weighted profile value at distance j = 0..n; column n+1 is the zero used for padding.
+        by_dist = np.zeros((K, n + 2), dtype=np.float64)
+        by_dist[:, : n + 1] = weight[:, None] * np.exp(-(np.arange(n + 1.0)[None, :] ** 2) * inv2s2[:, None])
+        dist = np.full((n + 2, n), n + 1, dtype=np.int64)  # (centre slot, pixel); the last slot is "no sample"
+        dist[: n + 1] = np.abs(np.arange(n)[None, :] - np.arange(-1, n)[:, None])
+        tab = by_dist.astype(np.float32)[:, dist]  # (K, n+2, n), written once
+        return torch.from_numpy(tab.reshape(K * (n + 2), n)).to(device)
 
     return table(height, alpha**d), table(width, np.ones(K))
 
@@ -215,8 +216,8 @@ def _render(
     safe = np.where(has, src, 0)
     use = has & ok[safe]
     k_idx = np.arange(K, dtype=np.int64)[None, :]
-    row_y = np.where(use, k_idx * (H + 1) + rows[safe] + 1, K * (H + 1))
-    row_x = np.where(use, k_idx * (W + 1) + cols[safe] + 1, K * (W + 1))
+    row_y = np.where(use, k_idx * (H + 2) + rows[safe] + 1, H + 1)
+    row_x = np.where(use, k_idx * (W + 2) + cols[safe] + 1, W + 1)
     row_y_t = torch.from_numpy(row_y.reshape(-1)).to(device)
     row_x_t = torch.from_numpy(row_x.reshape(-1)).to(device)
 

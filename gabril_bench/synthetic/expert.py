@@ -49,7 +49,8 @@ class PlannerConfig:
     gamma: float = 0.98  # per agent step
     life_penalty: float = 10.0  # in units of a typical reward
     novelty_weight: float = 0.05  # per novel (byte, value) pair
-    novelty_decay: float = 0.99  # per real agent step, of the visit counts
+    novelty_decay: float = 1.0  # per real agent step, of the visit counts (1 = no decay)
+    novelty_reset_on_reward: bool = True  # clear the novelty memory when a real reward arrives
     novelty_every: int = 2  # sample RAM every this many agent steps in a rollout
     persist_bonus: float = 0.02  # tie-break in favour of keeping the current action
 
@@ -86,11 +87,21 @@ class LookaheadExpert:
         self.current = 0  # action being executed
         self.reward_scale = 0.0  # running mean of |non-zero reward| seen in rollouts
         self._reward_seen = 0
+        self._lives = self.ale.lives()
         self.observe()
 
-    def observe(self) -> None:
-        """Add the emulator's current RAM to the (decaying) visit counts."""
-        self.counts *= self.cfg.novelty_decay
+    def observe(self, reward: float = 0.0) -> None:
+        """Update the novelty memory after a real step that earned ``reward``.
+
+        The memory holds the (RAM byte, value) pairs visited since the last reward or life loss: novelty then
+        measures progress since the last success, which is what matters in reward-sparse games.
+        """
+        lives = self.ale.lives()
+        if (reward != 0 and self.cfg.novelty_reset_on_reward) or lives < self._lives:
+            self.counts[:] = 0.0
+        self._lives = lives
+        if self.cfg.novelty_decay < 1.0:
+            self.counts *= self.cfg.novelty_decay
         self.counts[self._byte_offsets + self.ale.getRAM()] += 1.0
 
     # ------------------------------------------------------------------ plans

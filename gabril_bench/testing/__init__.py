@@ -1,1 +1,183 @@
+"""Conformance kit for method plugins: ``check_method("my-method")`` in your own CI.
 
+It trains the method a few steps on a tiny synthetic task and checks, raising ``AssertionError``
+with a readable message on the first failure:
+
+* the class's requirements agree with the registered spec;
+* ``act`` returns the right shape/dtype/range for the task's action space;
+* losses are finite and the parameters change;
+* the same seed gives identical losses and actions (determinism on CPU);
+* a ``state_dict`` round trip into a fresh instance gives identical actions;
+* human gaze is read from the batch only if the method declares ``train_gaze``;
+* the gaze predictor runs inside ``act`` only if the method declares ``test_gaze_predictor``.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class CheckReport:
+    method: str
+    domain: str
+    losses: list[float] = field(default_factory=list)
+    checks: list[str] = field(default_factory=list)
+
+
+def tiny_demo(domain: str = "atari", *, episodes: int = 3, length: int = 24, num_actions: int = 4,
+              seed: int = 0):
+    """A small random demonstration set with a moving blob the gaze follows (for conformance checks)."""
+    from ..data.demos import DemoSet
+
+    rng = np.random.default_rng(seed)
+    h, w = (84, 84) if domain == "atari" else (180, 320)
+    n = episodes * length
+    frames = rng.integers(0, 40, size=(n, h, w), dtype=np.uint8)
+    xy = np.clip(rng.random((n, 2)).astype(np.float32) * 0.8 + 0.1, 0, 1)
+    for i in range(n):  # a bright square at the gaze point makes gaze learnable
+        r, c = int(xy[i, 1] * (h - 8)), int(xy[i, 0] * (w - 8))
+        frames[i, r:r + 8, c:c + 8] = 255
+    if domain == "atari":
+        actions = rng.integers(0, num_actions, size=n).astype(np.int64)
+    else:
+        actions = rng.random((n, 7)).astype(np.float32)
+    valid = rng.random(n) > 0.1
+    lengths = np.full(episodes, length)
+    return DemoSet(frames=frames, actions=actions, gaze_xy=xy, gaze_valid=valid, lengths=lengths,
+                   returns=np.zeros(episodes), meta={"source": "synthetic", "game": "tiny", "domain": domain})
+
+
+def tiny_info(domain: str = "atari", *, stack: int | None = None, confounded: bool = False, num_actions: int = 4):
+    from ..task import TaskInfo
+
+    if domain == "atari":
+        return TaskInfo("atari", (stack or 1, 84, 84), True, num_actions, name="tiny-atari",
+                        drop_first=True, confounded=confounded, val_ratio=0.95)
+    return TaskInfo("driving", (stack or 2, 180, 320), False, 7, name="tiny-driving", val_ratio=0.9999)
+
+
+def _build(method_cls, params, info, artefacts, seed: int):
+    import torch
+
+    torch.manual_seed(seed)
+    return method_cls(params, info, artefacts)
+
+
+def _train_steps(method, data, steps: int, seed: int, batch_size: int) -> tuple[list[float], set[str]]:
+    import torch
+
+    from ..method import Batch
+    from ..training.engine import gather_extras, iterate_batches, seed_everything
+
+    seed_everything(seed)
+    extras = method.prepare(data)
+    opt = torch.optim.Adam([p for p in method.parameters() if p.requires_grad], lr=1e-3)
+    gen = torch.Generator().manual_seed(seed)
+    losses, reads = [], set()
+    method.train()
+    while len(losses) < steps:
+        for idx in iterate_batches(data.train_idx, batch_size, gen, steps - len(losses)):
+            batch = Batch(data, idx, data.obs_uint8(idx), gather_extras(extras, idx))
+            out = method.loss(batch)
+            assert out.loss.dim() == 0, f"loss must be a scalar tensor, got shape {tuple(out.loss.shape)}"
+            assert torch.isfinite(out.loss), f"non-finite loss {float(out.loss)} at step {len(losses) + 1}"
+            opt.zero_grad()
+            out.loss.backward()
+            opt.step()
+            losses.append(float(out.loss.detach()))
+            reads |= batch.gaze_reads
+    method.eval()
+    return losses, reads
+
+
+class _PredictorSpy:
+    """Counts calls to the gaze predictor (to check test-time use against the declaration)."""
+
+    def __init__(self, module):
+        self.calls = 0
+        self.handle = module.register_forward_hook(self._hook)
+
+    def _hook(self, *_args):
+        self.calls += 1
+
+
+def check_method(method: str | Any, *, domain: str = "atari", params: dict[str, Any] | None = None,
+                 steps: int = 3, batch_size: int = 16, seed: int = 0, confounded: bool = False,
+                 stack: int | None = None) -> CheckReport:
+    """Run the conformance checks for a registered method name (or a MethodSpec)."""
+    import torch
+
+    from .. import registry
+    from ..training.data import build_training_data
+
+    spec = registry.methods.get(method) if isinstance(method, str) else method
+    report = CheckReport(spec.name, domain)
+    method_cls = spec.load()
+    p = spec.params.resolve(params or {}, domain=domain)
+    needs = method_cls.requirements_for(p)
+    assert method_cls.requirements == spec.requirements, (
+        f"{spec.name}: class requirements {method_cls.requirements} differ from the spec's {spec.requirements}"
+    )
+    report.checks.append("requirements agree with the spec")
+    if domain not in spec.requirements.domains:
+        raise AssertionError(f"{spec.name} does not declare domain {domain!r}")
+
+    info = tiny_info(domain, stack=stack, confounded=confounded)
+    demo = tiny_demo(domain, num_actions=info.num_actions)
+    data = build_training_data(demo, info, seed=seed)
+    artefacts = None
+    if needs.gaze_predictor or needs.vqvae:
+        from ..pretrain.artefacts import build_tiny_artefacts
+
+        artefacts = build_tiny_artefacts(needs, info=info, demo=demo, seed=seed)
+
+    m1 = _build(method_cls, p, info, artefacts, seed)
+    before = copy.deepcopy(m1.state_dict())
+    losses1, reads = _train_steps(m1, data, steps, seed, batch_size)
+    report.losses = losses1
+    report.checks.append("losses finite")
+    changed = any(not torch.equal(before[k], v) for k, v in m1.state_dict().items() if v.dtype.is_floating_point)
+    assert changed, f"{spec.name}: no parameter changed after {steps} optimisation steps"
+    report.checks.append("parameters change")
+    if not needs.train_gaze:
+        assert not reads, f"{spec.name} read human gaze ({sorted(reads)}) but does not declare train_gaze"
+        report.checks.append("no undeclared gaze reads at train time")
+
+    obs = data.obs_uint8(data.val_idx[:4] if len(data.val_idx) >= 4 else data.train_idx[:4]).float() / 255.0
+    spy = _PredictorSpy(artefacts.gaze_predictor) if artefacts and artefacts.gaze_predictor is not None else None
+    with torch.inference_mode():
+        a1 = m1.act(obs)
+    if spy is not None:
+        spy.handle.remove()
+        if not needs.test_gaze_predictor:
+            assert spy.calls == 0, f"{spec.name} runs the gaze predictor at test time without declaring it"
+        else:
+            assert spy.calls > 0, f"{spec.name} declares test_gaze_predictor but act() never ran the predictor"
+        report.checks.append("test-time gaze predictor use matches the declaration")
+    if info.discrete:
+        assert a1.shape == (obs.shape[0],) and a1.dtype == torch.int64, f"act must return int64 (B,), got {a1.shape} {a1.dtype}"
+        assert int(a1.min()) >= 0 and int(a1.max()) < info.num_actions, "act returned an action outside the action set"
+    else:
+        assert a1.shape == (obs.shape[0], info.num_actions), f"act must return (B, {info.num_actions}), got {tuple(a1.shape)}"
+        assert torch.isfinite(a1).all(), "act returned non-finite actions"
+    report.checks.append("action shapes and ranges")
+
+    m2 = _build(method_cls, p, info, artefacts, seed)
+    losses2, _ = _train_steps(m2, build_training_data(demo, info, seed=seed), steps, seed, batch_size)
+    assert losses1 == losses2, f"{spec.name}: same seed gave different losses {losses1} vs {losses2}"
+    with torch.inference_mode():
+        assert torch.equal(m2.act(obs), a1), f"{spec.name}: same seed gave different actions"
+    report.checks.append("deterministic under a fixed seed")
+
+    m3 = _build(method_cls, p, info, artefacts, seed + 1)
+    m3.load_state_dict(m1.state_dict())
+    m3.eval()
+    with torch.inference_mode():
+        assert torch.equal(m3.act(obs), a1), f"{spec.name}: actions differ after a state_dict round trip"
+    report.checks.append("save/load round trip")
+    return report

@@ -157,7 +157,7 @@ def build_training_data(demo: DemoSet, info: TaskInfo, *, seed: int, gaze_fracti
     if info.confounded:
         from ..envs.confound import load_glyphs
 
-        glyphs = torch.from_numpy(load_glyphs())
+        glyphs = torch.from_numpy(load_glyphs().copy())
 
     params = dict(DEFAULTS[info.domain]) if mask_params is None else dict(mask_params)
     params.pop("height", None)

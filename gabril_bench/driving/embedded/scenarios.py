@@ -1,0 +1,546 @@
+"""Route scenarios of the embedded driving backend, and the scene builders (highway-env roads and traffic).
+
+Each scenario stands in for a Bench2Drive scenario type of the paper's routes (reference notes section 1.2):
+
+======================  ===================================================  ==============================================
+scenario                what the driver must attend to                       Bench2Drive stand-in for
+======================  ===================================================  ==============================================
+``intersection``        unsignalised 4-way junction; the ego is on the minor  VanillaNonSignalizedTurnEncounterStopsign,
+                        road and must yield to crossing priority traffic      BlockedIntersection, CrossingBicycleFlow
+``merge``               on-ramp: find a gap in slow main-road traffic and     MergerIntoSlowTrafficV2
+                        merge before the ramp ends (a barrier closes it)
+``highway``             multi-lane road: follow slow leaders, overtake, and  HazardAtSideLane, AccidentTwoWays,
+                        change lanes around a broken-down car in the ego lane ParkingCutIn (cut-ins by traffic)
+``roundabout``          enter a two-lane roundabout yielding to circulating   (junction yielding, turn encounters)
+                        traffic, take the assigned exit
+======================  ===================================================  ==============================================
+
+The **seen** split is the setting of the training demonstrations (evaluated on new seeds, from 400 as the
+official "start seed for test"). The **unseen** split pairs every seen scenario with a held-out variant, as the
+paper pairs every seen route with an unseen route of the same scenario type in another town and weather:
+
+* ``intersection``: a left turn across oncoming traffic instead of straight on, denser traffic, ``night``.
+* ``merge``: a three-lane main road (two in the seen variant), denser and faster traffic, ``rain``.
+* ``highway``: four lanes (three seen), denser traffic, two broken-down cars, ``fog`` and a zoomed-out
+  rendering (3.2 px/m instead of 4.0).
+* ``roundabout``: the third exit (west, three quarters round) instead of the second (north), denser
+  circulating traffic, ``dusk`` (another road palette and a warm tint).
+
+Route ids are ours (Bench2Drive ids belong to CARLA towns): 101-104 seen, 201-204 unseen.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import POLICY_HZ, SIMULATION_HZ
+
+LaneIndex = tuple[str, str, int]
+
+SCENARIO_NAMES = ("intersection", "merge", "highway", "roundabout")
+SPLITS = ("seen", "unseen")
+VISUALS = ("clear", "night", "rain", "fog", "dusk", "inverted")
+
+# Colours (RGB). Grayscale is the channel mean, so the levels below are what a policy sees.
+EGO_COLOR = (60, 230, 250)  # mean 180
+NPC_COLOR = (230, 200, 40)  # mean 156
+HAZARD_COLOR = (240, 60, 40)  # mean 113: a broken-down car
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    """One route of the embedded backend (a scenario in one split).
+
+    Attributes:
+        name: scenario name (``intersection``, ``merge``, ``highway``, ``roundabout``).
+        split: ``seen`` or ``unseen``.
+        route_id: numeric id used for the ``route_<id>`` folders of the CARLA layout.
+        paired_with: route id of the same scenario in the other split.
+        bench2drive: the Bench2Drive scenario types it stands in for.
+        lanes: main-road lanes (merge, highway).
+        maneuver: intersection ``straight``/``left``/``right``; roundabout exit ``north``/``west``/``east``.
+        density: traffic density multiplier (spawn rates and 1/spacing).
+        traffic_speed: (low, high) initial/target speed of traffic [m/s].
+        cruise_speed: the expert's desired speed [m/s].
+        hazards: broken-down cars on the route (highway).
+        visual: rendering condition, one of :data:`VISUALS` (stand-ins for weather and lighting).
+        scaling: rendering scale [px/m].
+        time_limit_s: route timeout [s of simulated time].
+    """
+
+    name: str
+    split: str
+    route_id: int
+    paired_with: int
+    summary: str
+    bench2drive: str
+    lanes: int = 1
+    maneuver: str = "straight"
+    density: float = 1.0
+    traffic_speed: tuple[float, float] = (8.0, 10.0)
+    cruise_speed: float = 9.0
+    hazards: int = 0
+    visual: str = "clear"
+    scaling: float = 4.0
+    time_limit_s: float = 40.0
+
+    @property
+    def key(self) -> str:
+        return f"{self.split}-{self.name}"
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["traffic_speed"] = list(self.traffic_speed)
+        return d
+
+    def fingerprint(self) -> str:
+        """Hash of every field (part of the generator's cache key)."""
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+
+    @property
+    def max_steps(self) -> int:
+        return int(round(self.time_limit_s * POLICY_HZ))
+
+
+_SEEN = (
+    ScenarioSpec("intersection", "seen", 101, 201,
+                 "unsignalised junction, straight on from the minor road, yield to crossing traffic",
+                 "VanillaNonSignalizedTurnEncounterStopsign / BlockedIntersection / CrossingBicycleFlow",
+                 maneuver="straight", density=1.0, traffic_speed=(8.0, 10.0), cruise_speed=9.0, time_limit_s=35.0),
+    ScenarioSpec("merge", "seen", 102, 202,
+                 "on-ramp merge into slow two-lane traffic before the ramp ends",
+                 "MergerIntoSlowTrafficV2", lanes=2, density=1.0, traffic_speed=(11.0, 15.0), cruise_speed=14.0,
+                 time_limit_s=40.0),
+    ScenarioSpec("highway", "seen", 103, 203,
+                 "three-lane road: follow, overtake slow traffic, pass a broken-down car in the ego lane",
+                 "HazardAtSideLane / AccidentTwoWays / ParkingCutIn", lanes=3, density=1.0,
+                 traffic_speed=(13.0, 19.0), cruise_speed=22.0, hazards=1, time_limit_s=40.0),
+    ScenarioSpec("roundabout", "seen", 104, 204,
+                 "two-lane roundabout: yield to circulating traffic, second exit (north)",
+                 "junction yielding / turn encounters", maneuver="north", density=1.0, traffic_speed=(8.0, 10.0),
+                 cruise_speed=9.0, time_limit_s=40.0),
+)
+
+_UNSEEN = (
+    dataclasses.replace(_SEEN[0], split="unseen", route_id=201, paired_with=101, maneuver="left", density=1.5,
+                        visual="night",
+                        summary="unsignalised junction, left turn across oncoming traffic, denser traffic, night"),
+    dataclasses.replace(_SEEN[1], split="unseen", route_id=202, paired_with=102, lanes=3, density=1.4,
+                        traffic_speed=(13.0, 17.0), cruise_speed=16.0, visual="rain",
+                        summary="on-ramp merge into denser, faster three-lane traffic, rain"),
+    dataclasses.replace(_SEEN[2], split="unseen", route_id=203, paired_with=103, lanes=4, density=1.4, hazards=2,
+                        visual="fog", scaling=3.2,
+                        summary="four-lane road, denser traffic, two broken-down cars, fog, zoomed-out view"),
+    dataclasses.replace(_SEEN[3], split="unseen", route_id=204, paired_with=104, maneuver="west", density=1.5,
+                        visual="dusk", summary="roundabout, third exit (west), denser circulating traffic, dusk"),
+)
+
+SCENARIOS: dict[str, ScenarioSpec] = {s.key: s for s in _SEEN + _UNSEEN}
+BY_ROUTE_ID: dict[int, ScenarioSpec] = {s.route_id: s for s in _SEEN + _UNSEEN}
+
+
+def get_scenario(name: str, split: str = "seen") -> ScenarioSpec:
+    """The scenario ``name`` of ``split``; ValueError naming the choices otherwise."""
+    key = f"{split}-{name}"
+    if key not in SCENARIOS:
+        raise ValueError(f"unknown embedded driving scenario {name!r} in split {split!r}; scenarios: "
+                         f"{', '.join(SCENARIO_NAMES)}; splits: {', '.join(SPLITS)}")
+    return SCENARIOS[key]
+
+
+def scenarios(split: str) -> tuple[ScenarioSpec, ...]:
+    """The scenarios of a split, in the order of :data:`SCENARIO_NAMES`."""
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; choose one of {', '.join(SPLITS)}")
+    return tuple(SCENARIOS[f"{split}-{n}"] for n in SCENARIO_NAMES)
+
+
+def training_scenario(spec: ScenarioSpec) -> ScenarioSpec:
+    """The seen scenario whose demonstrations train a model evaluated on ``spec`` (itself when seen)."""
+    return spec if spec.split == "seen" else BY_ROUTE_ID[spec.paired_with]
+
+
+# ============================================================================ scene building
+@dataclass
+class Scene:
+    """A built scene: the road with its traffic, the ego vehicle and the route it must drive."""
+
+    road: Any
+    ego: Any
+    route_lanes: list[LaneIndex]  # lanes of the route, in order (the progress polyline follows their centres)
+    plan: list[LaneIndex]  # lanes the expert initially follows (== route_lanes except for lane changes)
+    polyline: np.ndarray  # (M, 2) route centre line, from the ego start to the goal, ~1 m apart
+    arc: np.ndarray  # (M,) arc length along the polyline
+    lane_start_s: dict[int, float]  # route_lanes index -> arc length where that lane starts
+    route_length: float
+    lateral_tolerance: float  # metres from the route centre line still "on the route" (multi-lane roads)
+    zones: list[dict[str, float]] = field(default_factory=list)  # yield zones {enter, exit} in route arc length
+    spawner: Callable[[Any, np.random.Generator], None] | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def _vehicle_classes():
+    """NPC vehicle classes (defined lazily: highway-env is a heavy import)."""
+    global _CLASSES
+    if _CLASSES is not None:
+        return _CLASSES
+    from highway_env.road.regulation import RegulatedRoad
+    from highway_env.vehicle.behavior import IDMVehicle
+    from highway_env.vehicle.kinematics import Vehicle
+
+    class NPCVehicle(IDMVehicle):
+        """IDM/MOBIL traffic. Parameters are set here, not on IDMVehicle (highway-env envs mutate that class)."""
+
+        color = NPC_COLOR
+        ACC_MAX = 6.0
+        COMFORT_ACC_MAX = 3.0
+        COMFORT_ACC_MIN = -5.0
+        DISTANCE_WANTED = 7.0
+        TIME_WANTED = 1.2
+        DELTA = 4.0
+        POLITENESS = 0.3
+        LANE_CHANGE_MIN_ACC_GAIN = 0.3
+        LANE_CHANGE_MAX_BRAKING_IMPOSED = 2.0
+        LANE_CHANGE_DELAY = 1.0
+
+    class HazardVehicle(Vehicle):
+        """A broken-down car: never moves."""
+
+        color = HAZARD_COLOR
+
+        def step(self, dt: float) -> None:  # stays put even when hit
+            self.speed = 0.0
+            self.action = {"steering": 0.0, "acceleration": 0.0}
+
+    class EgoVehicle(Vehicle):
+        color = EGO_COLOR
+
+    class Road(RegulatedRoad):
+        """Regulated road whose yielding vehicles keep their colour (the render must not leak regulation state)."""
+
+        YIELDING_COLOR = NPC_COLOR
+
+    _CLASSES = {"npc": NPCVehicle, "hazard": HazardVehicle, "ego": EgoVehicle, "road": Road}
+    return _CLASSES
+
+
+_CLASSES: dict[str, Any] | None = None
+
+
+def build_scene(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
+    """Build the road, traffic and ego vehicle of ``spec`` with the random generator ``rng``."""
+    builders = {"intersection": _build_intersection, "merge": _build_merge, "highway": _build_highway,
+                "roundabout": _build_roundabout}
+    return builders[spec.name](spec, rng)
+
+
+def _stub(rng):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(config={"show_trajectories": False, "neighbour_vehicles_connected_lanes": False},
+                           np_random=rng)
+
+
+def _polyline(road, lanes: list[LaneIndex], s_begin: float, s_end: float) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Centre line of ``lanes`` from ``s_begin`` on the first to ``s_end`` on the last (1 m spacing)."""
+    pts: list[np.ndarray] = []
+    starts: dict[int, float] = {}
+    total = 0.0
+    prev = None
+    for i, idx in enumerate(lanes):
+        lane = road.network.get_lane(idx)
+        a = s_begin if i == 0 else 0.0
+        b = s_end if i == len(lanes) - 1 else lane.length
+        n = max(2, int(np.ceil((b - a) / 1.0)) + 1)
+        seg = np.array([lane.position(s, 0.0) for s in np.linspace(a, b, n)])
+        if prev is not None:
+            total += float(np.linalg.norm(seg[0] - prev[-1]))
+        starts[i] = total
+        if pts:
+            seg_arc = total + np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(seg, axis=0), axis=1))])
+        else:
+            seg_arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(seg, axis=0), axis=1))])
+        pts.append(np.column_stack([seg, seg_arc]))
+        total = float(seg_arc[-1])
+        prev = seg
+    allp = np.concatenate(pts)
+    return allp[:, :2].copy(), allp[:, 2].copy(), starts
+
+
+def _remove_near(road, ego, radius: float) -> None:
+    road.vehicles = [v for v in road.vehicles if v is ego or np.linalg.norm(v.position - ego.position) >= radius]
+
+
+def _spawn_npc(road, rng, lane_index: LaneIndex, longitudinal: float, speed: float, destination: str | None,
+               min_gap: float = 12.0):
+    cls = _vehicle_classes()["npc"]
+    v = cls.make_on_lane(road, lane_index, longitudinal=longitudinal, speed=speed)
+    for other in road.vehicles:
+        if np.linalg.norm(other.position - v.position) < min_gap:
+            return None
+    if destination is not None:
+        v.plan_route_to(destination)
+    v.randomize_behavior()
+    road.vehicles.append(v)
+    return v
+
+
+def _clear_finished(road, ego, exit_nodes: tuple[str, ...] = ()) -> None:
+    """Drop traffic that crashed among itself or reached the end of an exit lane (keeps the ego)."""
+    keep = []
+    for v in road.vehicles:
+        if v is ego:
+            keep.append(v)
+            continue
+        if v.crashed and not getattr(v, "hit_ego", False):
+            continue
+        li = getattr(v, "lane_index", None)
+        if li is not None and li[1] in exit_nodes and v.lane.local_coordinates(v.position)[0] > v.lane.length - 8:
+            continue
+        keep.append(v)
+    road.vehicles = keep
+
+
+def _warm_up(road, seconds: float, spawner: Callable | None, rng) -> None:
+    """Run the traffic alone so the scene starts in steady state."""
+    sub = SIMULATION_HZ // POLICY_HZ
+    for _ in range(int(seconds * POLICY_HZ)):
+        for _ in range(sub):
+            road.act()
+            road.step(1.0 / SIMULATION_HZ)
+        if spawner is not None:
+            spawner(road, rng)
+
+
+# ---------------------------------------------------------------------------- intersection
+_INTERSECTION_EXITS = {"straight": 2, "left": 1, "right": 3}
+
+
+def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
+    from highway_env.envs.intersection_env import IntersectionEnv
+
+    cls = _vehicle_classes()
+    stub = _stub(rng)
+    IntersectionEnv._make_road(stub)  # highway-env's junction geometry (priority road: west-east)
+    road = cls["road"](network=stub.road.network, np_random=rng, record_history=False)
+    lo, hi = spec.traffic_speed
+    p_main = min(0.9, 0.16 * spec.density)  # per policy step, per priority approach
+    p_minor = min(0.5, 0.04 * spec.density)
+
+    def spawner(road_, rng_) -> None:
+        for approach, p in ((1, p_main), (3, p_main), (2, p_minor)):
+            if rng_.uniform() < p:
+                r = rng_.uniform()
+                turn = 2 if r < 0.7 else (1 if r < 0.85 else 3)
+                _spawn_npc(road_, rng_, (f"o{approach}", f"ir{approach}", 0), rng_.uniform(0, 6),
+                           rng_.uniform(lo, hi), f"o{(approach + turn) % 4}", min_gap=14.0)
+
+    _warm_up(road, 8.0, spawner, rng)
+    exit_corner = _INTERSECTION_EXITS[spec.maneuver]
+    route_lanes = [("o0", "ir0", 0), ("ir0", f"il{exit_corner}", 0), (f"il{exit_corner}", f"o{exit_corner}", 0)]
+    first = road.network.get_lane(route_lanes[0])
+    s0 = 55.0 + rng.uniform(-3, 3)  # 45 m before the junction
+    ego = cls["ego"](road, first.position(s0, 0.0), heading=first.heading_at(s0), speed=spec.cruise_speed * 0.8)
+    road.vehicles.append(ego)
+    _remove_near(road, ego, 22.0)
+    # no traffic behind the ego on its own approach (it would only queue behind it)
+    road.vehicles = [v for v in road.vehicles if v is ego or v.lane_index[:2] != ("o0", "ir0")]
+    poly, arc, starts = _polyline(road, route_lanes, s0, 45.0)
+    zones = [{"enter": starts[1], "exit": starts[2] + 3.0}]
+
+    def step_spawner(road_, rng_) -> None:
+        spawner(road_, rng_)
+        _clear_finished(road_, ego, exit_nodes=("o0", "o1", "o2", "o3"))
+
+    return Scene(road=road, ego=ego, route_lanes=route_lanes, plan=list(route_lanes), polyline=poly, arc=arc,
+                 lane_start_s=starts, route_length=float(arc[-1]), lateral_tolerance=3.0, zones=zones,
+                 spawner=step_spawner, info={"kind": "intersection"})
+
+
+# ---------------------------------------------------------------------------- roundabout
+_ROUNDABOUT_EXITS = {
+    # exit name -> ring lanes after the entry (outer lane 1), then the exit lanes
+    "east": ([("se", "ex", 1)], [("ex", "exs", 0), ("exs", "exr", 0)]),
+    "north": ([("se", "ex", 1), ("ex", "ee", 1), ("ee", "nx", 1)], [("nx", "nxs", 0), ("nxs", "nxr", 0)]),
+    "west": ([("se", "ex", 1), ("ex", "ee", 1), ("ee", "nx", 1), ("nx", "ne", 1), ("ne", "wx", 1)],
+             [("wx", "wxs", 0), ("wxs", "wxr", 0)]),
+}
+
+
+def _build_roundabout(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
+    from highway_env.envs.roundabout_env import RoundaboutEnv
+
+    cls = _vehicle_classes()
+    stub = _stub(rng)
+    RoundaboutEnv._make_road(stub)
+    net = stub.road.network
+    ring = {("se", "ex"), ("ex", "ee"), ("ee", "nx"), ("nx", "ne"), ("ne", "wx"), ("wx", "we"), ("we", "sx"),
+            ("sx", "se")}
+    for _from, tos in net.graph.items():
+        for _to, lanes in tos.items():
+            for lane in lanes:
+                lane.priority = 1 if (_from, _to) in ring else 0  # circulating traffic has the right of way
+                lane.speed_limit = 10.0
+    road = cls["road"](network=net, np_random=rng, record_history=False)
+    lo, hi = spec.traffic_speed
+    p_entry = min(0.6, 0.07 * spec.density)
+    exits = ["exr", "nxr", "wxr", "sxr"]
+
+    def spawner(road_, rng_) -> None:
+        for entry, own in (("eer", "exr"), ("ner", "nxr"), ("wer", "wxr")):
+            if rng_.uniform() < p_entry:
+                dest = rng_.choice([e for e in exits if e != own])
+                _spawn_npc(road_, rng_, (entry, entry[0] + "es", 0), rng_.uniform(60, 90), rng_.uniform(lo, hi),
+                           str(dest), min_gap=14.0)
+
+    # circulating vehicles to start with
+    ring_list = sorted(ring)
+    for _ in range(int(round(4 * spec.density))):
+        a, b = ring_list[rng.integers(len(ring_list))]
+        _spawn_npc(road, rng, (a, b, int(rng.integers(2))), rng.uniform(0, 10), rng.uniform(lo, hi),
+                   str(rng.choice(exits)), min_gap=14.0)
+    _warm_up(road, 8.0, spawner, rng)
+    ring_lanes, exit_lanes = _ROUNDABOUT_EXITS[spec.maneuver]
+    route_lanes = [("ser", "ses", 0), ("ses", "se", 0)] + ring_lanes + exit_lanes
+    first = road.network.get_lane(route_lanes[0])
+    s0 = 88.0 + rng.uniform(-3, 3)
+    ego = cls["ego"](road, first.position(s0, 0.0), heading=first.heading_at(s0), speed=spec.cruise_speed * 0.8)
+    road.vehicles.append(ego)
+    _remove_near(road, ego, 22.0)
+    road.vehicles = [v for v in road.vehicles if v is ego or v.lane_index[:2] not in {("ser", "ses"), ("ses", "se")}]
+    poly, arc, starts = _polyline(road, route_lanes, s0, 30.0)
+    enter = starts[2]
+    zones = [{"enter": enter, "exit": enter + 14.0}]
+
+    def step_spawner(road_, rng_) -> None:
+        spawner(road_, rng_)
+        _clear_finished(road_, ego, exit_nodes=("exr", "nxr", "wxr", "sxr"))
+
+    return Scene(road=road, ego=ego, route_lanes=route_lanes, plan=list(route_lanes), polyline=poly, arc=arc,
+                 lane_start_s=starts, route_length=float(arc[-1]), lateral_tolerance=3.0, zones=zones,
+                 spawner=step_spawner, info={"kind": "roundabout"})
+
+
+# ---------------------------------------------------------------------------- merge
+def _merge_network(lanes: int):
+    """A main road with ``lanes`` lanes (y = 0, 4, ...) and an on-ramp joining the rightmost lane.
+
+    Same construction idea as highway-env's merge env (straight ramp, sine transition, parallel acceleration
+    lane closed by a barrier), generalised to any number of main lanes.
+    """
+    from highway_env.road.lane import LineType, SineLane, StraightLane
+    from highway_env.road.road import RoadNetwork
+
+    net = RoadNetwork()
+    ends = [150.0, 80.0, 80.0, 150.0]  # before, converging, merge, after
+    c, s, n = LineType.CONTINUOUS_LINE, LineType.STRIPED, LineType.NONE
+    w = StraightLane.DEFAULT_WIDTH
+    x = np.cumsum([0.0] + ends)
+    for i in range(lanes):
+        y = i * w
+        left = c if i == 0 else s
+        right = c if i == lanes - 1 else n
+        right_merge = s if i == lanes - 1 else n
+        net.add_lane("a", "b", StraightLane([x[0], y], [x[2], y], line_types=[left, right], speed_limit=30.0))
+        net.add_lane("b", "c", StraightLane([x[2], y], [x[3], y], line_types=[left, right_merge], speed_limit=30.0))
+        net.add_lane("c", "d", StraightLane([x[3], y], [x[4], y], line_types=[left, right], speed_limit=30.0))
+    amplitude = 3.25
+    y_ramp = (lanes - 1) * w + 6.5 + w  # ramp start line, like highway-env (2 lanes: 14.5)
+    ljk = StraightLane([x[0], y_ramp], [x[1], y_ramp], line_types=[c, c], forbidden=True, speed_limit=20.0)
+    lkb = SineLane(ljk.position(ends[0], -amplitude), ljk.position(ends[0] + ends[1], -amplitude), amplitude,
+                   2 * np.pi / (2 * ends[1]), np.pi / 2, line_types=[c, c], forbidden=True, speed_limit=20.0)
+    lbc = StraightLane(lkb.position(ends[1], 0), lkb.position(ends[1], 0) + [ends[2], 0], line_types=[n, c],
+                       forbidden=True, speed_limit=20.0)
+    net.add_lane("j", "k", ljk)
+    net.add_lane("k", "b", lkb)
+    net.add_lane("b", "c", lbc)
+    return net, float(x[3])
+
+
+def _build_merge(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
+    from highway_env.vehicle.objects import Obstacle
+
+    cls = _vehicle_classes()
+    net, ramp_end_x = _merge_network(spec.lanes)
+    road = cls["road"](network=net, np_random=rng, record_history=False)
+    ramp_lane = ("b", "c", spec.lanes)  # the acceleration lane is the last lane of edge b-c
+    lbc = net.get_lane(ramp_lane)
+    barrier = Obstacle(road, lbc.position(lbc.length, 0))
+    road.objects.append(barrier)
+    right = spec.lanes - 1
+    s0 = 90.0 + rng.uniform(-3, 3)
+    first = net.get_lane(("j", "k", 0))
+    lo, hi = spec.traffic_speed
+    ego_x = first.position(s0, 0)[0]
+    for lane_id in range(spec.lanes):
+        x = ego_x - 70.0 + rng.uniform(0, 15)
+        while x < 440.0:
+            edge = ("a", "b") if x < 230 else (("b", "c") if x < 310 else ("c", "d"))
+            lane = net.get_lane((*edge, lane_id))
+            slow = 0.85 if lane_id == right else 1.0  # the merge lane is the slow one
+            _spawn_npc(road, rng, (*edge, lane_id), lane.local_coordinates(np.array([x, 0.0]))[0],
+                       rng.uniform(lo, hi) * slow, "d", min_gap=10.0)
+            x += rng.uniform(24.0, 40.0) / spec.density
+    ego = cls["ego"](road, first.position(s0, 0.0), heading=first.heading_at(s0), speed=spec.cruise_speed * 0.9)
+    road.vehicles.append(ego)
+    route_lanes = [("j", "k", 0), ("k", "b", 0), ("b", "c", right), ("c", "d", right)]
+    poly, arc, starts = _polyline(road, route_lanes, s0, 70.0)
+    plan = [("j", "k", 0), ("k", "b", 0), ramp_lane]
+
+    def step_spawner(road_, rng_) -> None:
+        _clear_finished(road_, ego, exit_nodes=("d",))
+
+    return Scene(road=road, ego=ego, route_lanes=route_lanes, plan=plan, polyline=poly, arc=arc,
+                 lane_start_s=starts, route_length=float(arc[-1]), lateral_tolerance=4.0 * spec.lanes + 1.0,
+                 spawner=step_spawner,
+                 info={"kind": "merge", "ramp_lane": ramp_lane, "target_lane_id": right, "lanes": spec.lanes,
+                       "barrier": barrier, "ramp_end_x": ramp_end_x})
+
+
+# ---------------------------------------------------------------------------- highway
+def _build_highway(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
+    from highway_env.road.road import RoadNetwork
+
+    cls = _vehicle_classes()
+    net = RoadNetwork.straight_road_network(spec.lanes, start=0.0, length=800.0, speed_limit=25.0,
+                                            nodes_str=("0", "1"))
+    road = cls["road"](network=net, np_random=rng, record_history=False)
+    ego_lane_id = 1
+    x0 = 100.0 + rng.uniform(-3, 3)
+    lo, hi = spec.traffic_speed
+    hazard_x = []
+    for h in range(spec.hazards):
+        lane_id = ego_lane_id if h == 0 else int((ego_lane_id + 1 + rng.integers(spec.lanes - 1)) % spec.lanes)
+        hx = x0 + (115.0 if h == 0 else 230.0) + rng.uniform(0, 30)
+        lane = net.get_lane(("0", "1", lane_id))
+        hv = cls["hazard"](road, lane.position(hx, 0.0), heading=0.0, speed=0.0)
+        road.vehicles.append(hv)
+        hazard_x.append((lane_id, hx))
+    for lane_id in range(spec.lanes):
+        x = x0 - 80.0 + rng.uniform(0, 20)
+        while x < 700.0:
+            near_ego = lane_id == ego_lane_id and abs(x - x0) < 25.0
+            near_hazard = any(hl == lane_id and -8.0 < hx - x < 45.0 for hl, hx in hazard_x)
+            if not (near_ego or near_hazard):
+                _spawn_npc(road, rng, ("0", "1", lane_id), x, rng.uniform(lo, hi), None, min_gap=12.0)
+            x += rng.uniform(30.0, 55.0) / spec.density
+    lane = net.get_lane(("0", "1", ego_lane_id))
+    ego = cls["ego"](road, lane.position(x0, 0.0), heading=0.0, speed=spec.cruise_speed * 0.75)
+    road.vehicles.append(ego)
+    route_lanes = [("0", "1", ego_lane_id)]
+    poly, arc, starts = _polyline(road, route_lanes, x0, x0 + 360.0)
+
+    def step_spawner(road_, rng_) -> None:
+        _clear_finished(road_, ego)
+
+    return Scene(road=road, ego=ego, route_lanes=route_lanes, plan=list(route_lanes), polyline=poly, arc=arc,
+                 lane_start_s=starts, route_length=float(arc[-1]),
+                 lateral_tolerance=4.0 * max(ego_lane_id, spec.lanes - 1 - ego_lane_id) + 2.0,
+                 spawner=step_spawner, info={"kind": "highway", "lanes": spec.lanes, "hazards": hazard_x})
