@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError, DataFormatError, DataNotFoundError
+from ..synthetic.cli import register_synthesize
 
 FORMATS = ("auto", "gabril-atari", "gabril-carla", "atari-head")
 _ATARI_FILE = re.compile(r"num_episodes_\d+_fs4_human\.pt$")
@@ -201,4 +202,4 @@ def format_summary(info: dict[str, Any]) -> str:
 
 
 #: The ``data`` actions, in --help order. Append new ``_register_<action>`` functions here.
-ACTIONS: list[Callable[[argparse._SubParsersAction], None]] = [_register_inspect]
+ACTIONS: list[Callable[[argparse._SubParsersAction], None]] = [_register_inspect, register_synthesize]

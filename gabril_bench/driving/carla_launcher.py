@@ -205,9 +205,10 @@ def launch_route(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     results_json = out / RESULTS_NAME
-    if results_json.exists():  # never read a previous run's results
-        results_json.unlink()
     agent_log = out / AGENT_LOG_NAME
+    for stale in (results_json, agent_log):  # never read a previous run's files
+        if stale.exists():
+            stale.unlink()
     options = {"agent_log": str(agent_log), "route_id": str(route_id), "seed": int(seed), **(agent_options or {})}
     agent_config = write_agent_config(out / AGENT_CONFIG_NAME, Path(checkpoint), **options)
     cmd = build_command(config, route_id=route_id, seed=seed, agent_config=agent_config, results_json=results_json,

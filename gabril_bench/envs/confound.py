@@ -85,14 +85,14 @@ def draw_action_digits(frames: np.ndarray, actions: np.ndarray | int) -> np.ndar
     _check_hw(frames.shape)
     glyphs, _, (r0, r1, c0, c1) = _load()
     acts = np.asarray(actions, dtype=np.int64)
+    if acts.size and (acts.min() < 0 or acts.max() >= glyphs.shape[0]):
+        raise ConfigError(f"action ids must be in 0..{glyphs.shape[0] - 1}, got {acts.min()}..{acts.max()}")
     if acts.ndim == 0:
         g = glyphs[int(acts), r0:r1, c0:c1]
     else:
         if frames.ndim < 3 or acts.shape != frames.shape[:1]:
             raise ConfigError(f"actions shape {acts.shape} does not match frames batch {frames.shape[:1]}")
         g = glyphs[acts, r0:r1, c0:c1].reshape((acts.shape[0],) + (1,) * (frames.ndim - 3) + (r1 - r0, c1 - c0))
-    if acts.size and (acts.min() < 0 or acts.max() >= glyphs.shape[0]):
-        raise ConfigError(f"action ids must be in 0..{glyphs.shape[0] - 1}, got {acts.min()}..{acts.max()}")
     out = frames.copy()
     region = out[..., r0:r1, c0:c1]
     # saturating uint8 add without a wider dtype: x + min(g, 255 - x) never overflows

@@ -3,9 +3,10 @@
 Every component of a frame's mask is an isotropic unit-peak Gaussian, so it is the outer product of a row profile
 and a column profile. Stacking the ``K = 2L+1`` weighted row profiles of a frame as an ``(H, K)`` matrix and the
 column profiles as ``(K, W)``, the frame's sum of components is their product, and a chunk of frames is one
-``(n, H, K) @ (n, K, W)`` batched matmul. The profiles themselves are looked up in a small ``(K, H+1)`` table indexed
-for every (component, integer centre) pair, since the official crop snaps centres to the pixel grid; no ``exp``
-runs per frame.
+``(n, H, K) @ (n, K, W)`` batched matmul. The official crop snaps every centre to the pixel grid, so the profiles are
+gathered from a cached table holding each (component, integer centre) profile; no ``exp`` runs per frame.
+On the CPU the work runs in numpy (its BLAS was measured faster than torch's bmm for these small matrices); on an
+accelerator it runs in torch.
 
 torch is imported lazily so that ``import gabril_bench.gaze`` (for :data:`DEFAULTS`) stays light.
 """
@@ -32,8 +33,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 _ALIGNMENTS = ("official", "centered")
-# Intermediate memory per chunk (profiles, distances, sums); the output array is allocated separately.
-_CHUNK_BYTES = {"cpu": 4 * 2**20, "cuda": 256 * 2**20}
+# Working set per chunk (gathered profiles + output block): cache-sized on CPU; the output is allocated whole.
+_CHUNK_BYTES = {"cpu": 2 * 2**20, "cuda": 256 * 2**20}
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -161,88 +162,115 @@ def _resolve_dtype(dtype: Any) -> tuple[Any, Any]:
 
 
 @functools.lru_cache(maxsize=2)
-def _profile_tables(height: int, width: int, sigma: float, alpha: float, beta: float, memory: int, device: str):
+def _profile_tables(height: int, width: int, sigma: float, alpha: float, beta: float,
+                    memory: int) -> tuple[np.ndarray, np.ndarray]:
     """1-D profiles of every component at every reachable integer centre, plus all-zero rows.
 
-    Returns ``(tab_y, tab_x)`` of shapes ``(K*(H+2), H)`` and ``(K*(W+2), W)``. Row ``k*(H+2) + c + 1`` of ``tab_y``
-    is ``alpha**|d_k| * exp(-(r - c)**2 / (2 sigma_k**2))`` for ``r = 0..H-1`` and centre ``c = -1..H-1`` (the
-    crop never puts a peak elsewhere); ``tab_x`` is the same without the weight. Rows ``k*(H+2) + H + 1`` are zero
-    and stand in for absent or invalid samples. Cached: CARLA-sized tables take ~90 MB and every episode reuses them.
+    Returns float32 ``(tab_y, tab_x)`` of shapes ``(K*(H+2), H)`` and ``(K*(W+2), W)``. Row ``k*(H+2) + c + 1`` of
+    ``tab_y`` is ``alpha**|d_k| * exp(-(r - c)**2 / (2 sigma_k**2))`` for ``r = 0..H-1`` and centre ``c = -1..H-1``
+    (the crop never puts a peak elsewhere); ``tab_x`` is the same without the weight. Rows ``k*(H+2) + H + 1`` are
+    zero and stand in for absent or invalid samples. Cached: CARLA-sized tables take ~90 MB and every episode
+    reuses them.
     """
-    import torch
-
     K = 2 * memory + 1
     d = np.abs(np.arange(K) - memory).astype(np.float64)
     inv2s2 = (beta ** (2 * d)) / (2.0 * sigma * sigma)  # 1 / (2 sigma_k^2) with sigma_k = sigma / beta^|d|
 
-    def table(n: int, weight: np.ndarray) -> torch.Tensor:
+    def table(n: int, weight: np.ndarray) -> np.ndarray:
         # by_dist[k, j]: weighted profile value at distance j = 0..n; column n+1 is the zero used for padding.
         by_dist = np.zeros((K, n + 2), dtype=np.float64)
         by_dist[:, : n + 1] = weight[:, None] * np.exp(-(np.arange(n + 1.0)[None, :] ** 2) * inv2s2[:, None])
         dist = np.full((n + 2, n), n + 1, dtype=np.int64)  # (centre slot, pixel); the last slot is "no sample"
         dist[: n + 1] = np.abs(np.arange(n)[None, :] - np.arange(-1, n)[:, None])
         tab = by_dist.astype(np.float32)[:, dist]  # (K, n+2, n), written once
-        return torch.from_numpy(tab.reshape(K * (n + 2), n)).to(device)
+        tab.flags.writeable = False  # shared through the cache
+        return tab.reshape(K * (n + 2), n)
 
     return table(height, alpha**d), table(width, np.ones(K))
 
 
-def _render(
-    rows: np.ndarray,
-    cols: np.ndarray,
-    ok: np.ndarray,
-    src: np.ndarray,
-    *,
-    height: int,
-    width: int,
-    sigma: float,
-    alpha: float,
-    beta: float,
-    memory: int,
-    device: torch.device,
-    out: torch.Tensor,
-    chunk_frames: int | None,
-) -> None:
-    """Fill ``out`` (N, H, W) from per-sample centres and an (N, K) table of global sample indices (-1: none)."""
+@functools.lru_cache(maxsize=2)
+def _profile_tables_on(height: int, width: int, sigma: float, alpha: float, beta: float, memory: int,
+                       device: str) -> tuple[torch.Tensor, torch.Tensor]:
     import torch
 
-    N, K = src.shape
-    H, W = int(height), int(width)
-    if N == 0:
-        return
-    tab_y, tab_x = _profile_tables(H, W, float(sigma), float(alpha), float(beta), int(memory), str(device))
-    # Per (frame, component): the profile-table rows; absent and invalid samples read the zero row.
-    has = src >= 0
-    safe = np.where(has, src, 0)
-    use = has & ok[safe]
-    k_idx = np.arange(K, dtype=np.int64)[None, :]
-    row_y = np.where(use, k_idx * (H + 2) + rows[safe] + 1, H + 1)
-    row_x = np.where(use, k_idx * (W + 2) + cols[safe] + 1, W + 1)
-    row_y_t = torch.from_numpy(row_y.reshape(-1)).to(device)
-    row_x_t = torch.from_numpy(row_x.reshape(-1)).to(device)
+    tab_y, tab_x = _profile_tables(height, width, sigma, alpha, beta, memory)
+    return torch.tensor(tab_y, device=device), torch.tensor(tab_x, device=device)
 
-    if chunk_frames is None:
-        # Small chunks keep a CPU chunk in cache (measured ~2x faster than one big bmm); big ones suit a GPU.
-        per_frame = 4 * (H * W + K * (H + W))
-        budget = _CHUNK_BYTES["cuda" if device.type == "cuda" else "cpu"]
-        chunk_frames = max(1, budget // per_frame)
-    direct = out.dtype == torch.float32 and out.device == device and out.is_contiguous()
+
+class _Rows:
+    """Turns an (N, K) table of sample indices into profile-table row numbers, one chunk of frames at a time."""
+
+    def __init__(self, rows: np.ndarray, cols: np.ndarray, ok: np.ndarray, src: np.ndarray, H: int, W: int):
+        self.rows, self.cols, self.ok, self.src, self.H, self.W = rows, cols, ok, src, H, W
+        self.k = np.arange(src.shape[1], dtype=np.int64)[None, :]
+
+    def __call__(self, a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
+        s = self.src[a:b]
+        has = s >= 0
+        safe = np.where(has, s, 0)
+        use = has & self.ok[safe]  # absent and invalid samples read a zero row
+        ry = np.where(use, self.k * (self.H + 2) + self.rows[safe] + 1, self.H + 1)
+        rx = np.where(use, self.k * (self.W + 2) + self.cols[safe] + 1, self.W + 1)
+        return ry.reshape(-1), rx.reshape(-1)
+
+
+def _chunk(chunk_frames: int | None, H: int, W: int, K: int, device_type: str) -> int:
+    if chunk_frames is not None:
+        if int(chunk_frames) != chunk_frames or chunk_frames < 1:
+            raise ConfigError(f"chunk_frames must be a positive integer or None, got {chunk_frames!r}")
+        return int(chunk_frames)
+    per_frame = 4 * (H * W + K * (H + W))  # output block + the two gathered profile stacks
+    return max(1, _CHUNK_BYTES.get(device_type, _CHUNK_BYTES["cuda"]) // per_frame)
+
+
+def _render_numpy(rows_of: _Rows, tabs: tuple[np.ndarray, np.ndarray], out: np.ndarray, K: int,
+                  chunk: int) -> None:
+    """CPU path: gather profiles, one stacked sgemm per chunk (numpy's BLAS), divide by each frame's max."""
+    N, H, W = out.shape
+    tab_y, tab_x = tabs
+    n_max = min(chunk, N)
+    prof_y = np.empty((n_max * K, H), dtype=np.float32)
+    prof_x = np.empty((n_max * K, W), dtype=np.float32)
+    scratch = None if out.dtype == np.float32 else np.empty((n_max, H, W), dtype=np.float32)
+    for a in range(0, N, chunk):
+        b = min(N, a + chunk)
+        n = b - a
+        ry, rx = rows_of(a, b)
+        py, px = prof_y[: n * K], prof_x[: n * K]
+        np.take(tab_y, ry, axis=0, out=py)
+        np.take(tab_x, rx, axis=0, out=px)
+        m = out[a:b] if scratch is None else scratch[:n]
+        # (n, H, K) @ (n, K, W): the sum over components of row-profile x column-profile outer products.
+        np.matmul(py.reshape(n, K, H).transpose(0, 2, 1), px.reshape(n, K, W), out=m)
+        peak = m.max(axis=(1, 2), keepdims=True)
+        np.maximum(peak, np.finfo(np.float32).tiny, out=peak)  # an all-zero frame (no valid sample) stays zero
+        np.divide(m, peak, out=m)
+        if scratch is not None:
+            out[a:b] = m
+
+
+def _render_torch(rows_of: _Rows, tabs: tuple[torch.Tensor, torch.Tensor], out: torch.Tensor, K: int,
+                  chunk: int) -> None:
+    """Accelerator path: the same steps with torch on ``out.device``."""
+    import torch
+
+    N, H, W = out.shape
+    tab_y, tab_x = tabs
+    dev = out.device
     tiny = torch.finfo(torch.float32).tiny
-
     prev_precision = torch.get_float32_matmul_precision()
     torch.set_float32_matmul_precision("highest")  # no TF32: masks must match the reference to ~1e-6
     try:
-        for a in range(0, N, chunk_frames):
-            b = min(N, a + chunk_frames)
+        for a in range(0, N, chunk):
+            b = min(N, a + chunk)
             n = b - a
-            prof_y = tab_y.index_select(0, row_y_t[a * K : b * K]).view(n, K, H)
-            prof_x = tab_x.index_select(0, row_x_t[a * K : b * K]).view(n, K, W)
-            m = out[a:b] if direct else torch.empty((n, H, W), dtype=torch.float32, device=device)
-            torch.bmm(prof_y.transpose(1, 2), prof_x, out=m)  # sum over components of outer products
-            peak = m.amax(dim=(1, 2), keepdim=True)
-            m.div_(peak.clamp_min_(tiny))  # an all-zero frame (every sample invalid) stays zero
-            if not direct:
-                out[a:b].copy_(m)
+            ry, rx = rows_of(a, b)
+            py = tab_y.index_select(0, torch.from_numpy(ry).to(dev)).view(n, K, H)
+            px = tab_x.index_select(0, torch.from_numpy(rx).to(dev)).view(n, K, W)
+            m = torch.bmm(py.transpose(1, 2), px)
+            m.div_(m.amax(dim=(1, 2), keepdim=True).clamp_min_(tiny))
+            out[a:b].copy_(m)
     finally:
         torch.set_float32_matmul_precision(prev_precision)
 
@@ -267,7 +295,8 @@ def _masks(
     import torch
 
     _check_params(sigma, alpha, beta, memory, stride, height, width, alignment)
-    memory, stride, height, width = int(memory), int(stride), int(height), int(width)
+    memory, stride, H, W = int(memory), int(stride), int(height), int(width)
+    sigma, alpha, beta = float(sigma), float(alpha), float(beta)
     torch_in = _is_torch(gaze_xy)
     if device is not None:
         dev = torch.device(device)
@@ -280,9 +309,9 @@ def _masks(
     gaze, ok = _prepare_gaze(_to_numpy(gaze_xy), None if valid is None else _to_numpy(valid))
     N = gaze.shape[0]
     if int(lengths.sum()) != N:
-        raise DataFormatError(f"episode lengths sum to {int(lengths.sum())} but gaze_xy has {N} samples")
-    rows, cols = gaze_centers(gaze, height, width)
-
+        raise DataFormatError(f"episode lengths sum to {int(lengths.sum())} but gaze_xy has {N} samples; "
+                              "pass one length per episode of the concatenated gaze")
+    rows, cols = gaze_centers(gaze, H, W)
     K = 2 * memory + 1
     src = np.empty((N, K), dtype=np.int64)
     start = 0
@@ -290,16 +319,18 @@ def _masks(
         tab = component_sources(T, memory, stride, alignment)
         src[start : start + T] = np.where(tab >= 0, tab + start, -1)
         start += T
+    rows_of = _Rows(rows, cols, ok, src, H, W)
+    chunk = _chunk(chunk_frames, H, W, K, dev.type)
 
-    if torch_in or dev.type != "cpu":
-        out = torch.empty((N, height, width), dtype=t_dtype, device=dev)
-        _render(rows, cols, ok, src, height=height, width=width, sigma=sigma, alpha=alpha, beta=beta,
-                memory=memory, device=dev, out=out, chunk_frames=chunk_frames)
-        return out if torch_in else out.cpu().numpy()
-    out_np = np.empty((N, height, width), dtype=np_dtype)
-    _render(rows, cols, ok, src, height=height, width=width, sigma=sigma, alpha=alpha, beta=beta,
-            memory=memory, device=dev, out=torch.from_numpy(out_np), chunk_frames=chunk_frames)
-    return out_np
+    if dev.type == "cpu":
+        out_np = np.empty((N, H, W), dtype=np_dtype)
+        if N:
+            _render_numpy(rows_of, _profile_tables(H, W, sigma, alpha, beta, memory), out_np, K, chunk)
+        return torch.from_numpy(out_np) if torch_in else out_np
+    out = torch.empty((N, H, W), dtype=t_dtype, device=dev)
+    if N:
+        _render_torch(rows_of, _profile_tables_on(H, W, sigma, alpha, beta, memory, str(dev)), out, K, chunk)
+    return out if torch_in else out.cpu().numpy()
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -338,11 +369,13 @@ def multimodal_gaze_masks(
         alpha: temporal weight base; component ``d`` weighs ``alpha**|d|``.
         beta: width decay; component ``d`` has standard deviation ``sigma / beta**|d|`` (hard-coded 0.99 upstream).
         memory: L; there are ``2L+1`` components spanning ``+-stride*L`` frames.
-        stride: frames between consecutive gaze samples of a window (2 upstream).
+        stride: frames between consecutive gaze samples of a window (2 upstream). The window is
+            ``+-stride*L`` frames, i.e. the official ``+-2L`` slice for stride 2; other strides are our extension
+            (the official offset rule happens to be exactly centred for stride 1).
         alignment: ``"official"`` reproduces the official code exactly, including its misalignment for the first
-            ``stride*L`` frames: there the slice starts at frame 0 but components are offset by ``max(L-t, 0)``,
-            so the full weight lands on frame ``2t`` (``t <= L``) or ``2L`` (``L < t < 2L``) instead of ``t``, and
-            an odd ``t < 2L`` never sees its own gaze (notes 8.1). ``"centered"`` is the corrected variant: frame
+            ``stride*L`` frames: there the slice starts at frame 0 but components are offset by ``max(L-t, 0)``.
+            With stride 2 the full weight therefore lands on frame ``2t`` (``t <= L``) or ``2L`` (``L < t < 2L``)
+            instead of ``t``, and an odd ``t < 2L`` never sees its own gaze (notes 8.1). ``"centered"`` is the corrected variant: frame
             ``t`` always uses samples ``t + stride*d``, ``d = -L..L`` (those inside the episode), so the peak weight
             is on frame ``t``. The two give identical masks for ``t = 0`` and for every ``t >= stride*L``.
             See :func:`component_sources`.
@@ -352,8 +385,9 @@ def multimodal_gaze_masks(
         device: where to compute (e.g. ``"cuda"``). ``None``: the input tensor's device, CPU for numpy. A torch
             result lives on this device; a numpy result is always on the host.
         dtype: output dtype (float32 by default; float16 halves the memory).
-        chunk_frames: frames per batched matmul; ``None`` picks a size whose working set is about 4 MiB on CPU
-            (cache-sized; 256 MiB on CUDA), so long episodes never need more than the output ``T*H*W`` itself.
+        chunk_frames: frames per batched matmul; ``None`` picks a size whose working set is about 2 MiB on CPU
+            (cache-sized; 256 MiB on an accelerator), so memory beyond the ``T*H*W`` output stays small however long
+            the episode (plus ``T*(2L+1)`` int64 sample indices).
 
     Raises:
         ConfigError: a parameter is out of range. DataFormatError: wrong shapes, or non-finite valid gaze.

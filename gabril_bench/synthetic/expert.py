@@ -51,6 +51,8 @@ class PlannerConfig:
     novelty_weight: float = 0.05  # per novel (byte, value) pair
     novelty_decay: float = 1.0  # per real agent step, of the visit counts (1 = no decay)
     novelty_reset_on_reward: bool = True  # clear the novelty memory when a real reward arrives
+    novelty_cap: int = 16  # value distance at which a novel pair counts fully
+    novelty_final_only: bool = False
     novelty_every: int = 2  # sample RAM every this many agent steps in a rollout
     persist_bonus: float = 0.02  # tie-break in favour of keeping the current action
 
@@ -178,13 +180,27 @@ class LookaheadExpert:
         self.frames_simulated += frames
         return ret, loss, 0.0, rams
 
-    def _novelty(self, rams: list[np.ndarray]) -> float:
+    def _distance_table(self) -> np.ndarray:
+        """(RAM size, 256) distance from each value to the nearest value visited since the last reset."""
+        visited = (self.counts > 0).reshape(self.ram_size, 256)
+        pos = np.arange(256, dtype=np.float64)[None, :]
+        big = 1e9
+        left = np.where(visited, pos, -big)
+        left = np.maximum.accumulate(left, axis=1)
+        right = np.where(visited, pos, big)
+        right = np.minimum.accumulate(right[:, ::-1], axis=1)[:, ::-1]
+        return np.minimum(pos - left, right - pos)
+
+    def _novelty(self, rams: list[np.ndarray], dist: np.ndarray) -> float:
+        """Distinct (byte, value) pairs of the rollout, each weighted by how far the value lies from the
+        values that byte took since the last reset (capped): reaching new extremes is progress."""
         if not rams:
             return 0.0
-        idx = (np.stack(rams).astype(np.int64) + self._byte_offsets).ravel()
-        idx = np.unique(idx)
-        # A pair counts fully when never (recently) visited, less as the decayed count grows.
-        return float(np.sum(1.0 / (1.0 + self.counts[idx])))
+        if self.cfg.novelty_final_only:
+            rams = rams[-1:]
+        idx = np.unique((np.stack(rams).astype(np.int64) + self._byte_offsets).ravel())
+        cap = float(self.cfg.novelty_cap)
+        return float(np.sum(np.minimum(dist.ravel()[idx], cap)) / cap)
 
     def _plan(self) -> None:
         ale, cfg = self.ale, self.cfg
@@ -193,9 +209,10 @@ class LookaheadExpert:
         raw = [self._rollout(root, p) for p in cands]
         ale.restoreState(root)
         scale = self.reward_scale if self.reward_scale > 0 else 1.0
+        dist = self._distance_table()
         scores = np.empty(len(cands))
         for i, ((ret, loss, _, rams), p) in enumerate(zip(raw, cands)):
-            s = ret / scale - cfg.life_penalty * loss + cfg.novelty_weight * self._novelty(rams)
+            s = ret / scale - cfg.life_penalty * loss + cfg.novelty_weight * self._novelty(rams, dist)
             if p[0] == self.current:
                 s += cfg.persist_bonus
             scores[i] = s

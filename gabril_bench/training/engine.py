@@ -45,8 +45,10 @@ def seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed % (2**32))
     torch.manual_seed(seed)
-    torch.use_deterministic_algorithms(True, warn_only=True)
-    if torch.backends.cudnn.is_available():
+    if torch.cuda.is_available():
+        # As the official code: deterministic cuDNN. (CPU kernels used here are deterministic already, and
+        # torch.use_deterministic_algorithms costs ~3 s of imports per process, so it is GPU-only.)
+        torch.use_deterministic_algorithms(True, warn_only=True)
         torch.backends.cudnn.deterministic = True
         torch.backends.cudnn.benchmark = False
 
@@ -110,7 +112,7 @@ def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budg
                 out = method.loss(batch)
                 if not torch.isfinite(out.loss):
                     raise NonFiniteLossError(
-                        f"loss became {float(out.loss)} at epoch {epoch + 1}, update {updates + 1} "
+                        f"loss became {out.loss.item()} at epoch {epoch + 1}, update {updates + 1} "
                         f"(parts: {out.logs}); lower the learning rate or check the method's loss"
                     )
                 optimizer.zero_grad(set_to_none=True)

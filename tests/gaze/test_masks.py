@@ -281,3 +281,20 @@ def test_importing_the_package_does_not_import_torch() -> None:
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "15"
+
+
+def test_accelerator_code_path_matches_cpu_path() -> None:
+    """The torch renderer (used for CUDA) run on CPU tensors gives the numpy renderer's result."""
+    from gabril_bench.gaze import masks as M
+
+    g = random_gaze(np.random.default_rng(12), 50, np.float64)
+    valid = np.random.default_rng(13).random(50) > 0.2
+    gz, ok = M._prepare_gaze(g, valid)
+    rows, cols = M.gaze_centers(gz, 84, 84)
+    src = M.component_sources(50, 20, 2, "official")
+    tabs = M._profile_tables_on(84, 84, 15.0, 0.7, 0.99, 20, "cpu")
+    for dtype in (torch.float32, torch.float16):
+        out = torch.empty((50, 84, 84), dtype=dtype)
+        M._render_torch(M._Rows(rows, cols, ok, src, 84, 84), tabs, out, 41, chunk=9)
+        ref = multimodal_gaze_masks(g, 84, 84, **ATARI, valid=valid)
+        np.testing.assert_allclose(out.float().numpy(), ref, atol=1e-6 if dtype == torch.float32 else 1e-3, rtol=0)

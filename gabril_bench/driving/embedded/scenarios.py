@@ -186,17 +186,116 @@ class Scene:
     info: dict[str, Any] = field(default_factory=dict)
 
 
+def lane_coordinates(lane, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorised ``lane.local_coordinates`` for ``(N, 2)`` points (straight, sine and circular lanes)."""
+    from highway_env.road.lane import CircularLane, SineLane, StraightLane
+
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if isinstance(lane, StraightLane):
+        delta = p - lane.start
+        lon = delta @ lane.direction
+        lat = delta @ lane.direction_lateral
+        if isinstance(lane, SineLane):
+            lat = lat - lane.amplitude * np.sin(lane.pulsation * lon + lane.phase)
+        return lon, lat
+    if isinstance(lane, CircularLane):
+        delta = p - lane.center
+        phi = np.arctan2(delta[:, 1], delta[:, 0])
+        phi = lane.start_phase + (phi - lane.start_phase + np.pi) % (2 * np.pi) - np.pi
+        r = np.linalg.norm(delta, axis=1)
+        return lane.direction * (phi - lane.start_phase) * lane.radius, lane.direction * (lane.radius - r)
+    out = np.array([lane.local_coordinates(q) for q in p], dtype=np.float64).reshape(-1, 2)
+    return out[:, 0], out[:, 1]
+
+
+class _LaneTable:
+    """All lanes of a network as arrays, for a vectorised ``get_closest_lane_index`` (same result as
+    highway-env's loop over ``distance_with_heading``; it is called for every vehicle on every sub-step)."""
+
+    def __init__(self, net) -> None:
+        from highway_env.road.lane import CircularLane, SineLane, StraightLane
+
+        self.index: list[LaneIndex] = []
+        kinds, rows = [], []
+        for _from, tos in net.graph.items():
+            for _to, lanes in tos.items():
+                for _id, lane in enumerate(lanes):
+                    self.index.append((_from, _to, _id))
+                    if isinstance(lane, StraightLane):
+                        sine = isinstance(lane, SineLane)
+                        kinds.append(1 if sine else 0)
+                        rows.append((*lane.start, *lane.direction, *lane.direction_lateral, lane.length, lane.heading,
+                                     lane.amplitude if sine else 0.0, lane.pulsation if sine else 0.0,
+                                     lane.phase if sine else 0.0))
+                    elif isinstance(lane, CircularLane):
+                        kinds.append(2)
+                        rows.append((*lane.center, lane.radius, lane.start_phase, lane.direction, lane.length,
+                                     0.0, 0.0, 0.0, 0.0, 0.0))
+                    else:
+                        raise TypeError(f"unsupported lane type {type(lane).__name__}")
+        self.kind = np.array(kinds)
+        self.rows = np.array(rows, dtype=np.float64)
+        self.straight = np.flatnonzero(self.kind <= 1)
+        self.circular = np.flatnonzero(self.kind == 2)
+
+    def distances(self, position: np.ndarray, heading: float | None) -> np.ndarray:
+        p = np.asarray(position, dtype=np.float64)
+        out = np.empty(len(self.index))
+        if len(self.straight):
+            r = self.rows[self.straight]
+            delta = p - r[:, 0:2]
+            lon = (delta * r[:, 2:4]).sum(1)
+            lat = (delta * r[:, 4:6]).sum(1)
+            amp, puls, phase = r[:, 8], r[:, 9], r[:, 10]
+            lat = lat - amp * np.sin(puls * lon + phase)
+            d = np.abs(lat) + np.maximum(lon - r[:, 6], 0) + np.maximum(-lon, 0)
+            if heading is not None:
+                h = r[:, 7] + np.arctan(amp * puls * np.cos(puls * lon + phase))
+                d = d + np.abs((heading - h + np.pi) % (2 * np.pi) - np.pi)
+            out[self.straight] = d
+        if len(self.circular):
+            r = self.rows[self.circular]
+            delta = p - r[:, 0:2]
+            sp, direction, radius = r[:, 3], r[:, 4], r[:, 2]
+            phi = np.arctan2(delta[:, 1], delta[:, 0])
+            phi = sp + (phi - sp + np.pi) % (2 * np.pi) - np.pi
+            lon = direction * (phi - sp) * radius
+            lat = direction * (radius - np.linalg.norm(delta, axis=1))
+            d = np.abs(lat) + np.maximum(lon - r[:, 5], 0) + np.maximum(-lon, 0)
+            if heading is not None:
+                h = direction * lon / radius + sp + np.pi / 2 * direction
+                d = d + np.abs((heading - h + np.pi) % (2 * np.pi) - np.pi)
+            out[self.circular] = d
+        return out
+
+    def closest(self, position: np.ndarray, heading: float | None = None) -> LaneIndex:
+        return self.index[int(np.argmin(self.distances(position, heading)))]
+
+
+def accelerate_network(net) -> None:
+    """Replace ``net.get_closest_lane_index`` by the vectorised :class:`_LaneTable` lookup."""
+    table = _LaneTable(net)
+    net.get_closest_lane_index = table.closest
+    net._lane_table = table
+
+
 def _vehicle_classes():
-    """NPC vehicle classes (defined lazily: highway-env is a heavy import)."""
+    """NPC vehicle and road classes (defined lazily: highway-env is a heavy import)."""
     global _CLASSES
     if _CLASSES is not None:
         return _CLASSES
-    from highway_env.road.regulation import RegulatedRoad
+    from highway_env.road.road import Road as PlainRoad
     from highway_env.vehicle.behavior import IDMVehicle
     from highway_env.vehicle.kinematics import Vehicle
+    from highway_env.vehicle.objects import Landmark
 
     class NPCVehicle(IDMVehicle):
-        """IDM/MOBIL traffic. Parameters are set here, not on IDMVehicle (highway-env envs mutate that class)."""
+        """IDM/MOBIL traffic. Parameters are set here, not on IDMVehicle (highway-env envs mutate that class).
+
+        ``yield_rule(vehicle) -> distance to the stop line or None`` (set per scene) makes the vehicle stop at
+        a give-way line while priority traffic is near (highway-env's RegulatedRoad is too slow for us and
+        fails on multi-lane roundabouts).
+        """
 
         color = NPC_COLOR
         ACC_MAX = 6.0
@@ -209,6 +308,22 @@ def _vehicle_classes():
         LANE_CHANGE_MIN_ACC_GAIN = 0.3
         LANE_CHANGE_MAX_BRAKING_IMPOSED = 2.0
         LANE_CHANGE_DELAY = 1.0
+        yield_rule = None
+
+        def act(self, action=None) -> None:
+            super().act(action)
+            rule = self.yield_rule
+            if rule is None or self.crashed:
+                return
+            d = rule(self)
+            if d is None:
+                return
+            v = max(self.speed, 0.0)
+            v0 = max(self.target_speed, 1.0)
+            gap = max(d, 0.1)
+            a_stop = self.COMFORT_ACC_MAX * (1 - (v / v0) ** self.DELTA - ((1.5 + v * 1.0) / gap) ** 2)
+            self.action["acceleration"] = float(np.clip(min(self.action["acceleration"], a_stop),
+                                                        -self.ACC_MAX, self.ACC_MAX))
 
     class HazardVehicle(Vehicle):
         """A broken-down car: never moves."""
@@ -222,10 +337,79 @@ def _vehicle_classes():
     class EgoVehicle(Vehicle):
         color = EGO_COLOR
 
-    class Road(RegulatedRoad):
-        """Regulated road whose yielding vehicles keep their colour (the render must not leak regulation state)."""
+    class Road(PlainRoad):
+        """highway-env's road with vectorised neighbour search and collision pre-checks (same semantics).
 
-        YIELDING_COLOR = NPC_COLOR
+        highway-env's RegulatedRoad is not used: its conflict prediction dominates the run time and fails on
+        multi-lane roundabouts; NPCs give way through :attr:`NPCVehicle.yield_rule` instead.
+        """
+
+        _cache = None
+
+        def __init__(self, *args, **kwargs) -> None:
+            super().__init__(*args, **kwargs)
+            if self.network is not None:
+                accelerate_network(self.network)
+
+        def act(self) -> None:
+            others = [o for o in self.vehicles + self.objects if not isinstance(o, Landmark)]
+            self._cache = (others, np.array([o.position for o in others], dtype=np.float64).reshape(-1, 2))
+            try:
+                for vehicle in self.vehicles:
+                    vehicle.act()
+            finally:
+                self._cache = None
+
+        def neighbour_vehicles(self, vehicle, lane_index=None):
+            lane_index = lane_index or vehicle.lane_index
+            if not lane_index:
+                return None, None
+            if self._cache is None:
+                others = [o for o in self.vehicles + self.objects if not isinstance(o, Landmark)]
+                pts = np.array([o.position for o in others], dtype=np.float64).reshape(-1, 2)
+            else:
+                others, pts = self._cache
+            lane = self.network.get_lane(lane_index)
+            s = lane.local_coordinates(vehicle.position)[0]
+            if not others:
+                return None, None
+            lon, lat = lane_coordinates(lane, pts)
+            on = (np.abs(lat) <= lane.width_at(0.0) / 2 + 1) & (lon >= -lane.VEHICLE_LENGTH) & (
+                lon < lane.length + lane.VEHICLE_LENGTH)
+            v_front = v_rear = None
+            s_front = s_rear = None
+            for k in np.flatnonzero(on):
+                o = others[k]
+                if o is vehicle:
+                    continue
+                s_v = lon[k]
+                if s <= s_v and (s_front is None or s_v <= s_front):
+                    s_front, v_front = s_v, o
+                if s_v < s and (s_rear is None or s_v > s_rear):
+                    s_rear, v_rear = s_v, o
+            return v_front, v_rear
+
+        def step(self, dt: float) -> None:
+            for vehicle in self.vehicles:
+                vehicle.step(dt)
+            vs = self.vehicles
+            if not vs:
+                return
+            pv = np.array([v.position for v in vs], dtype=np.float64)
+            diag = np.array([v.diagonal for v in vs])
+            speed = np.array([abs(v.speed) for v in vs])
+            d = np.linalg.norm(pv[:, None, :] - pv[None, :, :], axis=-1)
+            reach = (diag[:, None] + diag[None, :]) / 2 + speed[:, None] * dt + 0.5
+            ii, jj = np.nonzero(np.triu(d <= reach, k=1))
+            for i, j in zip(ii.tolist(), jj.tolist()):
+                vs[i].handle_collisions(vs[j], dt)
+            if self.objects:
+                po = np.array([o.position for o in self.objects], dtype=np.float64)
+                do = np.linalg.norm(pv[:, None, :] - po[None, :, :], axis=-1)
+                dobj = np.array([o.diagonal for o in self.objects])
+                ii, jj = np.nonzero(do <= (diag[:, None] + dobj[None, :]) / 2 + speed[:, None] * dt + 0.5)
+                for i, j in zip(ii.tolist(), jj.tolist()):
+                    vs[i].handle_collisions(self.objects[j], dt)
 
     _CLASSES = {"npc": NPCVehicle, "hazard": HazardVehicle, "ego": EgoVehicle, "road": Road}
     return _CLASSES
@@ -279,9 +463,11 @@ def _remove_near(road, ego, radius: float) -> None:
 
 
 def _spawn_npc(road, rng, lane_index: LaneIndex, longitudinal: float, speed: float, destination: str | None,
-               min_gap: float = 12.0):
+               min_gap: float = 12.0, yield_rule: Callable | None = None):
     cls = _vehicle_classes()["npc"]
     v = cls.make_on_lane(road, lane_index, longitudinal=longitudinal, speed=speed)
+    if yield_rule is not None:
+        v.yield_rule = yield_rule
     for other in road.vehicles:
         if np.linalg.norm(other.position - v.position) < min_gap:
             return None
@@ -299,7 +485,10 @@ def _clear_finished(road, ego, exit_nodes: tuple[str, ...] = ()) -> None:
         if v is ego:
             keep.append(v)
             continue
-        if v.crashed and not getattr(v, "hit_ego", False):
+        if isinstance(v, _vehicle_classes()["hazard"]):
+            keep.append(v)
+            continue
+        if v.crashed:
             continue
         li = getattr(v, "lane_index", None)
         if li is not None and li[1] in exit_nodes and v.lane.local_coordinates(v.position)[0] > v.lane.length - 8:
@@ -321,6 +510,41 @@ def _warm_up(road, seconds: float, spawner: Callable | None, rng) -> None:
 
 # ---------------------------------------------------------------------------- intersection
 _INTERSECTION_EXITS = {"straight": 2, "left": 1, "right": 3}
+BRAKE_COMMIT = 5.0  # m/s^2: an NPC that would need more than this to stop at its line goes on
+
+
+def _stop_distance(v, lane) -> float:
+    s, _ = lane.local_coordinates(v.position)
+    return lane.length - s - v.LENGTH / 2
+
+
+def _intersection_yield_rule(road) -> Callable:
+    """Minor-road NPCs (south/north approaches) give way to priority (west-east) traffic and to the junction."""
+    net = road.network
+    minor = {("o0", "ir0"), ("o2", "ir2")}
+    major = {("o1", "ir1"), ("o3", "ir3")}
+
+    def rule(v) -> float | None:
+        li = v.lane_index
+        if li is None or li[:2] not in minor:
+            return None
+        lane = net.get_lane(li)
+        d = _stop_distance(v, lane)
+        if d > 25.0 or d < -1.0 or d < v.speed ** 2 / (2 * BRAKE_COMMIT) - 0.5:
+            return None
+        for o in road.vehicles:
+            ol = getattr(o, "lane_index", None)
+            if o is v or ol is None:
+                continue
+            if ol[0].startswith("ir") and np.linalg.norm(o.position - v.position) < 30.0:
+                return d  # someone is in the junction
+            if ol[:2] in major:
+                lo = net.get_lane(ol)
+                if lo.length - lo.local_coordinates(o.position)[0] < 5.0 + 3.0 * max(o.speed, 0.0):
+                    return d  # priority traffic less than ~3 s away
+        return None
+
+    return rule
 
 
 def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
@@ -331,8 +555,9 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     IntersectionEnv._make_road(stub)  # highway-env's junction geometry (priority road: west-east)
     road = cls["road"](network=stub.road.network, np_random=rng, record_history=False)
     lo, hi = spec.traffic_speed
-    p_main = min(0.9, 0.16 * spec.density)  # per policy step, per priority approach
-    p_minor = min(0.5, 0.04 * spec.density)
+    p_main = min(0.9, 0.025 * spec.density)  # per policy step, per priority approach
+    p_minor = min(0.5, 0.01 * spec.density)
+    rule = _intersection_yield_rule(road)
 
     def spawner(road_, rng_) -> None:
         for approach, p in ((1, p_main), (3, p_main), (2, p_minor)):
@@ -340,7 +565,7 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
                 r = rng_.uniform()
                 turn = 2 if r < 0.7 else (1 if r < 0.85 else 3)
                 _spawn_npc(road_, rng_, (f"o{approach}", f"ir{approach}", 0), rng_.uniform(0, 6),
-                           rng_.uniform(lo, hi), f"o{(approach + turn) % 4}", min_gap=14.0)
+                           rng_.uniform(lo, hi), f"o{(approach + turn) % 4}", min_gap=14.0, yield_rule=rule)
 
     _warm_up(road, 8.0, spawner, rng)
     exit_corner = _INTERSECTION_EXITS[spec.maneuver]
@@ -360,7 +585,7 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
         _clear_finished(road_, ego, exit_nodes=("o0", "o1", "o2", "o3"))
 
     return Scene(road=road, ego=ego, route_lanes=route_lanes, plan=list(route_lanes), polyline=poly, arc=arc,
-                 lane_start_s=starts, route_length=float(arc[-1]), lateral_tolerance=3.0, zones=zones,
+                 lane_start_s=starts, route_length=float(arc[-1]), lateral_tolerance=3.5, zones=zones,
                  spawner=step_spawner, info={"kind": "intersection"})
 
 
@@ -374,6 +599,40 @@ _ROUNDABOUT_EXITS = {
 }
 
 
+_RING = {("se", "ex"), ("ex", "ee"), ("ee", "nx"), ("nx", "ne"), ("ne", "wx"), ("wx", "we"), ("we", "sx"),
+         ("sx", "se")}
+_ROUNDABOUT_ENTRIES = {("ees", "ee"), ("nes", "ne"), ("wes", "we"), ("ses", "se")}
+
+
+def _roundabout_yield_rule(road) -> Callable:
+    """Entering NPCs give way to circulating traffic approaching their merge point."""
+    net = road.network
+
+    def rule(v) -> float | None:
+        li = v.lane_index
+        if li is None or li[:2] not in _ROUNDABOUT_ENTRIES:
+            return None
+        lane = net.get_lane(li)
+        d = _stop_distance(v, lane)
+        if d > 25.0 or d < -1.0 or d < v.speed ** 2 / (2 * BRAKE_COMMIT) - 0.5:
+            return None
+        merge = lane.position(lane.length, 0.0)
+        for o in road.vehicles:
+            ol = getattr(o, "lane_index", None)
+            if o is v or ol is None or ol[:2] not in _RING:
+                continue
+            rel = merge - o.position
+            dist = float(np.linalg.norm(rel))
+            if dist < 8.0:
+                return d
+            vel = np.array([np.cos(o.heading), np.sin(o.heading)]) * o.speed
+            if dist < 6.0 + 3.0 * max(o.speed, 0.0) and float(rel @ vel) > 0:
+                return d
+        return None
+
+    return rule
+
+
 def _build_roundabout(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     from highway_env.envs.roundabout_env import RoundaboutEnv
 
@@ -381,8 +640,7 @@ def _build_roundabout(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     stub = _stub(rng)
     RoundaboutEnv._make_road(stub)
     net = stub.road.network
-    ring = {("se", "ex"), ("ex", "ee"), ("ee", "nx"), ("nx", "ne"), ("ne", "wx"), ("wx", "we"), ("we", "sx"),
-            ("sx", "se")}
+    ring = _RING
     for _from, tos in net.graph.items():
         for _to, lanes in tos.items():
             for lane in lanes:
@@ -390,15 +648,16 @@ def _build_roundabout(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
                 lane.speed_limit = 10.0
     road = cls["road"](network=net, np_random=rng, record_history=False)
     lo, hi = spec.traffic_speed
-    p_entry = min(0.6, 0.07 * spec.density)
+    p_entry = min(0.6, 0.02 * spec.density)
     exits = ["exr", "nxr", "wxr", "sxr"]
+    rule = _roundabout_yield_rule(road)
 
     def spawner(road_, rng_) -> None:
         for entry, own in (("eer", "exr"), ("ner", "nxr"), ("wer", "wxr")):
             if rng_.uniform() < p_entry:
                 dest = rng_.choice([e for e in exits if e != own])
                 _spawn_npc(road_, rng_, (entry, entry[0] + "es", 0), rng_.uniform(60, 90), rng_.uniform(lo, hi),
-                           str(dest), min_gap=14.0)
+                           str(dest), min_gap=14.0, yield_rule=rule)
 
     # circulating vehicles to start with
     ring_list = sorted(ring)
@@ -416,15 +675,15 @@ def _build_roundabout(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     _remove_near(road, ego, 22.0)
     road.vehicles = [v for v in road.vehicles if v is ego or v.lane_index[:2] not in {("ser", "ses"), ("ses", "se")}]
     poly, arc, starts = _polyline(road, route_lanes, s0, 30.0)
-    enter = starts[2]
-    zones = [{"enter": enter, "exit": enter + 14.0}]
+    enter = starts[2] - 4.0  # give-way line: before the circulating lane, not on it
+    zones = [{"enter": enter, "exit": enter + 18.0}]
 
     def step_spawner(road_, rng_) -> None:
         spawner(road_, rng_)
         _clear_finished(road_, ego, exit_nodes=("exr", "nxr", "wxr", "sxr"))
 
     return Scene(road=road, ego=ego, route_lanes=route_lanes, plan=list(route_lanes), polyline=poly, arc=arc,
-                 lane_start_s=starts, route_length=float(arc[-1]), lateral_tolerance=3.0, zones=zones,
+                 lane_start_s=starts, route_length=float(arc[-1]), lateral_tolerance=3.5, zones=zones,
                  spawner=step_spawner, info={"kind": "roundabout"})
 
 
@@ -505,6 +764,10 @@ def _build_merge(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
 
 
 # ---------------------------------------------------------------------------- highway
+HIGHWAY_AHEAD_M = 170.0
+HIGHWAY_BEHIND_M = 60.0
+
+
 def _build_highway(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     from highway_env.road.road import RoadNetwork
 
@@ -523,14 +786,20 @@ def _build_highway(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
         hv = cls["hazard"](road, lane.position(hx, 0.0), heading=0.0, speed=0.0)
         road.vehicles.append(hv)
         hazard_x.append((lane_id, hx))
-    for lane_id in range(spec.lanes):
-        x = x0 - 80.0 + rng.uniform(0, 20)
-        while x < 700.0:
-            near_ego = lane_id == ego_lane_id and abs(x - x0) < 25.0
-            near_hazard = any(hl == lane_id and -8.0 < hx - x < 45.0 for hl, hx in hazard_x)
-            if not (near_ego or near_hazard):
-                _spawn_npc(road, rng, ("0", "1", lane_id), x, rng.uniform(lo, hi), None, min_gap=12.0)
-            x += rng.uniform(30.0, 55.0) / spec.density
+    # traffic lives in a window around the ego: spawned ahead as the ego advances, dropped far behind
+    next_x = {lane_id: x0 - 60.0 + rng.uniform(0, 20) for lane_id in range(spec.lanes)}
+
+    def fill(road_, rng_, ego_x: float) -> None:
+        for lane_id in range(spec.lanes):
+            while next_x[lane_id] < min(ego_x + HIGHWAY_AHEAD_M, 760.0):
+                x = next_x[lane_id]
+                near_ego = lane_id == ego_lane_id and abs(x - x0) < 25.0
+                near_hazard = any(hl == lane_id and -8.0 < hx - x < 45.0 for hl, hx in hazard_x)
+                if not (near_ego or near_hazard):
+                    _spawn_npc(road_, rng_, ("0", "1", lane_id), x, rng_.uniform(lo, hi), None, min_gap=12.0)
+                next_x[lane_id] = x + rng_.uniform(30.0, 55.0) / spec.density
+
+    fill(road, rng, x0)
     lane = net.get_lane(("0", "1", ego_lane_id))
     ego = cls["ego"](road, lane.position(x0, 0.0), heading=0.0, speed=spec.cruise_speed * 0.75)
     road.vehicles.append(ego)
@@ -538,6 +807,10 @@ def _build_highway(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     poly, arc, starts = _polyline(road, route_lanes, x0, x0 + 360.0)
 
     def step_spawner(road_, rng_) -> None:
+        ex = float(ego.position[0])
+        fill(road_, rng_, ex)
+        road_.vehicles = [v for v in road_.vehicles
+                          if v is ego or isinstance(v, cls["hazard"]) or v.position[0] > ex - HIGHWAY_BEHIND_M]
         _clear_finished(road_, ego)
 
     return Scene(road=road, ego=ego, route_lanes=route_lanes, plan=list(route_lanes), polyline=poly, arc=arc,

@@ -1,0 +1,343 @@
+"""Build, cache and share the pretrained artefacts (gaze predictor, VQ-VAE) of a data slice.
+
+Official practice (notes 5.2, 5.9, 8.16): each artefact is trained once with seed 1 and shared by every
+policy seed that trains on the same data. Here an artefact's identity is
+
+* ``kind`` and a code version;
+* the task: domain, game, variant (``confounded`` included), frame stack, observation shape;
+* the data: ``task.data_identity(request)`` without the slice fields, plus the number of episodes it
+  trains on. The **gaze predictor** trains on the first ``round(n * gaze_fraction)`` episodes (the
+  official checkpoint path is ``..._ep_<n*gaze_ratio>_...``), all with gaze; the **VQ-VAE** on all
+  ``n`` episodes (it uses no gaze). So cells whose slices give the same episodes share one artefact;
+* the resolved pretraining schedule (epochs, lr, batch, StepLR, update cap, split, seed) and, for the
+  predictor, the gaze-mask parameters.
+
+Schedules under a budget: epochs = ``budget.predictor_epochs`` / ``budget.vqvae_epochs`` for Atari and
+half of that for driving (official: 1000 Atari, 500 driving); the StepLR period is scaled by the same
+factor as the epochs; the batch size is the official one (1024 Atari, 128 driving) unless the budget sets
+``batch_size`` (the smoke budget does); ``pretrain_max_updates_per_epoch`` caps updates per epoch.
+
+Layout: ``<store>/artefacts/<kind>/<key>/`` with ``model.pt`` (config + state_dict, written
+atomically), ``spec.json`` (identity + provenance) and ``status.json`` (training | done | failed,
+timings, losses, heartbeat). ``lock`` (created with O_EXCL) is present while one worker trains it: a
+second worker waits, polling the status, and loads the result when it is done (it never reads a
+half-written model: ``model.pt`` is replaced atomically and the status turns ``done`` only after it).
+A lock whose local owner process is dead, or whose status heartbeat is older than ``stale_after_s``,
+is broken; if the first builder failed, the next waiter tries once itself.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import re
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from ..errors import ConfigError
+from ..method import Artefacts
+from ..registry import MethodRequirements
+from ..training.budgets import PREDICTOR_OPTIM, VQVAE_OPTIM, Budget
+from .fit import FitConfig
+
+ARTEFACT_VERSION = 1
+PRETRAIN_SEED = 1  # notes 8.16: always seed 1, shared by all policy seeds
+GAZE_PREDICTOR = "gaze_predictor"
+VQVAE = "vqvae"
+# Fraction of shuffled frames used for training (notes 5.2, 5.9).
+VAL_RATIO = {GAZE_PREDICTOR: {"atari": 0.95, "driving": 0.99}, VQVAE: {"atari": 0.95, "driving": 0.9}}
+PAPER_EPOCHS = {"atari": 1000, "driving": 500}
+BUDGET_EPOCH_SCALE = 1000  # Budget.predictor_epochs / vqvae_epochs are on the Atari scale
+
+STATE_TRAINING = "training"
+STATE_DONE = "done"
+STATE_FAILED = "failed"
+
+
+# ------------------------------------------------------------------------------------------ identity
+def fit_config(kind: str, domain: str, budget: Budget) -> FitConfig:
+    """The resolved pretraining schedule of ``kind`` for ``domain`` under ``budget``."""
+    base = (PREDICTOR_OPTIM if kind == GAZE_PREDICTOR else VQVAE_OPTIM)[domain]
+    budget_epochs = budget.predictor_epochs if kind == GAZE_PREDICTOR else budget.vqvae_epochs
+    epochs = max(1, round(budget_epochs * PAPER_EPOCHS[domain] / BUDGET_EPOCH_SCALE))
+    step = 0 if base.lr_step_epochs <= 0 else max(1, round(base.lr_step_epochs * epochs / PAPER_EPOCHS[domain]))
+    return FitConfig(epochs=epochs, lr=base.lr, batch_size=budget.batch_size or base.batch_size,
+                     lr_step_epochs=step, lr_gamma=base.lr_gamma,
+                     max_updates_per_epoch=budget.pretrain_max_updates_per_epoch, seed=PRETRAIN_SEED)
+
+
+def training_episodes(kind: str, num_episodes: int, gaze_fraction: float) -> int:
+    """Episodes an artefact trains on: ``round(n * gaze_fraction)`` for the predictor, ``n`` for the VQ-VAE."""
+    if kind == GAZE_PREDICTOR:
+        return max(1, min(num_episodes, int(round(num_episodes * gaze_fraction))))
+    return num_episodes
+
+
+def artefact_identity(kind: str, *, task: Any, tspec: Any, demo: Any, info: Any, budget: Budget,
+                      request: Any) -> dict[str, Any]:
+    """The fields that decide whether two cells can share an artefact of ``kind``."""
+    from ..gaze import DEFAULTS
+
+    opts = dict(getattr(tspec, "options", {}) or {})
+    data_id = dict(task.data_identity(request)) if task is not None else {}
+    for slice_field in ("num_episodes", "gaze_fraction"):
+        data_id.pop(slice_field, None)
+    fields: dict[str, Any] = {
+        "kind": kind,
+        "version": ARTEFACT_VERSION,
+        "domain": info.domain,
+        "game": opts.get("game", opts.get("scenario", getattr(tspec, "name", info.name))),
+        "variant": opts.get("variant", ""),
+        "confounded": bool(info.confounded),
+        "stack": int(info.obs_shape[0]),
+        "obs_shape": [int(v) for v in info.obs_shape],
+        "drop_first": bool(info.drop_first),
+        "episodes": training_episodes(kind, demo.num_episodes, float(request.gaze_fraction)),
+        "data": data_id,
+        "fit": fit_config(kind, info.domain, budget).as_dict(),
+        "val_ratio": VAL_RATIO[kind][info.domain],
+    }
+    if kind == GAZE_PREDICTOR:
+        fields["mask_params"] = {k: v for k, v in DEFAULTS[info.domain].items()}
+    return fields
+
+
+def artefact_key(fields: dict[str, Any]) -> str:
+    """``<game>-<variant>-k<stack>-ep<episodes>-<hash>``: readable, and unique per identity."""
+    blob = json.dumps(fields, sort_keys=True, default=str).encode()
+    digest = hashlib.sha256(blob).hexdigest()[:16]
+    slug = "-".join(str(p) for p in (fields.get("game"), fields.get("variant") or None, f"k{fields.get('stack')}",
+                                      f"ep{fields.get('episodes')}") if p)
+    return f"{re.sub(r'[^A-Za-z0-9_.+-]', '_', slug)}-{digest}"
+
+
+# -------------------------------------------------------------------------------------- model files
+def _model_from_config(kind: str, config: dict[str, Any]) -> nn.Module:
+    if kind == GAZE_PREDICTOR:
+        from .predictor import GazePredictor
+
+        return GazePredictor(config["in_channels"], domain=config["domain"], out_channels=config["out_channels"])
+    from .vqvae import VQVAE as VQVAEModel
+
+    return VQVAEModel(config["in_channels"], domain=config["domain"], num_embeddings=config["num_embeddings"])
+
+
+def save_model(path: Path, kind: str, model: nn.Module) -> None:
+    from ..runner.store import atomic_write_bytes
+
+    buf = io.BytesIO()
+    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    torch.save({"kind": kind, "config": model.config(), "state_dict": state}, buf)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_model(path: Path, device: torch.device | str = "cpu") -> nn.Module:
+    blob = torch.load(path, map_location="cpu", weights_only=True)
+    model = _model_from_config(blob["kind"], blob["config"])
+    model.load_state_dict(blob["state_dict"])
+    model.requires_grad_(False)
+    return model.to(device).eval()
+
+
+# ------------------------------------------------------------------------------------------ locking
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        with open(path) as fh:
+            return json.load(fh)
+    except (FileNotFoundError, json.JSONDecodeError):
+        return {}
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _try_lock(path: Path) -> bool:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return False
+    with os.fdopen(fd, "w") as fh:
+        json.dump({"host": socket.gethostname(), "pid": os.getpid(), "time": time.time()}, fh)
+    return True
+
+
+def _lock_stale(directory: Path, stale_after_s: float) -> bool:
+    lock = directory / "lock"
+    try:
+        mtime = lock.stat().st_mtime
+    except FileNotFoundError:
+        return False
+    owner = _read_json(lock)
+    if owner.get("host") == socket.gethostname() and "pid" in owner:
+        return not _pid_alive(int(owner["pid"]))
+    # Another machine (or an unreadable lock): trust the owner's heartbeat in status.json.
+    beat = float(_read_json(directory / "status.json").get("updated", 0.0))
+    return time.time() - max(beat, mtime) > stale_after_s
+
+
+def _break_lock(directory: Path) -> None:
+    lock = directory / "lock"
+    # Move it aside first so that two waiters breaking the same stale lock cannot delete a fresh one.
+    aside = directory / f".lock.stale.{socket.gethostname()}.{os.getpid()}"
+    try:
+        os.replace(lock, aside)
+        aside.unlink()
+    except FileNotFoundError:
+        pass
+
+
+def _write_status(directory: Path, **fields: Any) -> dict[str, Any]:
+    from ..runner.store import atomic_write_json
+
+    status = {**_read_json(directory / "status.json"), **fields, "updated": time.time()}
+    atomic_write_json(directory / "status.json", status)
+    return status
+
+
+def get_or_build(directory: Path, kind: str, fields: dict[str, Any],
+                 build: Callable[[Callable[[int, float], None]], tuple[nn.Module, dict[str, Any]]], *,
+                 device: torch.device | str = "cpu", poll_s: float = 5.0, stale_after_s: float = 1800.0,
+                 provenance: dict[str, Any] | None = None) -> tuple[nn.Module, dict[str, Any]]:
+    """Load the artefact in ``directory`` if done; otherwise build it under the lock (or wait for the owner).
+
+    ``build(heartbeat)`` trains the model, calling ``heartbeat(epoch, loss)`` per epoch; it returns the
+    model and its logs. Returns ``(model, status)``.
+    """
+    from ..runner.store import atomic_write_json
+
+    directory = Path(directory)
+    model_path = directory / "model.pt"
+    while True:
+        status = _read_json(directory / "status.json")
+        if status.get("state") == STATE_DONE and model_path.exists():
+            return load_model(model_path, device), status
+        if _try_lock(directory / "lock"):
+            try:
+                status = _read_json(directory / "status.json")
+                if status.get("state") == STATE_DONE and model_path.exists():  # finished while we looked
+                    return load_model(model_path, device), status
+                started = time.time()
+                atomic_write_json(directory / "spec.json", {**fields, "key": directory.name,
+                                                            "provenance": provenance or {}})
+                _write_status(directory, state=STATE_TRAINING, started=started, host=socket.gethostname(),
+                              pid=os.getpid(), attempts=int(status.get("attempts", 0)) + 1, error=None,
+                              device=str(device))
+
+                def heartbeat(epoch: int, loss: float) -> None:
+                    _write_status(directory, epoch=epoch, epochs=fields.get("fit", {}).get("epochs"), loss=loss)
+
+                try:
+                    model, logs = build(heartbeat)
+                    save_model(model_path, kind, model)
+                except BaseException as exc:
+                    _write_status(directory, state=STATE_FAILED, finished=time.time(),
+                                  seconds=time.time() - started, error=f"{type(exc).__name__}: {exc}")
+                    raise
+                status = _write_status(directory, state=STATE_DONE, finished=time.time(),
+                                       seconds=time.time() - started, **logs)
+                return model, status
+            finally:
+                try:
+                    (directory / "lock").unlink()
+                except FileNotFoundError:
+                    pass
+        if not (directory / "lock").exists():  # released between our two looks: check again
+            continue
+        if _lock_stale(directory, stale_after_s):
+            _break_lock(directory)
+            continue
+        time.sleep(poll_s)
+
+
+# ------------------------------------------------------------------------------------------- builds
+def _slice_data(kind: str, demo: Any, info: Any, episodes: int):
+    from ..training.data import build_training_data
+
+    part = demo.first_episodes(episodes) if episodes < demo.num_episodes else demo
+    pinfo = replace(info, val_ratio=VAL_RATIO[kind][info.domain])
+    # gaze_fraction=1: the predictor's episodes all keep their gaze (the official predictor data).
+    return build_training_data(part, pinfo, seed=PRETRAIN_SEED, gaze_fraction=1.0)
+
+
+def _builder(kind: str, demo: Any, info: Any, episodes: int, config: FitConfig, device: torch.device,
+             progress: bool) -> Callable[[Callable[[int, float], None]], tuple[nn.Module, dict[str, Any]]]:
+    def build(heartbeat: Callable[[int, float], None]) -> tuple[nn.Module, dict[str, Any]]:
+        from ..training.engine import seed_everything
+
+        seed_everything(PRETRAIN_SEED)
+        data = _slice_data(kind, demo, info, episodes)
+        if kind == GAZE_PREDICTOR:
+            from .predictor import train_gaze_predictor
+
+            return train_gaze_predictor(data, config, device=device, progress=progress, on_epoch=heartbeat)
+        from .vqvae import train_vqvae
+
+        return train_vqvae(data, config, device=device, progress=progress, on_epoch=heartbeat)
+
+    return build
+
+
+def build_artefacts(needs: MethodRequirements, *, task: Any, tspec: Any, demo: Any, info: Any, budget: Budget,
+                    request: Any, store: Any, device: torch.device | str | None = None, progress: bool = True,
+                    poll_s: float = 5.0, stale_after_s: float = 1800.0) -> Artefacts:
+    """The artefacts ``needs`` declares, trained once per identity and cached under ``store.artefacts_dir``."""
+    device = torch.device(device) if device is not None else torch.device("cpu")
+    out = Artefacts()
+    kinds = [k for k, wanted in ((GAZE_PREDICTOR, needs.gaze_predictor), (VQVAE, needs.vqvae)) if wanted]
+    for kind in kinds:
+        if info.domain not in PAPER_EPOCHS:
+            raise ConfigError(f"no pretraining recipe for domain {info.domain!r}; known: {sorted(PAPER_EPOCHS)}")
+        fields = artefact_identity(kind, task=task, tspec=tspec, demo=demo, info=info, budget=budget,
+                                   request=request)
+        key = artefact_key(fields)
+        directory = Path(store.artefacts_dir) / kind / key
+        config = fit_config(kind, info.domain, budget)
+        provenance = {"task": getattr(tspec, "name", ""), "budget": budget.name,
+                      "policy_num_episodes": demo.num_episodes, "gaze_fraction": float(request.gaze_fraction),
+                      "data_source": demo.meta.get("source"), "torch": torch.__version__}
+        model, status = get_or_build(directory, kind, fields,
+                                     _builder(kind, demo, info, fields["episodes"], config, device, progress),
+                                     device=device, poll_s=poll_s, stale_after_s=stale_after_s,
+                                     provenance=provenance)
+        if kind == GAZE_PREDICTOR:
+            out.gaze_predictor = model
+        else:
+            out.vqvae = model
+        out.extra[kind] = {"key": key, "path": str(directory), "status": status.get("state")}
+    return out
+
+
+def build_tiny_artefacts(needs: MethodRequirements, *, info: Any, demo: Any, seed: int = 0,
+                         updates: int = 2) -> Artefacts:
+    """In-memory artefacts for the conformance kit: ``updates`` optimisation steps on the tiny demo."""
+    out = Artefacts()
+    config = FitConfig(epochs=1, lr=1e-3, batch_size=16, lr_step_epochs=0, max_updates_per_epoch=updates,
+                       seed=seed)
+    if needs.gaze_predictor:
+        from .predictor import train_gaze_predictor
+
+        data = _slice_data(GAZE_PREDICTOR, demo, info, demo.num_episodes)
+        out.gaze_predictor, _ = train_gaze_predictor(data, config)
+    if needs.vqvae:
+        from .vqvae import train_vqvae
+
+        data = _slice_data(VQVAE, demo, info, demo.num_episodes)
+        out.vqvae, _ = train_vqvae(data, config)
+    return out

@@ -1,0 +1,361 @@
+"""Record synthetic expert demonstrations with synthetic gaze, in the official GABRIL Atari format.
+
+Per game, :func:`synthesize_game` writes ``<out_dir>/<Game>/num_episodes_<N>_fs4_human.pt`` (through
+:func:`gabril_bench.data.gabril_atari.write_gabril_atari`: atomic, with the terminal frame of every episode) plus
+
+* ``<file>.meta.json``: the sidecar the reader merges into ``DemoSet.meta`` (``"source": "synthetic"``, the
+  generator's name and version, seeds, settings, per-episode returns, speed);
+* ``<file>.gaze-aux.npz``: per-step diagnostics of the gaze model (controllable-object centroid, fixation id,
+  fixation kind), used by ``scripts/gaze_relevance.py``. Loaders ignore it.
+
+Recording protocol: the env is :func:`gabril_bench.envs.atari.make_atari_env` (``<Game>NoFrameskip-v4``,
+sticky 0.25 per raw frame drawn from the env's RNG, max-and-skip 4, 84x84 INTER_AREA grey, Breakout fire-reset).
+The expert plans on the same emulator through ``cloneState``/``restoreState`` and never touches the env's RNG,
+so the recorded step is exactly a protocol step. Frame t is on screen when action t is chosen and gaze t sampled.
+
+Determinism: episode ``e`` of game ``g`` with seed ``s`` draws its env seed, planner seed and gaze seed from
+``numpy.random.SeedSequence([s, crc32(g), e])``. Episodes do not depend on how many are generated, so the first
+k episodes of an N-episode file equal a k-episode file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError
+from .expert import LookaheadExpert, PlannerConfig
+from .gaze_model import GazeConfig, GazeModel, probe_controllable
+
+__all__ = [
+    "GENERATOR_NAME", "GENERATOR_VERSION", "SynthSettings", "EpisodeRecord", "episode_seeds", "record_episode",
+    "synthesize_game", "ensure_synthetic_dataset", "synthetic_cache_dir", "settings_hash", "aux_path",
+    "is_complete",
+]
+
+GENERATOR_NAME = "gabril-bench-synthetic-expert"
+#: Bump whenever the same settings would produce different data (it is part of the cache path).
+GENERATOR_VERSION = "1"
+DEFAULT_MAX_STEPS = 1000
+
+ProgressArg = bool | Callable[[int], None]
+
+
+@dataclass(frozen=True)
+class SynthSettings:
+    """Everything (besides game and episode count) that determines the generated data."""
+
+    seed: int = 0
+    max_steps: int = DEFAULT_MAX_STEPS
+    sticky_prob: float = 0.25
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    gaze: GazeConfig = field(default_factory=GazeConfig)
+    probe_steps: int = 3  # agent steps each counterfactual action is held by the controllable-object probe
+    probe_actions: int = 5  # at most this many actions are compared (NOOP, the current action, random others)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"seed": self.seed, "max_steps": self.max_steps, "sticky_prob": self.sticky_prob,
+                "planner": self.planner.to_dict(), "gaze": self.gaze.to_dict(), "probe_steps": self.probe_steps,
+                "probe_actions": self.probe_actions}
+
+
+def settings_hash(settings: SynthSettings) -> str:
+    """Short stable hash of the generator version and the settings (the cache folder name)."""
+    blob = json.dumps({"generator": GENERATOR_NAME, "version": GENERATOR_VERSION, **settings.to_dict()},
+                      sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+def episode_seeds(seed: int, game: str, episode: int) -> tuple[int, int, int]:
+    """(env seed, planner seed, gaze seed) of one episode."""
+    ss = np.random.SeedSequence([int(seed), zlib.crc32(game.encode()), int(episode)])
+    env_seed, planner_seed, gaze_seed = (int(v) for v in ss.generate_state(3, dtype=np.uint32))
+    return env_seed, planner_seed, gaze_seed
+
+
+@dataclass
+class EpisodeRecord:
+    """One recorded episode (T steps)."""
+
+    frames: np.ndarray  # (T, 84, 84) uint8: frame t on screen when action t was chosen
+    final_frame: np.ndarray  # (84, 84) uint8: the frame after the last step
+    actions: np.ndarray  # (T,) int64
+    gaze_xy: np.ndarray  # (T, 2) float32
+    gaze_valid: np.ndarray  # (T,) bool
+    control_xy: np.ndarray  # (T, 2) float32, NaN where no controllable object was identified
+    fixation: np.ndarray  # (T,) int32
+    kind: np.ndarray  # (T,) int8
+    ret: float
+    terminated: bool
+    truncated: bool
+    seconds: float
+    env_seed: int
+
+
+def _probe_actions(n_actions: int, current: int, k: int, rng: np.random.Generator) -> list[int]:
+    if n_actions <= k:
+        return list(range(n_actions))
+    chosen = {0, int(current)}
+    others = [a for a in rng.permutation(n_actions).tolist() if a not in chosen]
+    return sorted(chosen) + others[: k - len(chosen)]
+
+
+def record_episode(game: str, *, episode: int, settings: SynthSettings,
+                   on_step: Callable[[int], None] | None = None) -> EpisodeRecord:
+    """Play one episode with the look-ahead expert through the protocol env and record it with gaze."""
+    from ..envs.atari import make_atari_env
+
+    env_seed, planner_seed, gaze_seed = episode_seeds(settings.seed, game, episode)
+    env = make_atari_env(game, sticky_prob=settings.sticky_prob, max_episode_steps=settings.max_steps)
+    try:
+        obs, _ = env.reset(seed=env_seed)
+        ale = env.unwrapped.ale
+        action_set = env.unwrapped._action_set
+        n_actions = int(env.action_space.n)
+        expert = LookaheadExpert(ale, action_set, config=settings.planner, seed=planner_seed)
+        gaze = GazeModel(settings.gaze, seed=gaze_seed)
+        probe_rng = np.random.default_rng(gaze_seed ^ 0x5EED)
+        frames, actions, gxy, gvalid, cxy, fix, kinds = [], [], [], [], [], [], []
+        prev = None
+        ret = 0.0
+        terminated = truncated = False
+        t0 = time.perf_counter()
+        frame = obs[-1]
+        for t in range(settings.max_steps):
+            ctrl_map = probe_controllable(
+                ale, action_set, _probe_actions(n_actions, expert.current, settings.probe_actions, probe_rng),
+                steps=settings.probe_steps,
+            )
+            a = expert.act()
+            g = gaze.step(frame, prev, ctrl_map)
+            frames.append(frame)
+            actions.append(a)
+            gxy.append((g.x, g.y))
+            gvalid.append(g.valid)
+            cxy.append(g.control_xy if g.control_xy is not None else (np.nan, np.nan))
+            fix.append(g.fixation)
+            kinds.append(g.kind)
+            obs, r, terminated, truncated, _ = env.step(a)
+            ret += float(r)
+            expert.observe(float(r))
+            prev, frame = frame, obs[-1]
+            if on_step is not None:
+                on_step(1)
+            if terminated or truncated:
+                break
+        if not (terminated or truncated):
+            truncated = True  # hit --max-steps
+        if on_step is not None and len(actions) < settings.max_steps:
+            on_step(settings.max_steps - len(actions))  # keep progress bars honest when an episode ends early
+        return EpisodeRecord(
+            frames=np.stack(frames), final_frame=np.asarray(frame, dtype=np.uint8).copy(),
+            actions=np.asarray(actions, dtype=np.int64), gaze_xy=np.asarray(gxy, dtype=np.float32),
+            gaze_valid=np.asarray(gvalid, dtype=bool), control_xy=np.asarray(cxy, dtype=np.float32),
+            fixation=np.asarray(fix, dtype=np.int32), kind=np.asarray(kinds, dtype=np.int8), ret=ret,
+            terminated=bool(terminated), truncated=bool(truncated and not terminated),
+            seconds=time.perf_counter() - t0, env_seed=env_seed,
+        )
+    finally:
+        env.close()
+
+
+def play_episode(game: str, *, episode: int, settings: SynthSettings, policy: str = "expert"
+                 ) -> dict[str, Any]:
+    """Play one episode without recording frames or gaze: ``{"return", "length", "actions", "seconds"}``.
+
+    ``policy="expert"`` takes the same actions as :func:`record_episode` (the gaze probe never changes the
+    emulator or any RNG the expert or env uses); ``policy="random"`` is uniform over the minimal action set,
+    on the same env seed.
+    """
+    from ..envs.atari import make_atari_env
+
+    if policy not in ("expert", "random"):
+        raise ConfigError(f"policy must be 'expert' or 'random', got {policy!r}")
+    env_seed, planner_seed, _ = episode_seeds(settings.seed, game, episode)
+    env = make_atari_env(game, sticky_prob=settings.sticky_prob, max_episode_steps=settings.max_steps)
+    try:
+        env.reset(seed=env_seed)
+        n_actions = int(env.action_space.n)
+        expert = None
+        rng = np.random.default_rng(planner_seed)
+        if policy == "expert":
+            expert = LookaheadExpert(env.unwrapped.ale, env.unwrapped._action_set, config=settings.planner,
+                                     seed=planner_seed)
+        actions: list[int] = []
+        ret = 0.0
+        t0 = time.perf_counter()
+        for _ in range(settings.max_steps):
+            a = expert.act() if expert is not None else int(rng.integers(n_actions))
+            _, r, terminated, truncated, _ = env.step(a)
+            ret += float(r)
+            actions.append(a)
+            if expert is not None:
+                expert.observe(float(r))
+            if terminated or truncated:
+                break
+        return {"return": ret, "length": len(actions), "actions": np.asarray(actions),
+                "seconds": time.perf_counter() - t0}
+    finally:
+        env.close()
+
+
+def aux_path(path: str | os.PathLike) -> Path:
+    """``<file>.gaze-aux.npz`` next to a data file."""
+    return Path(f"{os.fspath(path)}.gaze-aux.npz")
+
+
+def _save_npz_atomic(path: Path, **arrays: np.ndarray) -> None:
+    import tempfile
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _progress_callback(progress: ProgressArg, total: int, desc: str) -> tuple[Callable[[int], None] | None, Any]:
+    if callable(progress):
+        return progress, None
+    if not progress:
+        return None, None
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=total, desc=desc, unit="step", dynamic_ncols=True)
+    return bar.update, bar
+
+
+def synthesize_game(game: str, *, episodes: int, seed: int = 0, max_steps: int = DEFAULT_MAX_STEPS,
+                    out_dir: str | os.PathLike, progress: ProgressArg = True,
+                    settings: SynthSettings | None = None) -> Path:
+    """Generate ``episodes`` synthetic expert episodes of ``game``; return the written ``.pt`` path.
+
+    Writes ``out_dir/<Game>/num_episodes_<episodes>_fs4_human.pt`` (official layout, terminal frames
+    included), its ``.meta.json`` sidecar (``"source": "synthetic"``) and ``.gaze-aux.npz`` diagnostics.
+    ``progress``: True for a tqdm bar, False for none, or a callable receiving step increments.
+    ``settings`` overrides everything but ``seed``/``max_steps`` (which take precedence when both are given
+    explicitly through ``settings``, pass them there and leave the keywords at their defaults).
+    """
+    from ..data.demos import DemoSet
+    from ..data.gabril_atari import gabril_atari_path, write_gabril_atari
+    from ..envs.atari_games import canonical_game
+
+    game = canonical_game(game)
+    if episodes < 1:
+        raise ConfigError(f"--episodes must be >= 1, got {episodes}")
+    if max_steps < 1:
+        raise ConfigError(f"--max-steps must be >= 1, got {max_steps}")
+    if settings is None:
+        settings = SynthSettings(seed=int(seed), max_steps=int(max_steps))
+    on_step, bar = _progress_callback(progress, episodes * settings.max_steps, game)
+    recs: list[EpisodeRecord] = []
+    try:
+        for e in range(episodes):
+            recs.append(record_episode(game, episode=e, settings=settings, on_step=on_step))
+    finally:
+        if bar is not None:
+            bar.close()
+
+    lengths = np.array([len(r.actions) for r in recs], dtype=np.int64)
+    term = np.zeros(int(lengths.sum()), bool)
+    trunc = np.zeros(int(lengths.sum()), bool)
+    ends = np.cumsum(lengths) - 1
+    term[ends] = [r.terminated for r in recs]
+    trunc[ends] = [r.truncated for r in recs]
+    demo = DemoSet(
+        frames=np.concatenate([r.frames for r in recs]), actions=np.concatenate([r.actions for r in recs]),
+        gaze_xy=np.concatenate([r.gaze_xy for r in recs]), gaze_valid=np.concatenate([r.gaze_valid for r in recs]),
+        lengths=lengths, returns=np.array([r.ret for r in recs]), terminated=term, truncated=trunc,
+        meta={"game": game},
+    )
+    acts = [r.actions for r in recs]
+    repeats = sum(int((a[1:] == a[:-1]).sum()) for a in acts)
+    pairs = sum(max(len(a) - 1, 0) for a in acts)
+    seconds = sum(r.seconds for r in recs)
+    meta = {
+        "source": "synthetic",
+        "generator": {"name": GENERATOR_NAME, "version": GENERATOR_VERSION},
+        "game": game,
+        "settings": settings.to_dict(),
+        "settings_hash": settings_hash(settings),
+        "env_seeds": [r.env_seed for r in recs],
+        "episode_returns": [r.ret for r in recs],
+        "episode_lengths": lengths.tolist(),
+        "episode_truncated_by_cap": [bool(r.truncated) for r in recs],
+        "p_repeat_action": repeats / pairs if pairs else None,
+        "gaze_valid_fraction": float(demo.gaze_valid.mean()),
+        "agent_steps_per_s": float(lengths.sum() / seconds) if seconds > 0 else None,
+        "seconds": seconds,
+        "protocol": {"env": f"{game}NoFrameskip-v4", "frame_skip": 4, "sticky_prob": settings.sticky_prob,
+                     "frame": "84x84 grey INTER_AREA, max of raw frames 3-4", "noop_max": 0},
+        "complete": True,
+    }
+    path = gabril_atari_path(out_dir, game, episodes)
+    # The aux file first, the sidecar (written last by the writer) marks the set complete.
+    _save_npz_atomic(aux_path(path), control_xy=np.concatenate([r.control_xy for r in recs]),
+                     fixation=np.concatenate([r.fixation for r in recs]),
+                     kind=np.concatenate([r.kind for r in recs]))
+    write_gabril_atari(demo, path, final_frames=np.stack([r.final_frame for r in recs]), meta=meta)
+    return path
+
+
+# ------------------------------------------------------------------------------------ cache
+def synthetic_cache_dir(settings: SynthSettings, data_root: str | os.PathLike | None = None) -> Path:
+    """``<data_root>/synthetic/v<version>/<settings-hash>/``: a data root in the official layout."""
+    from ..data.roots import data_root as resolve_root
+
+    return resolve_root(data_root) / "synthetic" / f"v{GENERATOR_VERSION}" / settings_hash(settings)
+
+
+def is_complete(path: str | os.PathLike, settings: SynthSettings | None = None) -> bool:
+    """True when ``path`` and its sidecar exist and the sidecar marks a complete synthetic set (of ``settings``)."""
+    from ..data.gabril_atari import sidecar_path
+
+    path = Path(path)
+    side = sidecar_path(path)
+    if not (path.is_file() and side.is_file() and aux_path(path).is_file()):
+        return False
+    try:
+        meta = json.loads(side.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    if not (isinstance(meta, dict) and meta.get("source") == "synthetic" and meta.get("complete") is True):
+        return False
+    # The sidecar is replaced after the data file; a data file newer than its sidecar was cut off mid-rewrite.
+    if path.stat().st_mtime_ns > side.stat().st_mtime_ns:
+        return False
+    return settings is None or meta.get("settings_hash") == settings_hash(settings)
+
+
+def ensure_synthetic_dataset(game: str, *, episodes: int, seed: int = 0, max_steps: int = DEFAULT_MAX_STEPS,
+                             data_root: str | os.PathLike | None = None, progress: ProgressArg = True) -> Path:
+    """The cached synthetic data file for these settings, generating it first if it is not complete.
+
+    Cache: ``<data_root>/synthetic/v<generator-version>/<settings-hash>/<Game>/num_episodes_<N>_fs4_human.pt``
+    (``data_root`` resolves as :func:`gabril_bench.data.roots.data_root`). Files are written atomically and the
+    sidecar last, so an interrupted run is regenerated, never mistaken for a complete one.
+    """
+    from ..data.gabril_atari import gabril_atari_path
+    from ..envs.atari_games import canonical_game
+
+    game = canonical_game(game)
+    settings = SynthSettings(seed=int(seed), max_steps=int(max_steps))
+    root = synthetic_cache_dir(settings, data_root)
+    path = gabril_atari_path(root, game, episodes)
+    if is_complete(path, settings):
+        return path
+    return synthesize_game(game, episodes=episodes, out_dir=root, progress=progress, settings=settings)

@@ -1,0 +1,73 @@
+"""Grid expressions, parameter resolution and cell keys."""
+
+import pytest
+
+from gabril_bench import registry
+from gabril_bench.errors import ConfigError
+from gabril_bench.runner.grid import expand_grid, parse_method_expr, parse_seeds, parse_task_expr, split_top_level
+
+
+def test_split_top_level_respects_brackets():
+    assert split_top_level("bc,gabril[lam=1,10],gril") == ["bc", "gabril[lam=1,10]", "gril"]
+    with pytest.raises(ConfigError):
+        split_top_level("gabril[lam=1")
+
+
+def test_bracket_grammar_expands_products():
+    items = parse_method_expr("bc,gabril[lam=1,10,beta=20,50]")
+    assert items[0] == ("bc", {})
+    combos = [p for name, p in items if name == "gabril"]
+    assert len(combos) == 4 and {"lam": "10", "beta": "20"} in combos
+
+
+def test_all_means_every_registered_method():
+    names = [n for n, _ in parse_method_expr("all")]
+    assert names == registry.methods.names() and names[0] == "bc"
+
+
+def test_unknown_method_and_bad_expression_errors():
+    with pytest.raises(Exception, match="unknown method"):
+        parse_method_expr("nope")
+    with pytest.raises(ConfigError, match="no key"):
+        parse_method_expr("gabril[10]")
+
+
+def test_task_expressions_suites_globs_and_errors():
+    assert len(parse_task_expr("atari-confounded")) == 15
+    assert parse_task_expr("Breakout-*") == ["Breakout-confounded-v0", "Breakout-normal-v0"]
+    with pytest.raises(ConfigError, match="unknown task or suite"):
+        parse_task_expr("Pong-normal-v0")
+
+
+def test_seeds():
+    assert parse_seeds("0-2,5") == [0, 1, 2, 5]
+    with pytest.raises(ConfigError):
+        parse_seeds("a-b")
+
+
+def test_params_reject_unknown_keys_and_coerce_types():
+    spec = registry.methods.get("gabril")
+    p = spec.params.resolve({"lam": "1"}, domain="atari")
+    assert p.lam == 1.0 and isinstance(p.lam, float)
+    with pytest.raises(ConfigError, match="unknown parameter"):
+        spec.params.resolve({"lamda": 1})
+    with pytest.raises(ConfigError, match="cannot use"):
+        spec.params.resolve({"lam": "ten"})
+    with pytest.raises(Exception):
+        p.lam = 3  # frozen
+
+
+def test_domain_defaults_and_presets():
+    params = registry.methods.get("gabril").params
+    assert params.resolve({}, domain="driving").lam == 1e-4  # the paper's CARLA value
+    assert params.resolve({}, domain="driving", preset="official-carla").lam == 10.0  # the official code's
+    assert params.resolve({"preset": "official-atari"}, domain="atari").target == "teacher"
+
+
+def test_cell_keys_stable_and_identity_only():
+    a = expand_grid("Breakout-normal-v0", "bc,gabril[lam=1]", "0-1", "smoke", with_data_identity=False)
+    b = expand_grid("Breakout-normal-v0", "bc,gabril[lam=1]", "0-1", "smoke", with_data_identity=False)
+    assert [c.key for c in a] == [c.key for c in b]
+    assert len({c.key for c in a}) == 4
+    c = expand_grid("Breakout-normal-v0", "gabril[lam=1.0]", "0", "smoke", with_data_identity=False)
+    assert c[0].key == a[2].key  # "1" and "1.0" resolve to the same parameters

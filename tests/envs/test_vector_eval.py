@@ -1,0 +1,75 @@
+"""Batched evaluation gives exactly the sequential (official-style) results, episode by episode."""
+
+from __future__ import annotations
+
+import zlib
+
+import numpy as np
+import pytest
+
+from gabril_bench.envs.vector_eval import episode_seed, evaluate_atari, evaluate_atari_sequential
+
+
+class HashPolicy:
+    """Deterministic and per-sample: the action is a hash of the sample's own observation bytes."""
+
+    def __init__(self, num_actions: int, logits: bool = False):
+        self.n = num_actions
+        self.logits = logits
+        self.batch_sizes: list[int] = []
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        assert obs.dtype == np.uint8 and obs.ndim == 4 and obs.shape[2:] == (84, 84)
+        self.batch_sizes.append(obs.shape[0])
+        acts = np.array([zlib.crc32(o.tobytes()) % self.n for o in obs], dtype=np.int64)
+        if self.logits:
+            return np.eye(self.n, dtype=np.float32)[acts]
+        return acts
+
+
+def key(results):
+    return [(r.episode, r.eval_seed, r.score, r.length) for r in results]
+
+
+def test_vector_equals_sequential_breakout():
+    kw = dict(episodes=5, seed=3, max_episode_steps=400, progress=False)
+    vec_policy = HashPolicy(4)
+    vec = evaluate_atari(vec_policy, "Breakout", num_envs=2, **kw)
+    seq = evaluate_atari_sequential(HashPolicy(4), "Breakout", **kw)
+    assert key(vec) == key(seq)
+    assert [r.episode for r in vec] == list(range(5))
+    assert [r.eval_seed for r in vec] == [3 + 1000 * e for e in range(5)]
+    assert max(vec_policy.batch_sizes) == 2
+    lengths = [r.length for r in vec]
+    assert len(set(lengths)) > 1  # episodes end naturally at different steps, so slots restart out of step
+    assert all(r.length <= 401 for r in vec)
+    assert any(r.extra["terminated"] for r in vec)
+
+
+def test_vector_equals_sequential_confounded_stacked_with_logits():
+    kw = dict(episodes=4, seed=11, frame_stack=2, confounded=True, max_episode_steps=40, progress=False)
+    vec = evaluate_atari(HashPolicy(9, logits=True), "MsPacman", num_envs=3, **kw)
+    seq = evaluate_atari_sequential(HashPolicy(9, logits=True), "MsPacman", **kw)
+    assert key(vec) == key(seq)
+    assert all(r.length == 41 and r.extra["step_cap"] for r in vec)  # the cap is "exceeds": 40 + 1 steps
+    assert sum(r.score for r in vec) > 0
+    # the digit matters: the same policy sees different pixels without the confounder
+    plain = evaluate_atari(HashPolicy(9, logits=True), "MsPacman", num_envs=3,
+                           **{**kw, "confounded": False})
+    assert key(plain) != key(vec)
+
+
+def test_episode_e_uses_seed_plus_1000e():
+    kw = dict(max_episode_steps=30, progress=False)
+    many = evaluate_atari(HashPolicy(18), "Seaquest", episodes=3, seed=5, num_envs=3, **kw)
+    for r in many:
+        one = evaluate_atari(HashPolicy(18), "Seaquest", episodes=1, seed=episode_seed(5, r.episode), **kw)
+        assert (one[0].score, one[0].length) == (r.score, r.length)
+        assert one[0].eval_seed == r.eval_seed == 5 + 1000 * r.episode
+
+
+def test_bad_policy_output_and_empty():
+    assert evaluate_atari(HashPolicy(4), "Breakout", episodes=0, seed=0, progress=False) == []
+    with pytest.raises(ValueError):
+        evaluate_atari(lambda obs: np.zeros(obs.shape[0] + 1, np.int64), "Pong", episodes=2, seed=0,
+                       max_episode_steps=3, progress=False)
