@@ -27,10 +27,67 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--retry-failed", action="store_true", help="rerun failed cells")
     p.add_argument("--require-available", action="store_true",
                    help="run (and fail) cells whose task needs something missing here, instead of skipping them")
-    p.add_argument("--executor", default="inprocess", help="inprocess (default)")
+    add_executor_arguments(p)
     p.add_argument("--no-report", action="store_true", help="do not print the report at the end")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
+
+
+def add_executor_arguments(p: argparse.ArgumentParser) -> None:
+    """How cells run: in this process, a local pool, Ray, Slurm, or printed as commands (docs/scale-out.md)."""
+    g = p.add_argument_group("execution (see docs/scale-out.md)")
+    g.add_argument("--executor", default=None, choices=["inprocess", "pool", "ray", "slurm"],
+                   help="inprocess (default; -j N > 1 implies pool), pool, ray or slurm")
+    g.add_argument("-j", "--jobs", type=int, default=None,
+                   help="parallel cells: pool workers, or the CPUs of a local Ray instance")
+    g.add_argument("--address", default=None, help="Ray cluster address (default: start a local one; 'auto' joins)")
+    g.add_argument("--resources", action="append", default=None, metavar="METHOD:KEY=V[,KEY=V]",
+                   help="Ray request per cell for a method ('*' = all), keys num_cpus, num_gpus, memory "
+                        "(e.g. 'oreo:num_cpus=2,num_gpus=1', '*:memory=4G'); repeatable")
+    g.add_argument("--device", default=None, help="torch device for every cell (default: cuda if present, else cpu)")
+    g.add_argument("--emit-commands", action="store_true",
+                   help="write the specs, print one `gabril-bench run-cell STORE KEY` line per pending cell, "
+                        "and run nothing")
+    g.add_argument("--slurm-cluster", default=None, choices=["auto", "slurm", "local", "debug"],
+                   help="submitit backend (default auto: Slurm where sbatch exists)")
+    g.add_argument("--slurm-partition", default=None)
+    g.add_argument("--slurm-time", type=int, default=60, metavar="MIN", help="time limit per cell (minutes)")
+    g.add_argument("--slurm-cpus", type=int, default=2, help="CPUs per array task")
+    g.add_argument("--slurm-gpus", type=int, default=0, help="GPUs per array task")
+    g.add_argument("--slurm-mem-gb", type=float, default=None, help="memory per array task (GB)")
+    g.add_argument("--slurm-array-parallelism", type=int, default=64,
+                   help="at most this many array tasks run at once")
+    g.add_argument("--slurm-folder", default=None, help="submitit log folder (default STORE/slurm/logs)")
+    g.add_argument("--slurm-wait", action="store_true", help="block until the array has finished")
+    g.add_argument("--slurm-extra", action="append", default=None, metavar="KEY=VALUE",
+                   help="any other submitit Slurm parameter (e.g. account=abc, qos=low); repeatable")
+
+
+def executor_from_args(args: argparse.Namespace):
+    """The executor the run flags ask for."""
+    from ..errors import ConfigError
+    from ..runner.executors import get_executor
+
+    jobs = getattr(args, "jobs", None)
+    name = getattr(args, "executor", None) or ("pool" if jobs and jobs > 1 else "inprocess")
+    if jobs is not None and jobs < 1:
+        raise ConfigError("-j/--jobs must be at least 1")
+    extra = {}
+    for item in getattr(args, "slurm_extra", None) or ():
+        key, eq, value = item.partition("=")
+        if not eq:
+            raise ConfigError(f"--slurm-extra {item!r}: write KEY=VALUE")
+        extra[key.strip()] = value.strip()
+    cluster = getattr(args, "slurm_cluster", None)
+    return get_executor(
+        name, jobs=jobs, address=getattr(args, "address", None), resources=getattr(args, "resources", None),
+        device=getattr(args, "device", None), folder=getattr(args, "slurm_folder", None),
+        cluster=None if cluster in (None, "auto") else cluster, partition=getattr(args, "slurm_partition", None),
+        time_min=getattr(args, "slurm_time", 60), cpus_per_task=getattr(args, "slurm_cpus", 2),
+        gpus_per_node=getattr(args, "slurm_gpus", 0), mem_gb=getattr(args, "slurm_mem_gb", None),
+        array_parallelism=getattr(args, "slurm_array_parallelism", 64), wait=getattr(args, "slurm_wait", False),
+        extra=extra,
+    )
 
 
 def resolve_grid_args(args: argparse.Namespace) -> dict:
@@ -73,7 +130,6 @@ def resolve_grid_args(args: argparse.Namespace) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..runner.executors import get_executor
     from ..runner.grid import expand_grid
     from ..runner.plan import plan, reset_for_force
     from ..runner.store import ResultStore
@@ -89,6 +145,15 @@ def run(args: argparse.Namespace) -> int:
         print_plan(planned)
         return 0
     to_run = [p.cell.key for p in planned if p.action == "run"]
+    if getattr(args, "emit_commands", False):
+        from ..runner.executors import emit_commands
+
+        if args.force:
+            reset_for_force(store, to_run)
+        print(f"grid: {len(cells)} cells, {len(to_run)} to run -> store {store.root}", file=sys.stderr)
+        emit_commands(store.root.resolve(), to_run, device=getattr(args, "device", None))
+        return 0
+    executor = executor_from_args(args)
     skipped = [p for p in planned if p.action != "run"]
     print(f"grid: {len(cells)} cells ({len(to_run)} to run, {len(skipped)} skipped) -> store {store.root}")
     for p in skipped:
@@ -96,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"  skip {p.cell.label()}: {p.action[5:]} ({p.reason})")
     if args.force:
         reset_for_force(store, to_run)
-    results = get_executor(args.executor).run(store.root, to_run, progress=not args.quiet)
+    results = executor.run(store.root, to_run, progress=not args.quiet)
     failed = [k for k, state in results.items() if state == "failed"]
     for key in failed:
         status = store.read_status(key)

@@ -7,6 +7,10 @@ size, then per-sample normalisation (Atari: divide by max; driving: min-max).
 Because upsampling is linear and normalisation divides out any positive constant, the softmax's
 partition function is irrelevant: we upsample ``exp((s - max s) / beta)`` directly (one fewer
 reduction and numerically stable), which equals the official result up to float rounding.
+
+Bicubic upsampling (align_corners=False, borders clamped) is separable and linear, so it is computed
+as ``Wy @ e @ Wx^T`` with interpolation matrices obtained from ``F.interpolate`` itself (exact to
+float rounding, and several times faster than ``F.interpolate`` forward+backward on CPU).
 """
 
 from __future__ import annotations
@@ -15,6 +19,25 @@ import torch
 import torch.nn.functional as F
 
 EPS = 1e-7
+_MATRICES: dict[tuple, torch.Tensor] = {}
+
+
+def bicubic_matrix(n_in: int, n_out: int, device: torch.device | str = "cpu",
+                   dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    """``(n_out, n_in)`` matrix of 1-D bicubic upsampling exactly as ``F.interpolate`` does it."""
+    key = (n_in, n_out, str(device), dtype)
+    if key not in _MATRICES:
+        eye = torch.eye(n_in, dtype=torch.float64).view(n_in, 1, n_in, 1)
+        up = F.interpolate(eye, size=(n_out, 1), mode="bicubic", align_corners=False)
+        _MATRICES[key] = up.view(n_in, n_out).T.contiguous().to(device=device, dtype=dtype)
+    return _MATRICES[key]
+
+
+def bicubic_upsample(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """Same result as ``F.interpolate(x, size, mode="bicubic", align_corners=False)`` for (B, C, h, w)."""
+    wy = bicubic_matrix(x.shape[-2], size[0], x.device, x.dtype)
+    wx = bicubic_matrix(x.shape[-1], size[1], x.device, x.dtype)
+    return wy @ x @ wx.T
 
 
 def predicted_gaze_map(z: torch.Tensor, size: tuple[int, int], *, beta: float = 50.0,
@@ -23,7 +46,7 @@ def predicted_gaze_map(z: torch.Tensor, size: tuple[int, int], *, beta: float = 
     s = z.abs().sum(dim=1, keepdim=True)
     flat = s.flatten(1)
     e = torch.exp((flat - flat.max(dim=1, keepdim=True).values) / beta).view_as(s)
-    up = F.interpolate(e, size=size, mode="bicubic", align_corners=False)
+    up = bicubic_upsample(e, size)
     flat_up = up.flatten(1)
     if norm == "max":
         out = flat_up / flat_up.max(dim=1, keepdim=True).values

@@ -62,6 +62,8 @@ class GazeConfig:
     motion_threshold: int = 12  # grey levels, frame difference
     control_threshold: int = 12  # grey levels, counterfactual difference
     min_blob: int = 2  # pixels at 84x84
+    control_merge: int = 2  # dilation (pixels) joining the pieces of the controllable object's difference map
+    motion_merge: int = 1
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -91,16 +93,25 @@ def _to_84(gray: np.ndarray) -> np.ndarray:
     return cv2.resize(gray, (FRAME, FRAME), interpolation=cv2.INTER_AREA)
 
 
-def blobs(mask: np.ndarray, weight: np.ndarray | None = None, min_size: int = 2
+def blobs(mask: np.ndarray, weight: np.ndarray | None = None, min_size: int = 2, merge: int = 0
           ) -> list[tuple[float, float, int]]:
-    """Connected components of a boolean (84, 84) mask: ``[(x, y, size), ...]`` in normalised coordinates."""
+    """Connected components of a boolean (84, 84) mask: ``[(x, y, size), ...]`` in normalised coordinates.
+
+    ``merge`` > 0 dilates the mask that many pixels before labelling, so pieces closer than ~2*merge pixels
+    (the two edges of a sprite that moved) form one blob; centroids and sizes use the undilated pixels.
+    """
     from scipy import ndimage
 
-    labels, n = ndimage.label(mask)
+    if merge > 0:
+        grown = ndimage.binary_dilation(mask, iterations=int(merge))
+        labels, n = ndimage.label(grown)
+        labels = labels * mask
+    else:
+        labels, n = ndimage.label(mask)
     if n == 0:
         return []
     idx = np.arange(1, n + 1)
-    sizes = ndimage.sum_labels(np.ones_like(labels), labels, idx)
+    sizes = ndimage.sum_labels(np.ones(labels.shape), labels, idx)
     w = np.ones(mask.shape) if weight is None else weight
     cents = ndimage.center_of_mass(w * mask, labels, idx)
     h, wd = mask.shape
@@ -111,35 +122,44 @@ def blobs(mask: np.ndarray, weight: np.ndarray | None = None, min_size: int = 2
     return out
 
 
-def probe_controllable(ale: Any, action_set: Any, actions: list[int], *, steps: int = 3, frame_skip: int = 4
-                       ) -> np.ndarray:
-    """Per-pixel range (84x84 uint8) over the screens reached by holding each of ``actions`` for ``steps``.
+def probe_controllable(ale: Any, action_set: Any, actions: list[int], *, steps: tuple[int, ...] = (1, 3),
+                       frame_skip: int = 4, threshold: int = 12) -> np.ndarray:
+    """Per-pixel range (84x84 uint8) over the screens reached by holding each of ``actions``.
 
-    Each screen is the max of the last two raw grayscale frames (as the recorded observations are, which also
-    removes sprite flicker). The emulator is restored to the state it had on entry.
+    Tries the hold lengths in ``steps`` (agent steps) in order and returns the first map with a pixel above
+    ``threshold``: one step keeps the differences next to the object's current position; longer holds catch
+    games that react to input late. Each screen is the max of the last two raw grey frames (as the recorded
+    observations are, which also removes sprite flicker). The emulator is restored to its state on entry.
     """
     root = ale.cloneState()
-    lo = hi = None
-    for a in actions:
+    rng_map = np.zeros((FRAME, FRAME), np.uint8)
+    try:
+        for hold in steps:
+            lo = hi = None
+            n = int(hold) * frame_skip
+            for a in actions:
+                ale.restoreState(root)
+                A = action_set[a]
+                prev = None
+                for i in range(n):
+                    ale.act(A)
+                    if i == n - 2:
+                        prev = ale.getScreenGrayscale()
+                scr = ale.getScreenGrayscale()
+                if prev is not None:
+                    scr = np.maximum(scr, prev)
+                scr = _to_84(scr)
+                if lo is None:
+                    lo, hi = scr.copy(), scr.copy()
+                else:
+                    np.minimum(lo, scr, out=lo)
+                    np.maximum(hi, scr, out=hi)
+            rng_map = (hi - lo).astype(np.uint8)
+            if (rng_map > threshold).any():
+                break
+    finally:
         ale.restoreState(root)
-        A = action_set[a]
-        n = steps * frame_skip
-        prev = None
-        for i in range(n):
-            ale.act(A)
-            if i == n - 2:
-                prev = ale.getScreenGrayscale()
-        scr = ale.getScreenGrayscale()
-        if prev is not None:
-            scr = np.maximum(scr, prev)
-        scr = _to_84(scr)
-        if lo is None:
-            lo, hi = scr.copy(), scr.copy()
-        else:
-            np.minimum(lo, scr, out=lo)
-            np.maximum(hi, scr, out=hi)
-    ale.restoreState(root)
-    return (hi - lo).astype(np.uint8)
+    return rng_map
 
 
 def _contrast(frame: np.ndarray) -> np.ndarray:
@@ -214,7 +234,8 @@ class GazeModel:
         cfg, rng = self.cfg, self.rng
         control = None
         if control_map is not None:
-            found = blobs(control_map > cfg.control_threshold, control_map.astype(np.float64), cfg.min_blob)
+            found = blobs(control_map > cfg.control_threshold, control_map.astype(np.float64), cfg.min_blob,
+                          merge=cfg.control_merge)
             if found:
                 big = max(found, key=lambda b: b[2])
                 control = np.array(big[:2])
@@ -224,7 +245,8 @@ class GazeModel:
         objects: list[tuple[float, float, int]] = []
         if prev_frame is not None:
             diff = np.abs(frame.astype(np.int16) - prev_frame.astype(np.int16))
-            objects = blobs(diff > cfg.motion_threshold, diff.astype(np.float64), cfg.min_blob)
+            objects = blobs(diff > cfg.motion_threshold, diff.astype(np.float64), cfg.min_blob,
+                            merge=cfg.motion_merge)
 
         if self.dwell_left <= 0:
             old = self.pos.copy()

@@ -59,12 +59,12 @@ class SynthSettings:
     sticky_prob: float = 0.25
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     gaze: GazeConfig = field(default_factory=GazeConfig)
-    probe_steps: int = 3  # agent steps each counterfactual action is held by the controllable-object probe
+    probe_steps: tuple[int, ...] = (1, 3)  # hold lengths (agent steps) tried by the controllable-object probe
     probe_actions: int = 5  # at most this many actions are compared (NOOP, the current action, random others)
 
     def to_dict(self) -> dict[str, Any]:
         return {"seed": self.seed, "max_steps": self.max_steps, "sticky_prob": self.sticky_prob,
-                "planner": self.planner.to_dict(), "gaze": self.gaze.to_dict(), "probe_steps": self.probe_steps,
+                "planner": self.planner.to_dict(), "gaze": self.gaze.to_dict(), "probe_steps": list(self.probe_steps),
                 "probe_actions": self.probe_actions}
 
 
@@ -133,7 +133,7 @@ def record_episode(game: str, *, episode: int, settings: SynthSettings,
         for t in range(settings.max_steps):
             ctrl_map = probe_controllable(
                 ale, action_set, _probe_actions(n_actions, expert.current, settings.probe_actions, probe_rng),
-                steps=settings.probe_steps,
+                steps=settings.probe_steps, threshold=settings.gaze.control_threshold,
             )
             a = expert.act()
             g = gaze.step(frame, prev, ctrl_map)

@@ -61,3 +61,12 @@ def test_kl_uses_detached_sum_normalisers():
     assert torch.allclose(kl, ref)
     for kind in ("tv", "js"):
         assert torch.isfinite(distribution_distance(g, p, kind))
+
+
+def test_bicubic_matrix_upsampling_equals_interpolate():
+    from gabril_bench.nets.attention import bicubic_upsample
+
+    for h, w, H, W in ((8, 8, 84, 84), (20, 38, 180, 320)):
+        x = torch.randn(3, 1, h, w, dtype=torch.float64)
+        ref = F.interpolate(x, size=(H, W), mode="bicubic", align_corners=False)
+        torch.testing.assert_close(bicubic_upsample(x, (H, W)), ref, atol=1e-12, rtol=1e-12)

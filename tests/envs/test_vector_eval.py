@@ -31,30 +31,40 @@ def key(results):
     return [(r.episode, r.eval_seed, r.score, r.length) for r in results]
 
 
-def test_vector_equals_sequential_breakout():
+def test_vector_equals_sequential_natural_ends():
+    # Qbert under this policy ends naturally after ~250-320 steps, at different steps per episode
     kw = dict(episodes=5, seed=3, max_episode_steps=400, progress=False)
-    vec_policy = HashPolicy(4)
-    vec = evaluate_atari(vec_policy, "Breakout", num_envs=2, **kw)
-    seq = evaluate_atari_sequential(HashPolicy(4), "Breakout", **kw)
+    vec_policy = HashPolicy(6)
+    vec = evaluate_atari(vec_policy, "Qbert", num_envs=2, **kw)
+    seq = evaluate_atari_sequential(HashPolicy(6), "Qbert", **kw)
     assert key(vec) == key(seq)
     assert [r.episode for r in vec] == list(range(5))
     assert [r.eval_seed for r in vec] == [3 + 1000 * e for e in range(5)]
-    assert max(vec_policy.batch_sizes) == 2
+    assert max(vec_policy.batch_sizes) == 2 and min(vec_policy.batch_sizes) == 1
     lengths = [r.length for r in vec]
-    assert len(set(lengths)) > 1  # episodes end naturally at different steps, so slots restart out of step
-    assert all(r.length <= 401 for r in vec)
-    assert any(r.extra["terminated"] for r in vec)
+    assert len(set(lengths)) > 1  # slots restart out of step
+    assert all(r.extra["terminated"] and r.length <= 401 for r in vec)
+    assert sum(r.score for r in vec) > 0
+
+
+def test_vector_equals_sequential_breakout_fire_reset():
+    kw = dict(episodes=3, seed=0, max_episode_steps=60, progress=False)
+    vec = evaluate_atari(HashPolicy(4), "Breakout", num_envs=2, **kw)
+    seq = evaluate_atari_sequential(HashPolicy(4), "Breakout", **kw)
+    assert key(vec) == key(seq)
+    assert all(r.length == 61 for r in vec)
 
 
 def test_vector_equals_sequential_confounded_stacked_with_logits():
-    kw = dict(episodes=4, seed=11, frame_stack=2, confounded=True, max_episode_steps=40, progress=False)
-    vec = evaluate_atari(HashPolicy(9, logits=True), "MsPacman", num_envs=3, **kw)
-    seq = evaluate_atari_sequential(HashPolicy(9, logits=True), "MsPacman", **kw)
+    # Alien has 18 actions, so two-digit glyphs are drawn too
+    kw = dict(episodes=4, seed=11, frame_stack=2, confounded=True, max_episode_steps=60, progress=False)
+    vec = evaluate_atari(HashPolicy(18, logits=True), "Alien", num_envs=3, **kw)
+    seq = evaluate_atari_sequential(HashPolicy(18, logits=True), "Alien", **kw)
     assert key(vec) == key(seq)
-    assert all(r.length == 41 and r.extra["step_cap"] for r in vec)  # the cap is "exceeds": 40 + 1 steps
+    assert all(r.length == 61 and r.extra["step_cap"] for r in vec)  # the cap is "exceeds": 60 + 1 steps
     assert sum(r.score for r in vec) > 0
     # the digit matters: the same policy sees different pixels without the confounder
-    plain = evaluate_atari(HashPolicy(9, logits=True), "MsPacman", num_envs=3,
+    plain = evaluate_atari(HashPolicy(18, logits=True), "Alien", num_envs=3,
                            **{**kw, "confounded": False})
     assert key(plain) != key(vec)
 

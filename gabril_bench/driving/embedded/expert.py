@@ -39,8 +39,8 @@ PATH_HALF_WIDTH = 2.3  # lateral distance from the path centre that counts as "i
 IDM_A, IDM_B, IDM_S0, IDM_T = 2.5, 3.0, 3.0, 1.2
 A_LAT = 2.5  # comfortable lateral acceleration in curves [m/s^2]
 HORIZON_S, DT_PRED = 6.0, 0.2
-CONFLICT_RADIUS, CONFLICT_SLACK = 3.8, 1.0
-A_GO = 3.0
+CONFLICT_RADIUS, CONFLICT_SLACK = 3.8, 1.5
+A_GO = 2.0
 
 
 @dataclass
@@ -70,6 +70,8 @@ class ExpertDriver:
 
     def __init__(self, env: EmbeddedDrivingEnv) -> None:
         self.env = env
+        self._in_zone = False
+        self._leader_gap, self._leader_speed = math.inf, 0.0
         self.scene = env.scene
         self.net = env.road.network
         self.kind = self.scene.info["kind"]
@@ -202,8 +204,9 @@ class ExpertDriver:
             if not (lat[k] < PATH_HALF_WIDTH and 0.0 < ahead[k] < 80.0):
                 continue
             gap = ahead[k] - EGO_LENGTH
-            sp = float(getattr(o, "speed", 0.0)) * math.cos(getattr(o, "heading", 0.0) - h_path)
             if gap < best[0]:
+                _, h_there = self._path_point(s_local, float(ahead[k]))  # path direction where it is
+                sp = float(getattr(o, "speed", 0.0)) * math.cos(getattr(o, "heading", 0.0) - h_there)
                 best = (gap, sp, o)
         # anything right in front of the bumper along the current heading (lane changes, corner cutting)
         u = np.array([math.cos(ego.heading), math.sin(ego.heading)])
@@ -218,15 +221,20 @@ class ExpertDriver:
                 if gap < best[0]:
                     best = (gap, sp, o)
         # vehicles about to cut in (roughly parallel, predicted into the path within 1.5 s)
+        # and vehicles crossing into the path just ahead within 1 s (a late starter in a junction)
         for o in others:
             dh = abs((o.heading - h_path + np.pi) % (2 * np.pi) - np.pi)
-            if dh > np.radians(60) or o.speed < 0.5:
-                continue
+            if o.speed < 0.5 or dh > np.radians(150) or float((o.position - ego.position) @ u) < 0.0:
+                continue  # (a vehicle beside or behind us entering our lane must brake for us, not we for it)
+            parallel = dh <= np.radians(60)
+            if not parallel and self._in_zone:
+                continue  # committed inside a junction: clear it rather than stop in the crossing traffic
+            ts = (0.5, 1.0, 1.5) if parallel else (0.5, 1.0)
             fut = np.array([o.position + o.speed * t * np.array([math.cos(o.heading), math.sin(o.heading)])
-                            for t in (0.5, 1.0, 1.5)])
+                            for t in ts])
             a2, l2 = self._project(fut, s_local)
-            for k in range(3):
-                if l2[k] < PATH_HALF_WIDTH - 0.3 and 0.0 < a2[k] < 40.0:
+            for k in range(len(ts)):
+                if l2[k] < PATH_HALF_WIDTH - 0.3 and 0.0 < a2[k] < (40.0 if parallel else 15.0):
                     cur_ahead, _ = self._project(np.asarray([o.position]), s_local)
                     gap = min(a2[k], float(cur_ahead[0]) if np.isfinite(cur_ahead[0]) else a2[k]) - EGO_LENGTH
                     if gap < best[0]:
@@ -305,6 +313,9 @@ class ExpertDriver:
         others = self._others()
         targets: list[Target] = []
         v_des = self._desired_speed(s_local, v)
+        s_route, _ = env._route_projection(np.asarray(ego.position, dtype=np.float64))
+        self._in_zone = any(st.committed[zi] and s_route < z["exit"] + EGO_LENGTH
+                            for zi, z in enumerate(self.scene.zones))
         gap, v_lead, leader = self._leader(s_local, others)
         self._leader_gap, self._leader_speed = gap, v_lead
         # keep room to steer around stopped things (broken-down cars, a queue at a line)
@@ -314,8 +325,9 @@ class ExpertDriver:
             targets.append(Target(id(leader), np.array(leader.position), 3.0 if gap < 35 else 1.5,
                                   "hazard" if type(leader).__name__ == "HazardVehicle" else "leader"))
 
+        if self._in_zone and gap > 8.0:
+            a = max(a, 1.5)  # do not dawdle in the junction
         # ---- yield zones
-        s_route, _ = env._route_projection(np.asarray(ego.position, dtype=np.float64))
         st.yielding = False
         for zi, zone in enumerate(self.scene.zones):
             if st.committed[zi]:

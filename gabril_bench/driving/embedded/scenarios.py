@@ -523,6 +523,7 @@ def _intersection_yield_rule(road) -> Callable:
     net = road.network
     minor = {("o0", "ir0"), ("o2", "ir2")}
     major = {("o1", "ir1"), ("o3", "ir3")}
+    ego_cls = _vehicle_classes()["ego"]
 
     def rule(v) -> float | None:
         li = v.lane_index
@@ -542,6 +543,10 @@ def _intersection_yield_rule(road) -> Callable:
                 lo = net.get_lane(ol)
                 if lo.length - lo.local_coordinates(o.position)[0] < 5.0 + 3.0 * max(o.speed, 0.0):
                     return d  # priority traffic less than ~3 s away
+            elif ol[:2] in minor and isinstance(o, ego_cls):
+                lo = net.get_lane(ol)
+                if lo.length - lo.local_coordinates(o.position)[0] < 15.0 + 3.0 * max(o.speed, 0.0):
+                    return d  # the ego is at the opposite line: let it go first (no two-way standoff)
         return None
 
     return rule
@@ -578,7 +583,7 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     # no traffic behind the ego on its own approach (it would only queue behind it)
     road.vehicles = [v for v in road.vehicles if v is ego or v.lane_index[:2] != ("o0", "ir0")]
     poly, arc, starts = _polyline(road, route_lanes, s0, 45.0)
-    zones = [{"enter": starts[1], "exit": starts[2] + 3.0}]
+    zones = [{"enter": starts[1], "exit": starts[2] + 8.0}]
 
     def step_spawner(road_, rng_) -> None:
         spawner(road_, rng_)

@@ -1,0 +1,161 @@
+"""Local process pool executor (``gabril-bench run -j N`` / ``--executor pool``).
+
+* ``concurrent.futures.ProcessPoolExecutor`` with the **spawn** start method (CUDA and forked torch do
+  not mix), one cell per task; workers are reused between cells (imports paid once per worker).
+* GPUs: when ``torch.cuda.device_count() > 0``, worker *i* sees only GPU ``i mod n_gpus``
+  (``CUDA_VISIBLE_DEVICES`` is set in the worker before torch loads). The launcher's own
+  ``CUDA_VISIBLE_DEVICES`` list is respected.
+* CPU threads per worker: ``max(1, cpus // N)`` (``torch.set_num_threads`` and ``OMP_NUM_THREADS``), so N
+  workers do not oversubscribe the machine.
+* A worker that dies (OOM killer, segfault) breaks the pool: the cells it held are left to the store's
+  stale-lock rule, the pool is rebuilt once, and the cells that had not finished are tried again.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from .executors import Executor, apply_env, cell_label, forwarded_env, store_states
+
+
+def available_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def visible_gpu_ids() -> list[str]:
+    """GPU ids as the launcher sees them (entries of its CUDA_VISIBLE_DEVICES, else 0..n-1)."""
+    try:
+        import torch
+
+        count = torch.cuda.device_count()
+    except Exception:  # no torch or a broken driver: CPU only
+        count = 0
+    if count <= 0:
+        return []
+    visible = os.environ.get("CUDA_VISIBLE_DEVICES", "").strip()
+    if visible:
+        ids = [v.strip() for v in visible.split(",") if v.strip()]
+        return ids[:count]
+    return [str(i) for i in range(count)]
+
+
+# --------------------------------------------------------------------------------- worker side
+_WORKER: dict = {}
+
+
+def _init_worker(slots, gpu_ids: list[str], threads: int, env: dict[str, str]) -> None:
+    """Runs once in each spawned worker, before torch is imported there."""
+    apply_env(env)
+    slot = slots.get()
+    _WORKER["slot"] = slot
+    if gpu_ids:
+        os.environ["CUDA_VISIBLE_DEVICES"] = gpu_ids[slot % len(gpu_ids)]
+    else:
+        os.environ.setdefault("CUDA_VISIBLE_DEVICES", "")
+    os.environ["OMP_NUM_THREADS"] = str(threads)
+    os.environ["MKL_NUM_THREADS"] = str(threads)
+    import torch
+
+    torch.set_num_threads(threads)
+    _WORKER["threads"] = threads
+
+
+def _pool_task(store_root: str, key: str, device: str | None) -> tuple[str, str, int]:
+    from .cell import run_cell
+
+    state = run_cell(store_root, key, progress=False, device=device)
+    return key, state, os.getpid()
+
+
+# --------------------------------------------------------------------------------- launcher side
+class PoolExecutor(Executor):
+    """Cells on ``jobs`` local worker processes."""
+
+    name = "pool"
+
+    def __init__(self, jobs: int | None = None, device: str | None = None, threads: int | None = None,
+                 max_tasks_per_child: int | None = None, max_restarts: int = 1):
+        self.jobs = jobs
+        self.device = device
+        self.threads = threads
+        self.max_tasks_per_child = max_tasks_per_child
+        self.max_restarts = max_restarts
+        self.worker_pids: set[int] = set()
+
+    def plan_workers(self, n_cells: int) -> tuple[int, list[str], int]:
+        """(workers, gpu ids, threads per worker) for ``n_cells`` cells."""
+        gpus = visible_gpu_ids()
+        jobs = self.jobs or (len(gpus) if gpus else available_cpus())
+        workers = max(1, min(int(jobs), n_cells))
+        threads = self.threads or max(1, available_cpus() // workers)
+        return workers, gpus, threads
+
+    def run(self, store_root: Path, keys: Sequence[str], *, progress: bool = True) -> dict[str, str]:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures.process import BrokenProcessPool
+
+        keys = list(keys)
+        if not keys:
+            return {}
+        store_root = Path(store_root).resolve()
+        workers, gpus, threads = self.plan_workers(len(keys))
+        if progress:
+            where = f"GPUs {','.join(gpus)}" if gpus else "CPU"
+            print(f"pool: {workers} workers x {threads} threads on {where}; {len(keys)} cells", flush=True)
+        ctx = mp.get_context("spawn")
+        results: dict[str, str] = {}
+        remaining = list(keys)
+        env = forwarded_env()
+        restarts = 0
+        done_count = 0
+        t0 = time.time()
+        while remaining:
+            slots = ctx.Queue()
+            for i in range(workers):
+                slots.put(i)
+            kwargs = {}
+            if self.max_tasks_per_child:
+                kwargs["max_tasks_per_child"] = self.max_tasks_per_child
+                # a replacement worker needs a slot of its own
+                for i in range(workers, workers + len(remaining)):
+                    slots.put(i)
+            broken = False
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
+                                     initargs=(slots, gpus, threads, env), **kwargs) as pool:
+                futures = {pool.submit(_pool_task, str(store_root), key, self.device): key for key in remaining}
+                for fut in as_completed(futures):
+                    key = futures[fut]
+                    try:
+                        _, state, pid = fut.result()
+                        self.worker_pids.add(pid)
+                    except BrokenProcessPool:
+                        broken = True
+                        continue
+                    except Exception as exc:  # run_cell records failures itself; this is infrastructure
+                        state = "failed"
+                        if progress:
+                            print(f"pool: cell {key} raised in the worker: {type(exc).__name__}: {exc}", flush=True)
+                    results[key] = state
+                    done_count += 1
+                    if progress:
+                        print(f"[{done_count}/{len(keys)}] {state:<7} {cell_label(store_root, key)} "
+                              f"({time.time() - t0:.0f}s)", flush=True)
+            remaining = [k for k in remaining if k not in results]
+            if not broken or not remaining:
+                break
+            if restarts >= self.max_restarts:
+                if progress:
+                    print(f"pool: a worker died again; {len(remaining)} cells left for the next run", flush=True)
+                break
+            restarts += 1
+            if progress:
+                print(f"pool: a worker died; restarting the pool for {len(remaining)} cells", flush=True)
+        # The store is the truth (a cell another worker held shows as running, a dead one as pending).
+        return store_states(store_root, keys)

@@ -1,0 +1,59 @@
+"""GMD + GABRIL (notes 5.10): action loss on the GMD-dropped map + lam * L_GP on the map before dropout.
+
+The GABRIL regulariser is computed on the unmasked final map ``z``; GMD (final placement) then drops
+``z`` for the policy head. GABRIL parameters as for ``gabril`` (``lam``, ``beta``, ``target``,
+``distance``, ``norm``; ``target="reg"``, human masks, by default; ``"teacher"``, the official Atari
+default, regularises every frame towards the predictor's mask). GMD parameters as for ``gmd``
+(``dropout_prob``, ``normalize``), plus ``gmd_source``, the mask GMD uses during training:
+
+* ``"predicted"`` (default): the pretrained predictor's mask at training and at test time, as GMD alone
+  and as the official Atari run (Teacher) does;
+* ``"human"``: the human mask during training and the predictor's at test time: what the official
+  CARLA run (``--gaze_method Reg --dp_method GMD``) does, because Reg keeps the human masks (notes 5.8).
+
+Presets: ``official-atari`` (target teacher, predicted), ``official-carla`` (lam 10, target reg, human).
+"""
+
+from dataclasses import dataclass
+
+from gabril_bench.registry import MethodRequirements, MethodSpec
+from gabril_bench_methods.gabril import GabrilParams
+
+GMD_SOURCES = ("predicted", "human")
+
+
+@dataclass(frozen=True)
+class GmdGabrilParams(GabrilParams):
+    dropout_prob: float = 0.7
+    normalize: str = "batch"
+    gmd_source: str = "predicted"
+
+    DOMAIN_DEFAULTS = {"atari": {"norm": "max"}, "driving": {"lam": 1e-4, "norm": "minmax"}}
+    PRESETS = {
+        "official-atari": {"target": "teacher", "gmd_source": "predicted"},
+        "official-carla": {"lam": 10.0, "norm": "minmax", "target": "reg", "gmd_source": "human"},
+    }
+
+    def __post_init__(self) -> None:
+        from gabril_bench.errors import ConfigError
+
+        super().__post_init__()
+        if not 0.0 <= self.dropout_prob <= 1.0:
+            raise ConfigError(f"gmd+gabril: dropout_prob must be in [0, 1], got {self.dropout_prob}")
+        if self.normalize not in ("batch", "per-sample"):
+            raise ConfigError(f"gmd+gabril: normalize must be 'batch' or 'per-sample', got {self.normalize!r}")
+        if self.gmd_source not in GMD_SOURCES:
+            raise ConfigError(f"gmd+gabril: gmd_source must be one of {GMD_SOURCES}, got {self.gmd_source!r}")
+
+
+SPEC = MethodSpec(
+    name="gmd+gabril",
+    display_name="GMD + GABRIL",
+    version="1.0",
+    summary="GABRIL's regulariser on the map before gaze-modulated dropout",
+    factory="gabril_bench_methods.gmd_gabril.model:GmdGabril",
+    params=GmdGabrilParams,
+    requirements=MethodRequirements(train_gaze=True, gaze_predictor=True, test_gaze_predictor=True),
+    family="dropout",
+    order=80,
+)

@@ -1,0 +1,32 @@
+"""GRIL (gaze-coordinate regression; notes 5.7).
+
+A head Linear(256, 256)-ReLU-Linear(256, 2) on the ``pre_actor`` output (the 256-d vector feeding the
+actor) regresses the human gaze coordinates (normalised x, y) of the current frame;
+loss = action_loss + ``lam`` * MSE over valid-gaze samples, with the real coordinates. The gaze head
+keeps PyTorch's default init (the notes state the orthogonal init only for encoder, pre_actor, actor).
+
+Parameters: ``lam`` (10), the shared auxiliary coefficient.
+"""
+
+from dataclasses import dataclass
+
+from gabril_bench.params import MethodParams
+from gabril_bench.registry import MethodRequirements, MethodSpec
+
+
+@dataclass(frozen=True)
+class GrilParams(MethodParams):
+    lam: float = 10.0
+
+
+SPEC = MethodSpec(
+    name="gril",
+    display_name="GRIL",
+    version="1.0",
+    summary="Auxiliary regression of the human gaze coordinates from the policy's latent",
+    factory="gabril_bench_methods.gril.model:GRIL",
+    params=GrilParams,
+    requirements=MethodRequirements(train_gaze=True),
+    family="regularization",
+    order=50,
+)

@@ -1,0 +1,41 @@
+"""OREO + GABRIL (notes 5.10): OREO's masked action loss + lam * L_GP on the unmasked map (B samples).
+
+The encoder is initialised from the VQ-VAE encoder and fine-tuned, as in OREO. GABRIL parameters as for
+``gabril`` (``target="reg"`` default; ``"teacher"``, the official Atari default, adds the gaze
+predictor), OREO parameters as for ``oreo`` (``num_masks`` 5, ``prob`` 0.5). Atari only.
+"""
+
+from dataclasses import dataclass
+
+from gabril_bench.registry import MethodRequirements, MethodSpec
+from gabril_bench_methods.gabril import GabrilParams
+
+
+@dataclass(frozen=True)
+class OreoGabrilParams(GabrilParams):
+    num_masks: int = 5
+    prob: float = 0.5
+
+    PRESETS = {"official-atari": {"target": "teacher"}}
+
+    def __post_init__(self) -> None:
+        from gabril_bench.errors import ConfigError
+
+        super().__post_init__()
+        if self.num_masks < 1:
+            raise ConfigError(f"oreo+gabril: num_masks must be >= 1, got {self.num_masks}")
+        if not 0.0 <= self.prob < 1.0:
+            raise ConfigError(f"oreo+gabril: prob must be in [0, 1), got {self.prob}")
+
+
+SPEC = MethodSpec(
+    name="oreo+gabril",
+    display_name="OREO + GABRIL",
+    version="1.0",
+    summary="GABRIL's regulariser on the unmasked map plus OREO's code-masked action loss",
+    factory="gabril_bench_methods.oreo_gabril.model:OreoGabril",
+    params=OreoGabrilParams,
+    requirements=MethodRequirements(train_gaze=True, vqvae=True, domains=("atari",)),
+    family="dropout",
+    order=100,
+)

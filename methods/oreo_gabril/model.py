@@ -1,0 +1,42 @@
+"""OREO + GABRIL model: OREO's masked action loss + lam * L_GP on the unmasked map (B samples)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+
+from gabril_bench.method import Batch, LossOutput
+from gabril_bench.pretrain.vqvae import compute_codes
+from gabril_bench.registry import MethodRequirements
+from gabril_bench_methods.gabril.model import Gabril
+from gabril_bench_methods.oreo.model import init_encoder_from_vqvae, oreo_action_loss
+
+from . import SPEC
+
+
+class OreoGabril(Gabril):
+    requirements = SPEC.requirements
+    extras = ("codes", "teacher_masks")
+
+    @classmethod
+    def requirements_for(cls, params) -> MethodRequirements:
+        if params.target == "teacher":
+            return dataclasses.replace(cls.requirements, train_gaze=False, gaze_predictor=True)
+        return cls.requirements
+
+    def __init__(self, params, info, artefacts=None):
+        super().__init__(params, info, artefacts)
+        self.num_codes = init_encoder_from_vqvae(self)
+
+    def prepare(self, data) -> dict[str, torch.Tensor]:
+        out = super().prepare(data)  # teacher masks when target="teacher"
+        out["codes"] = compute_codes(self.artefacts.vqvae, data)
+        return out
+
+    def loss(self, batch: Batch) -> LossOutput:
+        p = self.params
+        z = self.features(batch.obs)
+        reg = self.regularizer(z, batch)  # unmasked z, B samples
+        bc = oreo_action_loss(self, z, batch, self.num_codes, p.num_masks, p.prob)
+        return LossOutput(bc + p.lam * reg, {"bc": float(bc.detach()), "gaze": float(reg.detach())})

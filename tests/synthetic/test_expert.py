@@ -1,0 +1,49 @@
+"""The look-ahead expert: planning never perturbs the recorded episode; it beats random where it is cheap to see."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gabril_bench.envs.atari import make_atari_env
+from gabril_bench.synthetic.expert import LookaheadExpert, PlannerConfig
+from gabril_bench.synthetic.gaze_model import probe_controllable
+
+
+def test_planning_and_probing_leave_the_env_untouched():
+    """Same seed, same actions: an env that planned and probed before every step records the same episode."""
+    a, b = make_atari_env("Seaquest"), make_atari_env("Seaquest")
+    oa, _ = a.reset(seed=11)
+    ob, _ = b.reset(seed=11)
+    ex = LookaheadExpert(a.unwrapped.ale, a.unwrapped._action_set, config=PlannerConfig(horizon=8), seed=0)
+    for _ in range(25):
+        probe_controllable(a.unwrapped.ale, a.unwrapped._action_set, [0, 1, 2])
+        act = ex.act()
+        oa, ra, *_ = a.step(act)
+        ex.observe(ra)
+        ob, rb, *_ = b.step(act)
+        assert np.array_equal(oa, ob) and ra == rb
+    assert np.array_equal(a.unwrapped.ale.getRAM(), b.unwrapped.ale.getRAM())
+    assert ex.decisions > 3
+
+
+def test_actions_persist_like_a_human():
+    env = make_atari_env("Breakout")
+    env.reset(seed=0)
+    ex = LookaheadExpert(env.unwrapped.ale, env.unwrapped._action_set, config=PlannerConfig(horizon=12), seed=0)
+    acts = []
+    for _ in range(60):
+        acts.append(ex.act())
+        _, r, term, trunc, _ = env.step(acts[-1])
+        ex.observe(r)
+        if term or trunc:
+            break
+    acts = np.array(acts)
+    assert 0.5 <= (acts[1:] == acts[:-1]).mean() <= 0.95
+
+
+def test_probe_finds_the_breakout_paddle():
+    env = make_atari_env("Breakout")
+    env.reset(seed=0)
+    m = probe_controllable(env.unwrapped.ale, env.unwrapped._action_set, [0, 2, 3])
+    rows = np.flatnonzero((m > 12).any(axis=1))
+    assert rows.size and rows.min() > 0.85 * 84  # the paddle sits at the bottom of the screen

@@ -1,0 +1,129 @@
+"""Synthetic data generation end to end: official layout, reader round trip, determinism, cache, CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gabril_bench.data.gabril_atari import gabril_atari_path, read_gabril_atari, sidecar_path
+from gabril_bench.data.safe_load import load_array_dict
+from gabril_bench.envs.atari_games import GAMES, NUM_ACTIONS
+from gabril_bench.synthetic import generate
+from gabril_bench.synthetic.generate import (
+    GENERATOR_VERSION,
+    SynthSettings,
+    aux_path,
+    ensure_synthetic_dataset,
+    is_complete,
+    synthesize_game,
+)
+
+STEPS = 30
+
+
+def _check_file(path, game, steps, episodes=1):
+    raw = load_array_dict(path)
+    lengths = np.asarray(raw["steps"])
+    assert len(lengths) == episodes and (lengths <= steps).all()
+    n = int(lengths.sum())
+    assert raw["observations"].shape == (n + episodes, 84, 84)  # terminal frame kept per episode
+    gz = np.asarray(raw["gaze_information"])
+    missing = (gz[:, :2] <= -1).any(axis=1)
+    assert ((gz[~missing, :2] >= 0) & (gz[~missing, :2] <= 1)).all()
+    demo = read_gabril_atari(path)
+    assert demo.meta["source"] == "synthetic"
+    assert demo.meta["generator"]["version"] == GENERATOR_VERSION
+    assert demo.meta["game"] == game
+    assert demo.num_steps == n and demo.frames.shape == (n, 84, 84)
+    assert demo.actions.min() >= 0 and demo.actions.max() < NUM_ACTIONS[game]
+    assert np.array_equal(~demo.gaze_valid, missing)
+    assert demo.terminated[-1] or demo.truncated[-1]
+    if lengths[-1] == steps:
+        assert demo.truncated[-1]  # hit the cap
+    assert demo.returns[0] == pytest.approx(demo.meta["episode_returns"][0])
+    aux = np.load(aux_path(path))
+    assert aux["control_xy"].shape == (n, 2)
+    return demo
+
+
+@pytest.mark.parametrize("game", ["Breakout", "Freeway", "Seaquest"])
+def test_tiny_dataset_round_trips(tmp_path, game):
+    path = synthesize_game(game, episodes=1, seed=0, max_steps=STEPS, out_dir=tmp_path, progress=False)
+    assert path == gabril_atari_path(tmp_path, game, 1)
+    _check_file(path, game, STEPS)
+    assert is_complete(path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("game", GAMES)
+def test_tiny_dataset_round_trips_all_games(tmp_path, game):
+    path = synthesize_game(game, episodes=1, seed=0, max_steps=40, out_dir=tmp_path, progress=False)
+    _check_file(path, game, 40)
+
+
+def test_same_seed_same_bytes_other_seed_differs(tmp_path):
+    kw = dict(episodes=2, max_steps=12, progress=False)
+    a = load_array_dict(synthesize_game("Breakout", seed=3, out_dir=tmp_path / "a", **kw))
+    b = load_array_dict(synthesize_game("Breakout", seed=3, out_dir=tmp_path / "b", **kw))
+    c = load_array_dict(synthesize_game("Breakout", seed=4, out_dir=tmp_path / "c", **kw))
+    assert sorted(a) == sorted(b)
+    for k in a:
+        x, y = np.asarray(a[k]), np.asarray(b[k])
+        assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), k
+    assert not np.array_equal(np.asarray(a["gaze_information"]), np.asarray(c["gaze_information"]))
+
+
+def test_first_episodes_do_not_depend_on_the_episode_count(tmp_path):
+    one = read_gabril_atari(synthesize_game("Freeway", episodes=1, seed=0, max_steps=10, out_dir=tmp_path / "1",
+                                            progress=False))
+    two = read_gabril_atari(synthesize_game("Freeway", episodes=2, seed=0, max_steps=10, out_dir=tmp_path / "2",
+                                            progress=False))
+    assert np.array_equal(one.frames, two.first_episodes(1).frames)
+    assert np.array_equal(one.gaze_xy, two.first_episodes(1).gaze_xy)
+
+
+def test_ensure_reuses_complete_files_and_redoes_incomplete_ones(tmp_path, monkeypatch):
+    path = ensure_synthetic_dataset("Breakout", episodes=1, seed=0, max_steps=8, data_root=tmp_path, progress=False)
+    assert f"synthetic/v{GENERATOR_VERSION}/" in path.as_posix()
+    assert path.parent.name == "Breakout"
+    meta = json.loads(sidecar_path(path).read_text())
+    assert meta["settings_hash"] == path.parent.parent.name
+    calls = []
+    real = generate.synthesize_game
+    monkeypatch.setattr(generate, "synthesize_game", lambda *a, **k: calls.append(1) or real(*a, **k))
+    assert ensure_synthetic_dataset("Breakout", episodes=1, seed=0, max_steps=8, data_root=tmp_path,
+                                    progress=False) == path
+    assert calls == []  # cached
+    sidecar_path(path).unlink()  # as if the run died between the data file and its sidecar
+    assert not is_complete(path)
+    ensure_synthetic_dataset("Breakout", episodes=1, seed=0, max_steps=8, data_root=tmp_path, progress=False)
+    assert calls == [1] and is_complete(path)
+    # other settings live in another folder
+    other = ensure_synthetic_dataset("Breakout", episodes=1, seed=1, max_steps=8, data_root=tmp_path,
+                                     progress=False)
+    assert other.parent.parent != path.parent.parent
+
+
+def test_settings_hash_changes_with_settings():
+    assert generate.settings_hash(SynthSettings(seed=0)) != generate.settings_hash(SynthSettings(seed=1))
+    assert generate.settings_hash(SynthSettings()) == generate.settings_hash(SynthSettings())
+
+
+def test_cli_writes_official_layout(tmp_path, capsys):
+    from gabril_bench.cli.main import main
+
+    rc = main(["data", "synthesize", "--games", "breakout,Freeway", "--episodes", "1", "--max-steps", "10",
+               "--out", str(tmp_path), "--no-progress"])
+    assert rc == 0
+    for g in ("Breakout", "Freeway"):
+        _check_file(gabril_atari_path(tmp_path, g, 1), g, 10)
+    assert "Breakout" in capsys.readouterr().out
+
+
+def test_cli_rejects_unknown_game(tmp_path, capsys):
+    from gabril_bench.cli.main import main
+
+    assert main(["data", "synthesize", "--games", "nosuchgame", "--episodes", "1", "--out", str(tmp_path)]) == 2
+    assert "unknown Atari game" in capsys.readouterr().err
