@@ -27,6 +27,8 @@ class MethodParams:
 
     DOMAIN_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {}
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {}
+    #: alternative spellings accepted on input (``lambda`` is a Python keyword, so fields say ``lam``)
+    ALIASES: ClassVar[dict[str, str]] = {"lambda": "lam", "gaze_lambda": "lam"}
 
     @classmethod
     def field_names(cls) -> list[str]:
@@ -37,6 +39,10 @@ class MethodParams:
                 preset: str | None = None) -> MethodParams:
         """Build parameters from defaults, domain defaults, a preset and explicit ``values``."""
         values = dict(values or {})
+        fields = set(cls.field_names())
+        for alias, name in cls.ALIASES.items():
+            if alias in values and alias not in fields and name in fields:
+                values[name] = values.pop(alias)
         preset = values.pop("preset", preset)
         merged: dict[str, Any] = {}
         if domain is not None:

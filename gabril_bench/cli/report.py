@@ -45,8 +45,8 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
             raise ConfigError("incomplete aggregate: " + "; ".join(problems)
                               + ". Finish the grid, or pass --allow-incomplete.")
         abc = abc_table(scores) if "bc" in scores.mean.columns else None
-        seeds = sorted(set(scores.seeds.stack().astype(int)))
-        episodes = sorted(set(scores.episodes.stack().astype(int)))
+        seeds = sorted(set(scores.seeds.stack().dropna().astype(int)))
+        episodes = sorted(set(scores.episodes.stack().dropna().astype(int)))
         head = [f"data: {', '.join(scores.sources)}"
                 + ("  ** SYNTHETIC demonstrations, not the paper's human data **" if "synthetic" in scores.sources
                    else ""),

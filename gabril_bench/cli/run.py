@@ -162,6 +162,11 @@ def run(args: argparse.Namespace) -> int:
     if args.force:
         reset_for_force(store, to_run)
     results = executor.run(store.root, to_run, progress=not args.quiet)
+    submitted = [k for k, state in results.items() if state == "submitted"]
+    if submitted:
+        print(f"{len(submitted)} cells submitted; follow them with `gabril-bench status {store.root}`, then "
+              f"`gabril-bench report {store.root}`")
+        return 0
     failed = [k for k, state in results.items() if state == "failed"]
     for key in failed:
         status = store.read_status(key)

@@ -121,10 +121,10 @@ def completeness_problems(scores: ScoreTable) -> list[str]:
         games = [f"{v}/{g}" for (v, g) in scores.mean.index[missing[col]]]
         if games:
             problems.append(f"{col}: no results for {', '.join(games)}")
-    seed_counts = set(scores.seeds.stack().astype(int).tolist())
+    seed_counts = set(scores.seeds.stack().dropna().astype(int).tolist())
     if len(seed_counts) > 1:
         problems.append(f"unequal numbers of seeds per cell: {sorted(seed_counts)}")
-    ep_counts = set(scores.episodes.stack().astype(int).tolist())
+    ep_counts = set(scores.episodes.stack().dropna().astype(int).tolist())
     if len(ep_counts) > 1:
         problems.append(f"unequal numbers of evaluation episodes per seed: {sorted(ep_counts)}")
     return problems

@@ -166,13 +166,20 @@ def episode_row(spec: dict, tspec, demo, ep) -> dict[str, Any]:
 
     return {
         "cell": spec["key"], "task": spec["task"], "domain": tspec.domain,
-        "game": tspec.options.get("game", tspec.options.get("scenario", spec["task"])),
-        "variant": tspec.options.get("variant", tspec.options.get("split", "")),
+        "game": _first(tspec.options, ("game", "scenario", "route"), spec["task"]),
+        "variant": _first(tspec.options, ("variant", "split"), ""),
         "method": spec["method"], "params_hash": spec["params_hash"], "params": json.dumps(spec["params"], sort_keys=True),
         "budget": spec["budget"], "train_seed": int(spec["seed"]), "episode": int(ep.episode),
         "eval_seed": int(ep.eval_seed), "score": float(ep.score), "length": int(ep.length),
         "data_source": demo.meta.get("source", "unknown"), "extra": json.dumps(ep.extra, sort_keys=True, default=str),
     }
+
+
+def _first(options: dict, keys: tuple[str, ...], default: Any) -> Any:
+    for key in keys:
+        if options.get(key) not in (None, ""):
+            return str(options[key])
+    return default
 
 
 def save_checkpoint(path: Path, method, spec: dict) -> None:

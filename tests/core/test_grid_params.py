@@ -71,3 +71,10 @@ def test_cell_keys_stable_and_identity_only():
     assert len({c.key for c in a}) == 4
     c = expand_grid("Breakout-normal-v0", "gabril[lam=1.0]", "0", "smoke", with_data_identity=False)
     assert c[0].key == a[2].key  # "1" and "1.0" resolve to the same parameters
+
+
+def test_lambda_alias_from_the_issue_grammar():
+    items = parse_method_expr("gabril[lambda=1,10]")
+    spec = registry.methods.get("gabril")
+    lams = [spec.params.resolve(p, domain="atari").lam for _, p in items]
+    assert lams == [1.0, 10.0]

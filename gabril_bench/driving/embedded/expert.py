@@ -63,6 +63,8 @@ class ExpertState:
     changing: bool = False
     brake_acc: float = 0.0
     merged: bool = False
+    clear_steps: int = 0
+    was_yielding: bool = False
 
 
 class ExpertDriver:
@@ -333,22 +335,30 @@ class ExpertDriver:
             if st.committed[zi]:
                 continue
             d_line = zone["enter"] - s_route - EGO_LENGTH / 2
-            if d_line < -0.5:
-                st.committed[zi] = True
-                continue
             if d_line > 45.0:
                 continue
             conflict, watched = self._zone_conflict(zone, s_route, s_local, v, others, leader)
+            # hysteresis: after a conflict, go only once it has been clear for 0.3 s
+            st.clear_steps = 0 if conflict else st.clear_steps + 1
+            blocked = conflict or (st.was_yielding and st.clear_steps < 3)
             for o, w in watched:
                 targets.append(Target(id(o), np.array(o.position), w, "crossing"))
             stop_line_pos, _ = self._path_point(s_local, d_line + EGO_LENGTH / 2)
             targets.append(Target(("line", zi), stop_line_pos, 1.0, "stop_line"))
             can_stop = v ** 2 / (2 * 4.5) < d_line + 0.5
-            if conflict and can_stop:
+            if d_line < -0.5:
+                if blocked and d_line > -3.0 and v < 3.0:
+                    st.yielding = True  # crept over the line and traffic comes: hold here
+                    a = min(a, -A_BRAKE)
+                else:
+                    st.committed[zi] = True
+                continue
+            if blocked and can_stop:
                 st.yielding = True
                 a = min(a, self._idm(v, v_des, max(d_line, 0.05), 0.0, s0=0.5))
             elif not can_stop and d_line < 3.0:
                 st.committed[zi] = True
+        st.was_yielding = st.yielding
 
         # ---- lane changes
         if self.kind == "merge":

@@ -1,0 +1,85 @@
+"""Report tables computed by hand from per-episode rows."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gabril_bench.errors import ConfigError
+from gabril_bench.report.driving import driving_summary, render_driving_report
+from gabril_bench.report.tables import abc_summary, abc_table, completeness_problems, render_variant, score_table
+
+
+def _rows(spec):
+    rows = []
+    for (variant, game, method, seed), scores in spec.items():
+        for e, s in enumerate(scores):
+            rows.append({"cell": f"{variant}{game}{method}{seed}", "task": f"{game}-{variant}-v0", "domain": "atari",
+                         "game": game, "variant": variant, "method": method, "params_hash": method,
+                         "params": "{}", "budget": "smoke", "train_seed": seed, "episode": e, "eval_seed": seed + 1000 * e,
+                         "score": float(s), "length": 10, "data_source": "synthetic", "extra": "{}"})
+    return pd.DataFrame(rows)
+
+
+def test_scores_are_means_of_seed_means_and_abc_ratio_of_means():
+    df = _rows({
+        ("normal", "A", "bc", 0): [10, 20], ("normal", "A", "bc", 1): [30, 30, 30, 30],
+        ("normal", "A", "gabril", 0): [40, 40], ("normal", "A", "gabril", 1): [20, 20, 20, 20],
+        ("normal", "B", "bc", 0): [100, 100], ("normal", "B", "bc", 1): [100, 100],
+        ("normal", "B", "gabril", 0): [50, 50], ("normal", "B", "gabril", 1): [50, 50],
+        ("normal", "C", "bc", 0): [4, 4], ("normal", "C", "bc", 1): [4, 4],
+        ("normal", "C", "gabril", 0): [6, 6], ("normal", "C", "gabril", 1): [6, 6],
+    })
+    scores = score_table(df)
+    # A: BC = mean(15, 30) = 22.5 (not the pooled episode mean 25); GABRIL = 30
+    assert scores.mean.loc[("normal", "A"), "bc"] == pytest.approx(22.5)
+    abc = abc_table(scores)
+    assert abc.loc[("normal", "A"), "gabril"] == pytest.approx((30 - 22.5) / 22.5)
+    assert abc.loc[("normal", "B"), "gabril"] == pytest.approx(-0.5)
+    assert abc.loc[("normal", "C"), "gabril"] == pytest.approx(0.5)
+    summary = abc_summary(abc)
+    expected = [(30 - 22.5) / 22.5, -0.5, 0.5]
+    assert summary.loc[("normal", "Mean ABC"), "gabril"] == pytest.approx(np.mean(expected))
+    assert summary.loc[("normal", "Median ABC"), "gabril"] == pytest.approx(np.median(expected))
+    md = render_variant(scores, abc, "normal")
+    assert "| A | 22.5 | 30.0 |" in md and "Mean ABC" in md
+    latex = render_variant(scores, abc, "normal", fmt="latex")
+    assert "\\midrule" in latex and "\\%" in latex
+
+
+def test_incomplete_aggregates_are_detected():
+    df = _rows({("normal", "A", "bc", 0): [1], ("normal", "A", "gabril", 0): [2], ("normal", "B", "bc", 0): [3]})
+    problems = completeness_problems(score_table(df))
+    assert any("gabril: no results for normal/B" in p for p in problems)
+
+
+def test_paper_reference_columns_shown_beside():
+    df = _rows({("normal", "Alien", "bc", 0): [1000], ("normal", "Alien", "gabril", 0): [1500]})
+    scores = score_table(df)
+    md = render_variant(scores, abc_table(scores), "normal", compare_paper=True)
+    assert "(1395.1)" in md and "(1576.2)" in md and "(13.0%)" in md
+
+
+def test_abc_needs_bc():
+    df = _rows({("normal", "A", "gabril", 0): [1]})
+    with pytest.raises(ConfigError, match="bc"):
+        abc_table(score_table(df))
+
+
+def test_driving_summary_and_improvement_over_bc():
+    rows = []
+    for method, scores in (("bc", [[50, 70], [60, 60]]), ("gabril", [[80, 80], [70, 90]])):
+        for seed, runs in enumerate(scores):
+            for e, s in enumerate(runs):
+                rows.append({"cell": f"{method}{seed}", "task": "t", "domain": "driving", "game": "merge", "variant": "seen",
+                             "method": method, "params_hash": method, "params": "{}", "budget": "smoke", "train_seed": seed,
+                             "episode": e, "eval_seed": 400 + e, "score": float(s), "length": 5, "data_source": "synthetic",
+                             "extra": json.dumps({"route_completion": 100.0, "infractions": {"collisions_vehicle": e}})})
+    df = pd.DataFrame(rows)
+    s = driving_summary(df).set_index("method")
+    assert s.loc["bc", "driving_score"] == pytest.approx(60)
+    assert s.loc["gabril", "driving_score"] == pytest.approx(80)
+    assert s.loc["gabril", "vs_bc_pct"] == pytest.approx(100 * 20 / 60)
+    assert s.loc["bc", "inf/collisions_vehicle"] == pytest.approx(0.5)
+    assert "Driving, seen routes" in render_driving_report(df)
