@@ -40,6 +40,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -324,20 +325,47 @@ def build_artefacts(needs: MethodRequirements, *, task: Any, tspec: Any, demo: A
     return out
 
 
+_TINY_CACHE: dict[tuple, nn.Module] = {}
+
+
+def _demo_digest(demo: Any) -> str:
+    h = hashlib.sha256()
+    for arr in (demo.frames, demo.actions, demo.gaze_xy, demo.gaze_valid, demo.lengths):
+        h.update(memoryview(np.ascontiguousarray(arr)).cast("B"))
+    return h.hexdigest()
+
+
 def build_tiny_artefacts(needs: MethodRequirements, *, info: Any, demo: Any, seed: int = 0,
                          updates: int = 2) -> Artefacts:
-    """In-memory artefacts for the conformance kit: ``updates`` optimisation steps on the tiny demo."""
+    """In-memory artefacts for the conformance kit: ``updates`` optimisation steps on the tiny demo.
+
+    The predictor's output bias starts at the mean target, so that two updates leave a mask with
+    contrast instead of one clamped flat to 0 (the default init's output is about -0.25). Results are
+    cached per (kind, task info, demo content, seed) within the process and handed out as copies.
+    """
+    import copy
+
     out = Artefacts()
     config = FitConfig(epochs=1, lr=1e-3, batch_size=16, lr_step_epochs=0, max_updates_per_epoch=updates,
                        seed=seed)
-    if needs.gaze_predictor:
-        from .predictor import train_gaze_predictor
+    for kind, wanted in ((GAZE_PREDICTOR, needs.gaze_predictor), (VQVAE, needs.vqvae)):
+        if not wanted:
+            continue
+        key = (kind, repr(info), _demo_digest(demo), seed, updates)
+        if key not in _TINY_CACHE:
+            data = _slice_data(kind, demo, info, demo.num_episodes)
+            if kind == GAZE_PREDICTOR:
+                from .predictor import train_gaze_predictor
 
-        data = _slice_data(GAZE_PREDICTOR, demo, info, demo.num_episodes)
-        out.gaze_predictor, _ = train_gaze_predictor(data, config)
-    if needs.vqvae:
-        from .vqvae import train_vqvae
+                start = float(data.gaze_masks(data.train_idx[:256]).mean())
+                _TINY_CACHE[key], _ = train_gaze_predictor(data, config, output_bias=start)
+            else:
+                from .vqvae import train_vqvae
 
-        data = _slice_data(VQVAE, demo, info, demo.num_episodes)
-        out.vqvae, _ = train_vqvae(data, config)
+                _TINY_CACHE[key], _ = train_vqvae(data, config)
+        model = copy.deepcopy(_TINY_CACHE[key])
+        if kind == GAZE_PREDICTOR:
+            out.gaze_predictor = model
+        else:
+            out.vqvae = model
     return out

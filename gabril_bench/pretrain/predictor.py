@@ -54,14 +54,22 @@ class GazePredictor(nn.Module):
 
 
 def train_gaze_predictor(data, config: FitConfig, *, device: torch.device | str = "cpu", progress: bool = False,
-                         on_epoch: Callable[[int, float], None] | None = None) -> tuple[GazePredictor, dict]:
-    """Train a predictor on ``data.train_idx`` (a TrainingData built for the predictor's split)."""
+                         on_epoch: Callable[[int, float], None] | None = None,
+                         output_bias: float | None = None) -> tuple[GazePredictor, dict]:
+    """Train a predictor on ``data.train_idx`` (a TrainingData built for the predictor's split).
+
+    ``output_bias`` (tests only) sets the last layer's bias before training; None keeps the default init.
+    """
     from ..training.engine import use_channels_last
 
     device = torch.device(device)
     torch.manual_seed(config.seed)
     k = data.stack
-    model = GazePredictor(k, domain=data.info.domain).to(device)
+    model = GazePredictor(k, domain=data.info.domain)
+    if output_bias is not None:
+        with torch.no_grad():
+            model.decoder.up[-1].bias.fill_(output_bias)
+    model.to(device)
     channels_last = use_channels_last(device)
     if channels_last:
         model.to(memory_format=torch.channels_last)

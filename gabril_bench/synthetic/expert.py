@@ -46,6 +46,7 @@ class PlannerConfig:
     commit_max: int = 4  # replan at least every this many agent steps
     repeat_prob: float = 0.5  # continuation: probability a macro repeats the previous macro's action
     n_mutations: int = 3  # mutated copies of the previous best plan per decision
+    max_first_actions: int = 8  # per-action candidates per decision (a random subset when the set is larger)
     gamma: float = 0.98  # per agent step
     life_penalty: float = 10.0  # in units of a typical reward
     novelty_weight: float = 0.05  # per novel (byte, value) pair
@@ -141,7 +142,12 @@ class LookaheadExpert:
             base = self._random_tail(list(self.plan), H, self.plan[-1])
             cands.append(base)
             cands.extend(self._mutate(base) for _ in range(cfg.n_mutations))
-        for a in range(self.n_actions):
+        firsts = list(range(self.n_actions))
+        if self.n_actions > cfg.max_first_actions:
+            # the current action always, the rest a fresh random subset each decision
+            others = [a for a in rng.permutation(self.n_actions).tolist() if a != self.current]
+            firsts = [self.current] + others[: cfg.max_first_actions - 1]
+        for a in firsts:
             d = int(rng.integers(cfg.macro_min, cfg.macro_max + 1))
             cands.append(self._random_tail([a] * d, H, a))
         return cands

@@ -97,7 +97,8 @@ class EpisodeRecord:
     ret: float
     terminated: bool
     truncated: bool
-    seconds: float
+    seconds: float  # wall clock
+    cpu_seconds: float  # this process's CPU time (comparable across loaded and idle machines)
     env_seed: int
 
 
@@ -128,7 +129,7 @@ def record_episode(game: str, *, episode: int, settings: SynthSettings,
         prev = None
         ret = 0.0
         terminated = truncated = False
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         frame = obs[-1]
         for t in range(settings.max_steps):
             ctrl_map = probe_controllable(
@@ -162,7 +163,7 @@ def record_episode(game: str, *, episode: int, settings: SynthSettings,
             gaze_valid=np.asarray(gvalid, dtype=bool), control_xy=np.asarray(cxy, dtype=np.float32),
             fixation=np.asarray(fix, dtype=np.int32), kind=np.asarray(kinds, dtype=np.int8), ret=ret,
             terminated=bool(terminated), truncated=bool(truncated and not terminated),
-            seconds=time.perf_counter() - t0, env_seed=env_seed,
+            seconds=time.perf_counter() - t0, cpu_seconds=time.process_time() - c0, env_seed=env_seed,
         )
     finally:
         env.close()
@@ -239,28 +240,37 @@ def _progress_callback(progress: ProgressArg, total: int, desc: str) -> tuple[Ca
     return bar.update, bar
 
 
+def _settings(seed: int, max_steps: int, planner: PlannerConfig | None, gaze: GazeConfig | None) -> SynthSettings:
+    if max_steps < 1:
+        raise ConfigError(f"max_steps (--max-steps) must be >= 1, got {max_steps}")
+    return SynthSettings(seed=int(seed), max_steps=int(max_steps), planner=planner or PlannerConfig(),
+                         gaze=gaze or GazeConfig())
+
+
 def synthesize_game(game: str, *, episodes: int, seed: int = 0, max_steps: int = DEFAULT_MAX_STEPS,
                     out_dir: str | os.PathLike, progress: ProgressArg = True,
-                    settings: SynthSettings | None = None) -> Path:
+                    planner: PlannerConfig | None = None, gaze: GazeConfig | None = None) -> Path:
     """Generate ``episodes`` synthetic expert episodes of ``game``; return the written ``.pt`` path.
 
     Writes ``out_dir/<Game>/num_episodes_<episodes>_fs4_human.pt`` (official layout, terminal frames
     included), its ``.meta.json`` sidecar (``"source": "synthetic"``) and ``.gaze-aux.npz`` diagnostics.
-    ``progress``: True for a tqdm bar, False for none, or a callable receiving step increments.
-    ``settings`` overrides everything but ``seed``/``max_steps`` (which take precedence when both are given
-    explicitly through ``settings``, pass them there and leave the keywords at their defaults).
+    Episodes stop at ``max_steps`` agent steps (then marked truncated). ``progress``: True for a tqdm bar,
+    False for none, or a callable receiving step increments. ``planner``/``gaze`` override the defaults
+    (:class:`PlannerConfig`, :class:`GazeConfig`); the defaults are what the docs measure.
     """
-    from ..data.demos import DemoSet
-    from ..data.gabril_atari import gabril_atari_path, write_gabril_atari
     from ..envs.atari_games import canonical_game
 
     game = canonical_game(game)
     if episodes < 1:
-        raise ConfigError(f"--episodes must be >= 1, got {episodes}")
-    if max_steps < 1:
-        raise ConfigError(f"--max-steps must be >= 1, got {max_steps}")
-    if settings is None:
-        settings = SynthSettings(seed=int(seed), max_steps=int(max_steps))
+        raise ConfigError(f"episodes (--episodes) must be >= 1, got {episodes}")
+    return _synthesize(game, episodes, _settings(seed, max_steps, planner, gaze), out_dir, progress)
+
+
+def _synthesize(game: str, episodes: int, settings: SynthSettings, out_dir: str | os.PathLike,
+                progress: ProgressArg) -> Path:
+    from ..data.demos import DemoSet
+    from ..data.gabril_atari import gabril_atari_path, write_gabril_atari
+
     on_step, bar = _progress_callback(progress, episodes * settings.max_steps, game)
     recs: list[EpisodeRecord] = []
     try:
@@ -286,6 +296,7 @@ def synthesize_game(game: str, *, episodes: int, seed: int = 0, max_steps: int =
     repeats = sum(int((a[1:] == a[:-1]).sum()) for a in acts)
     pairs = sum(max(len(a) - 1, 0) for a in acts)
     seconds = sum(r.seconds for r in recs)
+    cpu = sum(r.cpu_seconds for r in recs)
     meta = {
         "source": "synthetic",
         "generator": {"name": GENERATOR_NAME, "version": GENERATOR_VERSION},
@@ -299,6 +310,7 @@ def synthesize_game(game: str, *, episodes: int, seed: int = 0, max_steps: int =
         "p_repeat_action": repeats / pairs if pairs else None,
         "gaze_valid_fraction": float(demo.gaze_valid.mean()),
         "agent_steps_per_s": float(lengths.sum() / seconds) if seconds > 0 else None,
+        "agent_steps_per_cpu_s": float(lengths.sum() / cpu) if cpu > 0 else None,
         "seconds": seconds,
         "protocol": {"env": f"{game}NoFrameskip-v4", "frame_skip": 4, "sticky_prob": settings.sticky_prob,
                      "frame": "84x84 grey INTER_AREA, max of raw frames 3-4", "noop_max": 0},
@@ -342,7 +354,8 @@ def is_complete(path: str | os.PathLike, settings: SynthSettings | None = None) 
 
 
 def ensure_synthetic_dataset(game: str, *, episodes: int, seed: int = 0, max_steps: int = DEFAULT_MAX_STEPS,
-                             data_root: str | os.PathLike | None = None, progress: ProgressArg = True) -> Path:
+                             data_root: str | os.PathLike | None = None, progress: ProgressArg = True,
+                             planner: PlannerConfig | None = None, gaze: GazeConfig | None = None) -> Path:
     """The cached synthetic data file for these settings, generating it first if it is not complete.
 
     Cache: ``<data_root>/synthetic/v<generator-version>/<settings-hash>/<Game>/num_episodes_<N>_fs4_human.pt``
@@ -353,9 +366,11 @@ def ensure_synthetic_dataset(game: str, *, episodes: int, seed: int = 0, max_ste
     from ..envs.atari_games import canonical_game
 
     game = canonical_game(game)
-    settings = SynthSettings(seed=int(seed), max_steps=int(max_steps))
+    if episodes < 1:
+        raise ConfigError(f"episodes must be >= 1, got {episodes}")
+    settings = _settings(seed, max_steps, planner, gaze)
     root = synthetic_cache_dir(settings, data_root)
     path = gabril_atari_path(root, game, episodes)
     if is_complete(path, settings):
         return path
-    return synthesize_game(game, episodes=episodes, out_dir=root, progress=progress, settings=settings)
+    return _synthesize(game, episodes, settings, root, progress)

@@ -36,3 +36,89 @@ SUITES = [
               tasks=tuple(task_id(g, variant) for g in GAMES), seeds=tuple(range(8)), budget="paper")
     for variant in VARIANTS
 ]
+
+
+# ---------------------------------------------------------------------------------------------------
+# Scaling studies (the paper's Fig. 5): GABRIL vs the amount of gaze and of gaze-included data.
+#
+# * gaze fraction: all demonstration episodes are used, but only the first ``f`` of the shuffled training
+#   frames keep their gaze (``gaze_fraction`` option; the engine's official rule), f in GAZE_FRACTIONS.
+#   Ids: ``<Game>-<variant>-gaze<f>-v0``, e.g. ``DemonAttack-confounded-gaze0.4-v0``.
+# * episodes: the first ``n`` gaze-included demonstration episodes (``num_episodes`` option), n in
+#   ``episode_counts(game)`` (powers of two up to the game's data, plus the whole set; capped by the data
+#   actually present). Ids: ``<Game>-<variant>-ep<n>-v0``, e.g. ``Seaquest-confounded-ep8-v0``.
+#
+# Registered for all 15 games and both variants (select with globs, e.g. ``'Alien-normal-gaze*'``); the
+# suites ``atari-gaze-fraction`` and ``atari-episodes`` hold the paper's two games, DemonAttack and Seaquest.
+# The paper's caption (Fig. 5) does not name the variant; the suites use the confounded one, where gaze
+# matters most; the normal-variant ids exist for the same study on unconfounded frames.
+# ---------------------------------------------------------------------------------------------------
+GAZE_FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)
+SCALING_GAMES = ("DemonAttack", "Seaquest")
+SCALING_VARIANT = "confounded"
+SCALING_KINDS = ("gaze_fraction", "episodes")
+
+
+def episode_counts(game: str) -> tuple[int, ...]:
+    """1, 2, 4, ... below the game's episode count, then the whole set (20; Seaquest 50)."""
+    from gabril_bench.envs.atari_games import MAX_EPISODES
+
+    top = MAX_EPISODES.get(game, 20)
+    counts, n = [], 1
+    while n < top:
+        counts.append(n)
+        n *= 2
+    return (*counts, top)
+
+
+def scaling_task_id(game: str, variant: str, kind: str, value: float) -> str:
+    if kind == "gaze_fraction":
+        return f"{game}-{variant}-gaze{float(value):.1f}-{VERSION}"
+    if kind == "episodes":
+        return f"{game}-{variant}-ep{int(value)}-{VERSION}"
+    raise ValueError(f"unknown scaling kind {kind!r}; use one of {SCALING_KINDS}")
+
+
+def scaling_tasks(game: str, kind: str, variant: str = SCALING_VARIANT,
+                  values: tuple[float, ...] | None = None) -> list[TaskSpec]:
+    """Task specs of one scaling study for ``game`` (``kind``: ``gaze_fraction`` or ``episodes``).
+
+    ``values`` picks other fractions/counts (register the returned specs with
+    ``gabril_bench.registry.tasks.register`` when they are not among the built-in ones).
+    """
+    if kind not in SCALING_KINDS:
+        raise ValueError(f"unknown scaling kind {kind!r}; use one of {SCALING_KINDS}")
+    if values is None:
+        values = GAZE_FRACTIONS if kind == "gaze_fraction" else episode_counts(game)
+    specs = []
+    for value in values:
+        if kind == "gaze_fraction":
+            options = {"game": game, "variant": variant, "gaze_fraction": float(value),
+                       "scaling": {"kind": kind, "value": float(value)}}
+            what = f"all demonstrations, gaze on {100 * float(value):.0f}% of the training frames"
+        else:
+            options = {"game": game, "variant": variant, "num_episodes": int(value), "gaze_fraction": 1.0,
+                       "scaling": {"kind": kind, "value": int(value)}}
+            what = f"the first {int(value)} gaze-included demonstration episodes"
+        specs.append(TaskSpec(
+            name=scaling_task_id(game, variant, kind, value), version=VERSION,
+            summary=f"Atari {game}, {variant}: {what} (Fig. 5 scaling study)",
+            factory="gabril_bench_tasks.atari.task:AtariTask", domain="atari", options=options,
+            tags=("atari", variant, "scaling", kind),
+        ))
+    return specs
+
+
+TASKS += [spec for game in GAMES for variant in VARIANTS for kind in SCALING_KINDS
+          for spec in scaling_tasks(game, kind, variant)]
+
+SUITES += [
+    SuiteSpec(name="atari-gaze-fraction", version=VERSION,
+              summary="Fig. 5a-b: GABRIL with gaze on 20-100% of the frames, DemonAttack and Seaquest (confounded)",
+              tasks=tuple(t.name for g in SCALING_GAMES for t in scaling_tasks(g, "gaze_fraction")),
+              methods=("bc", "gabril"), seeds=tuple(range(8)), budget="paper"),
+    SuiteSpec(name="atari-episodes", version=VERSION,
+              summary="Fig. 5c-d: GABRIL vs the number of gaze-included episodes, DemonAttack and Seaquest (confounded)",
+              tasks=tuple(t.name for g in SCALING_GAMES for t in scaling_tasks(g, "episodes")),
+              methods=("bc", "gabril"), seeds=tuple(range(8)), budget="paper"),
+]

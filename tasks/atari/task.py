@@ -77,7 +77,7 @@ class AtariTask:
             s = self._synthetic_settings(request)
             path = ensure_synthetic_dataset(self.game, episodes=s["episodes"], seed=s["seed"],
                                             max_steps=s["max_steps"], data_root=request.data_root, progress=progress)
-        demo = read_gabril_atari(path)
+        demo = read_gabril_atari(path, clip_gaze=True)  # the official loader clips gaze to [0, 1]
         n = request.num_episodes if request.num_episodes is not None else min(20, demo.num_episodes)
         return demo.first_episodes(min(n, demo.num_episodes)) if n < demo.num_episodes else demo
 

@@ -11,6 +11,7 @@ from gabril_bench.data.gabril_atari import gabril_atari_path, read_gabril_atari,
 from gabril_bench.data.safe_load import load_array_dict
 from gabril_bench.envs.atari_games import GAMES, NUM_ACTIONS
 from gabril_bench.synthetic import generate
+from gabril_bench.synthetic.expert import PlannerConfig
 from gabril_bench.synthetic.generate import (
     GENERATOR_VERSION,
     SynthSettings,
@@ -21,6 +22,7 @@ from gabril_bench.synthetic.generate import (
 )
 
 STEPS = 30
+CHEAP = PlannerConfig(horizon=8, n_mutations=1, max_first_actions=3)  # plumbing tests need no good play
 
 
 def _check_file(path, game, steps, episodes=1):
@@ -64,7 +66,7 @@ def test_tiny_dataset_round_trips_all_games(tmp_path, game):
 
 
 def test_same_seed_same_bytes_other_seed_differs(tmp_path):
-    kw = dict(episodes=2, max_steps=12, progress=False)
+    kw = dict(episodes=2, max_steps=12, progress=False, planner=CHEAP)
     a = load_array_dict(synthesize_game("Breakout", seed=3, out_dir=tmp_path / "a", **kw))
     b = load_array_dict(synthesize_game("Breakout", seed=3, out_dir=tmp_path / "b", **kw))
     c = load_array_dict(synthesize_game("Breakout", seed=4, out_dir=tmp_path / "c", **kw))
@@ -76,39 +78,38 @@ def test_same_seed_same_bytes_other_seed_differs(tmp_path):
 
 
 def test_first_episodes_do_not_depend_on_the_episode_count(tmp_path):
-    one = read_gabril_atari(synthesize_game("Freeway", episodes=1, seed=0, max_steps=10, out_dir=tmp_path / "1",
-                                            progress=False))
-    two = read_gabril_atari(synthesize_game("Freeway", episodes=2, seed=0, max_steps=10, out_dir=tmp_path / "2",
-                                            progress=False))
+    kw = dict(seed=0, max_steps=10, progress=False, planner=CHEAP)
+    one = read_gabril_atari(synthesize_game("Freeway", episodes=1, out_dir=tmp_path / "1", **kw))
+    two = read_gabril_atari(synthesize_game("Freeway", episodes=2, out_dir=tmp_path / "2", **kw))
     assert np.array_equal(one.frames, two.first_episodes(1).frames)
     assert np.array_equal(one.gaze_xy, two.first_episodes(1).gaze_xy)
 
 
 def test_ensure_reuses_complete_files_and_redoes_incomplete_ones(tmp_path, monkeypatch):
-    path = ensure_synthetic_dataset("Breakout", episodes=1, seed=0, max_steps=8, data_root=tmp_path, progress=False)
+    kw = dict(episodes=1, max_steps=8, data_root=tmp_path, progress=False, planner=CHEAP)
+    path = ensure_synthetic_dataset("Breakout", seed=0, **kw)
     assert f"synthetic/v{GENERATOR_VERSION}/" in path.as_posix()
     assert path.parent.name == "Breakout"
     meta = json.loads(sidecar_path(path).read_text())
     assert meta["settings_hash"] == path.parent.parent.name
     calls = []
-    real = generate.synthesize_game
-    monkeypatch.setattr(generate, "synthesize_game", lambda *a, **k: calls.append(1) or real(*a, **k))
-    assert ensure_synthetic_dataset("Breakout", episodes=1, seed=0, max_steps=8, data_root=tmp_path,
-                                    progress=False) == path
+    real = generate._synthesize
+    monkeypatch.setattr(generate, "_synthesize", lambda *a, **k: calls.append(1) or real(*a, **k))
+    assert ensure_synthetic_dataset("Breakout", seed=0, **kw) == path
     assert calls == []  # cached
     sidecar_path(path).unlink()  # as if the run died between the data file and its sidecar
     assert not is_complete(path)
-    ensure_synthetic_dataset("Breakout", episodes=1, seed=0, max_steps=8, data_root=tmp_path, progress=False)
+    ensure_synthetic_dataset("Breakout", seed=0, **kw)
     assert calls == [1] and is_complete(path)
     # other settings live in another folder
-    other = ensure_synthetic_dataset("Breakout", episodes=1, seed=1, max_steps=8, data_root=tmp_path,
-                                     progress=False)
+    other = ensure_synthetic_dataset("Breakout", seed=1, **kw)
     assert other.parent.parent != path.parent.parent
 
 
 def test_settings_hash_changes_with_settings():
     assert generate.settings_hash(SynthSettings(seed=0)) != generate.settings_hash(SynthSettings(seed=1))
     assert generate.settings_hash(SynthSettings()) == generate.settings_hash(SynthSettings())
+    assert generate.settings_hash(SynthSettings()) != generate.settings_hash(SynthSettings(planner=CHEAP))
 
 
 def test_cli_writes_official_layout(tmp_path, capsys):

@@ -36,11 +36,11 @@ from .scenarios import lane_coordinates
 
 EGO_LENGTH = 5.0
 PATH_HALF_WIDTH = 2.3  # lateral distance from the path centre that counts as "in my path" [m]
-IDM_A, IDM_B, IDM_S0, IDM_T = 2.5, 3.0, 3.0, 1.2
+IDM_A, IDM_B, IDM_S0, IDM_T = 3.0, 3.0, 3.0, 1.2
 A_LAT = 2.5  # comfortable lateral acceleration in curves [m/s^2]
 HORIZON_S, DT_PRED = 6.0, 0.2
-CONFLICT_RADIUS, CONFLICT_SLACK = 3.8, 1.5
-A_GO = 2.0
+CONFLICT_RADIUS, CONFLICT_SLACK = 3.8, 1.2
+A_GO = 2.5
 
 
 @dataclass
@@ -249,7 +249,7 @@ class ExpertDriver:
         """Would going now put the ego in the zone together with another vehicle? Also the watched vehicles."""
         times = np.arange(0.0, HORIZON_S + 1e-9, DT_PRED)
         v_cross = min(self._desired_speed(s_local, v), 9.0)
-        if leader is not None and self._leader_gap < 25.0:
+        if leader is not None and self._leader_gap < 25.0 and self._leader_speed > 1.0:
             v_cross = min(v_cross, max(self._leader_speed, 2.0))  # a slow leader keeps us in the zone longer
         sp = np.minimum(v + A_GO * times, max(v_cross, v))
         dist = np.concatenate([[0.0], np.cumsum((sp[1:] + sp[:-1]) / 2 * DT_PRED)])
@@ -327,7 +327,7 @@ class ExpertDriver:
             targets.append(Target(id(leader), np.array(leader.position), 3.0 if gap < 35 else 1.5,
                                   "hazard" if type(leader).__name__ == "HazardVehicle" else "leader"))
 
-        if self._in_zone and gap > 8.0:
+        if self._in_zone and gap > 8.0 and v < v_des - 0.5:
             a = max(a, 1.5)  # do not dawdle in the junction
         # ---- yield zones
         st.yielding = False

@@ -113,7 +113,7 @@ _SEEN = (
     ScenarioSpec("intersection", "seen", 101, 201,
                  "unsignalised junction, straight on from the minor road, yield to crossing traffic",
                  "VanillaNonSignalizedTurnEncounterStopsign / BlockedIntersection / CrossingBicycleFlow",
-                 maneuver="straight", density=1.0, traffic_speed=(8.0, 10.0), cruise_speed=9.0, time_limit_s=35.0),
+                 maneuver="straight", density=1.0, traffic_speed=(8.0, 10.0), cruise_speed=9.0, time_limit_s=45.0),
     ScenarioSpec("merge", "seen", 102, 202,
                  "on-ramp merge into slow two-lane traffic before the ramp ends",
                  "MergerIntoSlowTrafficV2", lanes=2, density=1.0, traffic_speed=(11.0, 15.0), cruise_speed=14.0,
@@ -560,7 +560,7 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     IntersectionEnv._make_road(stub)  # highway-env's junction geometry (priority road: west-east)
     road = cls["road"](network=stub.road.network, np_random=rng, record_history=False)
     lo, hi = spec.traffic_speed
-    p_main = min(0.9, 0.025 * spec.density)  # per policy step, per priority approach
+    p_main = min(0.9, 0.015 * spec.density)  # per policy step, per priority approach
     p_minor = min(0.5, 0.01 * spec.density)
     rule = _intersection_yield_rule(road)
 
