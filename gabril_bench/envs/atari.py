@@ -35,7 +35,6 @@
 from __future__ import annotations
 
 import functools
-from collections import deque
 from typing import Any
 
 import ale_py
@@ -68,7 +67,7 @@ def make_base_env(game: str) -> gym.Env:
     return env
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def num_actions(game: str) -> int:
     """Size of the game's minimal action set (the policy's action space)."""
     env = make_base_env(game)
@@ -121,7 +120,7 @@ class StickyAction(gym.Wrapper):
 class MaxAndSkip(gym.Wrapper):
     """Repeat the action for ``skip`` raw frames, sum rewards, return the max of the last two raw RGB frames.
 
-    Stops early when a raw frame ends the episode. As in the official (baselines-style) wrapper the two-frame
+    Stops early when a raw frame ends the episode. As in baselines'/SB3's ``MaxAndSkipEnv`` the two-frame
     buffer persists across steps, so an episode that ends on raw frame 1 or 2 returns a max that involves the
     previous step's frames; that terminal observation is never shown to a policy. ``reset`` returns the raw
     reset frame. With ``fast=True`` (the default, requires the inner env to be :class:`StickyAction`) the
@@ -155,7 +154,7 @@ class MaxAndSkip(gym.Wrapper):
                 break
         if self.fast:
             info = self.env.unwrapped._get_info()
-        return self._buf.max(axis=0), total, terminated, truncated, info
+        return np.maximum(self._buf[0], self._buf[1]), total, terminated, truncated, info
 
 
 class FireReset(gym.Wrapper):
@@ -199,23 +198,21 @@ class FrameStack(gym.Wrapper):
         if k < 1:
             raise ValueError(f"frame_stack must be >= 1, got {k}")
         self.k = int(k)
-        self._frames: deque[np.ndarray] = deque(maxlen=self.k)
         h, w = env.observation_space.shape
+        self._stack = np.zeros((self.k, h, w), dtype=np.uint8)  # oldest first, current last
         self.observation_space = spaces.Box(0, 255, (self.k, h, w), np.uint8)
-
-    def _obs(self) -> np.ndarray:
-        return np.stack(self._frames, axis=0)
 
     def reset(self, **kwargs):
         frame, info = self.env.reset(**kwargs)
-        for _ in range(self.k):
-            self._frames.append(frame)
-        return self._obs(), info
+        self._stack[:] = frame
+        return self._stack.copy(), info
 
     def step(self, action):
         frame, reward, terminated, truncated, info = self.env.step(action)
-        self._frames.append(frame)
-        return self._obs(), reward, terminated, truncated, info
+        if self.k > 1:
+            self._stack[:-1] = self._stack[1:]
+        self._stack[-1] = frame
+        return self._stack.copy(), reward, terminated, truncated, info
 
 
 class StepCap(gym.Wrapper):

@@ -6,11 +6,18 @@ number of agent steps (at most ``max_episode_steps + 1``, see the step-cap note 
 
 :func:`evaluate_atari` keeps ``num_envs`` such envs in one process and, at every step, passes the observations
 of all running episodes to the policy in ONE batched call; when an episode ends, the next pending episode starts
-in its slot. Because every episode is reset with its own seed (which re-seeds ALE and the sticky-action RNG and
-reloads the ROM), an episode's trajectory depends only on its seed and on the policy's answers for its own
-observations. So for any policy whose answer for a sample does not depend on the rest of the batch, the
-results equal :func:`evaluate_atari_sequential` (one env, batch-1 calls) episode by episode; a float network can
-differ only where batched and batch-1 kernels round differently and the argmax is a near-tie.
+in its slot. With ``num_workers > 0`` the envs live in worker subprocesses instead (one policy call per worker
+step, round-robin, so env stepping overlaps the policy). Because every episode is reset with its own seed (which
+re-seeds ALE and the sticky-action RNG and reloads the ROM), an episode's trajectory depends only on its seed and
+on the policy's answers for its own observations. So for any policy whose answer for a sample does not depend on
+the rest of the batch, the results equal :func:`evaluate_atari_sequential` (one env, batch-1 calls) episode by
+episode; a float network can differ only where batched and batch-1 kernels round differently and the argmax is a
+near-tie.
+
+ale-py's ``AtariVectorEnv`` is not used: its sticky actions are ALE's own (``repeat_action_probability``, drawn
+from ALE's RNG, not the env's ``np_random`` as the official wrapper does), it clips rewards, fire-resets every game
+and noop-starts by default, and its frame preprocessing is its own C++ code, so its trajectories cannot be made
+identical to the protocol's.
 """
 
 from __future__ import annotations
@@ -81,6 +88,58 @@ def _result(slot: _Slot, seed: int, terminated: bool, truncated: bool, info: dic
     )
 
 
+class _EnvGroup:
+    """``n_slots`` protocol envs working through a fixed list of episodes (a slot takes the next one when free)."""
+
+    def __init__(self, game: str, episodes: list[int], seed: int, n_slots: int, env_kwargs: dict):
+        self.seed = seed
+        self._pending: Iterator[int] = iter(episodes)
+        self.slots = [_Slot(make_atari_env(game, **env_kwargs)) for _ in range(max(1, min(n_slots, len(episodes))))]
+        self.active: list[int] = []
+
+    def _start(self, i: int) -> bool:
+        e = next(self._pending, None)
+        if e is None:
+            return False
+        slot = self.slots[i]
+        slot.episode, slot.score, slot.length, slot.t0 = e, 0.0, 0, time.perf_counter()
+        slot.obs, _ = slot.env.reset(seed=episode_seed(self.seed, e))
+        return True
+
+    def start(self) -> np.ndarray:
+        self.active = [i for i in range(len(self.slots)) if self._start(i)]
+        return self.batch()
+
+    def batch(self) -> np.ndarray:
+        """Observations of the running episodes, in ``self.active`` order (empty when all are done)."""
+        if not self.active:
+            return np.zeros((0,), np.uint8)
+        return np.stack([self.slots[i].obs for i in self.active], axis=0)
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, list[EpisodeResult]]:
+        """Step every running episode with its action; returns the next batch and the episodes that ended."""
+        finished: list[EpisodeResult] = []
+        still: list[int] = []
+        for i, action in zip(self.active, actions):
+            slot = self.slots[i]
+            obs, reward, terminated, truncated, info = slot.env.step(int(action))
+            slot.score += float(reward)
+            slot.length += 1
+            if terminated or truncated:
+                finished.append(_result(slot, self.seed, terminated, truncated, info))
+                if self._start(i):
+                    still.append(i)
+            else:
+                slot.obs = obs
+                still.append(i)
+        self.active = still
+        return self.batch(), finished
+
+    def close(self) -> None:
+        for slot in self.slots:
+            slot.env.close()
+
+
 def evaluate_atari(
     policy: PolicyFn,
     game: str,
@@ -92,6 +151,7 @@ def evaluate_atari(
     max_episode_steps: int = MAX_EPISODE_STEPS,
     num_envs: int | None = None,
     sticky_prob: float = STICKY_PROB,
+    num_workers: int = 0,
     progress: bool = True,
 ) -> list[EpisodeResult]:
     """Evaluate ``policy`` on ``episodes`` protocol episodes, stepping up to ``num_envs`` envs together.
@@ -99,55 +159,109 @@ def evaluate_atari(
     ``policy`` maps uint8 ``(B, frame_stack, 84, 84)`` observations to int actions ``(B,)`` (or ``(B, A)``
     scores, argmax-ed). With ``confounded=True`` each env draws its own previous chosen action's digit.
     Returns one :class:`EpisodeResult` per episode, ordered by episode index.
+
+    ``num_workers=0`` (default) steps all envs in this process, one batched policy call per step.
+    ``num_workers=W > 0`` spreads the envs over W worker processes (episode e goes to worker e mod W) and calls
+    the policy once per worker step, round-robin, so the workers step their envs while the policy runs on
+    another worker's batch. That pays off when spare CPU cores exist (for example a GPU policy on a many-core
+    machine); on a 2-core machine whose policy already uses both cores it only adds contention. Results are
+    identical in every mode.
     """
     if episodes <= 0:
         return []
     game = canonical_game(game)
     n = max(1, min(int(num_envs or DEFAULT_NUM_ENVS), episodes))
-    envs = [
-        make_atari_env(game, frame_stack=frame_stack, sticky_prob=sticky_prob,
-                       max_episode_steps=max_episode_steps, confounded=confounded)
-        for _ in range(n)
-    ]
-    pending: Iterator[int] = iter(range(episodes))
-    results: list[EpisodeResult] = []
+    env_kwargs = dict(frame_stack=frame_stack, sticky_prob=sticky_prob, max_episode_steps=max_episode_steps,
+                      confounded=confounded)
     bar = _progress(episodes, progress, f"eval {game}")
+    results: list[EpisodeResult] = []
 
-    def start(slot: _Slot) -> bool:
-        e = next(pending, None)
-        if e is None:
-            return False
-        slot.episode, slot.score, slot.length, slot.t0 = e, 0.0, 0, time.perf_counter()
-        slot.obs, _ = slot.env.reset(seed=episode_seed(seed, e))
-        return True
+    def collect(finished: list[EpisodeResult]) -> None:
+        results.extend(finished)
+        if bar is not None and finished:
+            bar.update(len(finished))
 
-    active = [s for s in (_Slot(env) for env in envs) if start(s)]
     try:
-        while active:
-            batch = np.stack([s.obs for s in active], axis=0)
-            actions = _to_actions(policy(batch), len(active))
-            still: list[_Slot] = []
-            for slot, action in zip(active, actions):
-                obs, reward, terminated, truncated, info = slot.env.step(int(action))
-                slot.score += float(reward)
-                slot.length += 1
-                if terminated or truncated:
-                    results.append(_result(slot, seed, terminated, truncated, info))
-                    if bar is not None:
-                        bar.update(1)
-                    if start(slot):
-                        still.append(slot)
-                else:
-                    slot.obs = obs
-                    still.append(slot)
-            active = still
+        if num_workers <= 0:
+            group = _EnvGroup(game, list(range(episodes)), seed, n, env_kwargs)
+            try:
+                batch = group.start()
+                while len(batch):
+                    batch, finished = group.step(_to_actions(policy(batch), len(batch)))
+                    collect(finished)
+            finally:
+                group.close()
+        else:
+            _run_workers(policy, game, episodes, seed, n, min(int(num_workers), episodes), env_kwargs, collect)
     finally:
         if bar is not None:
             bar.close()
-        for env in envs:
-            env.close()
     results.sort(key=lambda r: r.episode)
     return results
+
+
+class _Worker:
+    """A worker subprocess (see :mod:`._eval_worker`) talking over two pipes."""
+
+    def __init__(self, init: tuple):
+        import os
+        import subprocess
+        import sys
+        from multiprocessing.connection import Connection
+
+        down_r, down_w = os.pipe()
+        up_r, up_w = os.pipe()
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "gabril_bench.envs._eval_worker", str(down_r), str(up_w)],
+            pass_fds=(down_r, up_w), env=env, stdin=subprocess.DEVNULL,
+        )
+        os.close(down_r)
+        os.close(up_w)
+        self.tx = Connection(down_w, readable=False)
+        self.rx = Connection(up_r, writable=False)
+        self.tx.send(init)
+
+    def close(self) -> None:
+        for conn in (self.tx, self.rx):
+            try:
+                conn.close()
+            except OSError:
+                pass
+        try:
+            self.proc.wait(timeout=10)
+        except Exception:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def _run_workers(policy: PolicyFn, game: str, episodes: int, seed: int, n: int, workers: int,
+                 env_kwargs: dict, collect) -> None:
+    per = -(-n // workers)
+    procs: list[_Worker] = []
+    try:
+        for w in range(workers):
+            procs.append(_Worker((game, list(range(w, episodes, workers)), seed, per, env_kwargs)))
+        live = list(range(workers))
+        while live:
+            still = []
+            for w in live:  # round-robin: worker w steps while the policy runs on the next worker's batch
+                try:
+                    status, batch, finished = procs[w].rx.recv()
+                except EOFError:
+                    raise RuntimeError(f"Atari eval worker {w} exited unexpectedly (see its stderr above)") from None
+                if status != "ok":
+                    raise RuntimeError(f"Atari eval worker {w} failed:\n{batch}")
+                collect(finished)
+                if len(batch):
+                    procs[w].tx.send(_to_actions(policy(batch), len(batch)))
+                    still.append(w)
+                else:
+                    procs[w].tx.send(None)
+            live = still
+    finally:
+        for proc in procs:
+            proc.close()
 
 
 def evaluate_atari_sequential(

@@ -94,7 +94,7 @@ def plot_game_scores(df: pd.DataFrame, out_dir: str | Path, *, reps: int = 1000,
         ax.set_xticks(np.arange(len(games)))
         ax.set_xticklabels(games, rotation=30, ha="right")
         ax.set_ylabel("score (mean over seeds)")
-        n_seeds = sorted(block.groupby(["game", "column"])["train_seed"].nunique().unique())
+        n_seeds = sorted(int(v) for v in block.groupby(["game", "column"])["train_seed"].nunique().unique())
         ax.set_title(f"{domain}, {variant}: per-game scores (95% bootstrap CI over seeds; seeds {n_seeds})",
                      fontsize=9)
         ax.legend(fontsize=7, ncol=min(4, len(methods)))
@@ -134,7 +134,7 @@ def plot_aggregates(df: pd.DataFrame, out_dir: str | Path, *, reps: int = 2000, 
             ax.grid(axis="x", alpha=0.3)
         axes[0].set_yticks(y)
         axes[0].set_yticklabels(names)
-        seeds = sorted({n for r in table.rows for n in r.seeds})
+        seeds = sorted({int(n) for r in table.rows for n in r.seeds})
         fig.suptitle(f"{table.title} ({len(table.tasks)} tasks, seeds {seeds}; "
                      f"{100 * table.ci:.0f}% stratified bootstrap CI, {table.reps} reps)", fontsize=9)
         fig.tight_layout()
@@ -205,7 +205,7 @@ def plot_scaling(df: pd.DataFrame, out_dir: str | Path) -> list[Path]:
             ax.set_xscale("log", base=2)
         ax.set_xlabel(KIND_LABELS.get(kind, kind))
         ax.set_ylabel("score (mean over seeds)")
-        seeds = sorted(block["seeds"].unique())
+        seeds = sorted(int(v) for v in block["seeds"].unique())
         ax.set_title(f"{game} ({variant}); band: +-1 sd over seeds (seeds {seeds})", fontsize=9)
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
@@ -242,7 +242,7 @@ def plot_driving(df: pd.DataFrame, out_dir: str | Path, *, reps: int = 1000, see
     ax.set_xticks(np.arange(len(methods)))
     ax.set_xticklabels(_labels(methods), rotation=30, ha="right")
     ax.set_ylabel("driving score (%)")
-    n_seeds = sorted(per.groupby(["variant", "column"])["train_seed"].nunique().unique())
+    n_seeds = sorted(int(v) for v in per.groupby(["variant", "column"])["train_seed"].nunique().unique())
     ax.set_title(f"Driving score, seen vs unseen routes (95% bootstrap CI over seeds; seeds {n_seeds})",
                  fontsize=9)
     ax.legend(fontsize=8)

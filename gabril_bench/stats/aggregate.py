@@ -193,6 +193,9 @@ def render_table(table: AggregateTable, fmt: str = "markdown") -> str:
             poi = [r.poi.point, r.poi.low, r.poi.high] if r.poi else ["", "", ""]
             w.writerow([table.title, r.method, r.tasks, "/".join(map(str, r.seeds)), *vals, *poi])
         return buf.getvalue()
+    if not table.rows:
+        notes = "".join(f"- left out: {n}\n" for n in table.notes)
+        return f"### {table.title}\n\n(no task has a {table.normalisation}-normalised score)\n\n{notes}"
     pct = table.normalisation in ("bc", "human")
     header = ["Method", "Tasks", "Seeds", *[STAT_NAMES[k] for k in stat_keys], "P(>BC)"]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] + [":-:"] * (len(header) - 1)) + "|"]

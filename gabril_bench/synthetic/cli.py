@@ -54,8 +54,12 @@ def parse_games(spec: str) -> list[str]:
 def _worker(game: str, episodes: int, seed: int, max_steps: int, out: str, queue: Any) -> tuple[str, str, dict]:
     import json
 
+    import ale_py
+
     from ..data.gabril_atari import sidecar_path
     from .generate import synthesize_game
+
+    ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Error)  # no ALE banner per env (this process only)
 
     pending = [0]
 

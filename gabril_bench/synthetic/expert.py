@@ -124,7 +124,7 @@ class LookaheadExpert:
         """Change the action of one macro-length stretch, or resample the tail."""
         cfg, rng = self.cfg, self.rng
         out = list(plan)
-        if rng.random() < 0.5:
+        if rng.random() < 0.5 or len(out) <= cfg.macro_min:
             start = int(rng.integers(0, len(out)))
             d = int(rng.integers(cfg.macro_min, cfg.macro_max + 1))
             a = int(rng.integers(self.n_actions))
@@ -153,8 +153,8 @@ class LookaheadExpert:
         return cands
 
     # ------------------------------------------------------------------ rollouts
-    def _rollout(self, root: Any, plan: list[int]) -> tuple[float, float, float, list[np.ndarray]]:
-        """Return (discounted reward, discounted loss weight, novelty, RAM samples) of ``plan`` from ``root``."""
+    def _rollout(self, root: Any, plan: list[int]) -> tuple[float, float, list[np.ndarray]]:
+        """Return (discounted reward, discount at a life loss or 0, RAM samples) of ``plan`` from ``root``."""
         ale, cfg = self.ale, self.cfg
         ale.restoreState(root)
         lives0 = ale.lives()
@@ -184,7 +184,7 @@ class LookaheadExpert:
                 rams.append(ale.getRAM())
             disc *= cfg.gamma
         self.frames_simulated += frames
-        return ret, loss, 0.0, rams
+        return ret, loss, rams
 
     def _distance_table(self) -> np.ndarray:
         """(RAM size, 256) distance from each value to the nearest value visited since the last reset."""
@@ -217,7 +217,7 @@ class LookaheadExpert:
         scale = self.reward_scale if self.reward_scale > 0 else 1.0
         dist = self._distance_table()
         scores = np.empty(len(cands))
-        for i, ((ret, loss, _, rams), p) in enumerate(zip(raw, cands)):
+        for i, ((ret, loss, rams), p) in enumerate(zip(raw, cands)):
             s = ret / scale - cfg.life_penalty * loss + cfg.novelty_weight * self._novelty(rams, dist)
             if p[0] == self.current:
                 s += cfg.persist_bonus

@@ -131,7 +131,7 @@ def record_episode(game: str, *, episode: int, settings: SynthSettings,
         terminated = truncated = False
         t0, c0 = time.perf_counter(), time.process_time()
         frame = obs[-1]
-        for t in range(settings.max_steps):
+        for _ in range(settings.max_steps):
             ctrl_map = probe_controllable(
                 ale, action_set, _probe_actions(n_actions, expert.current, settings.probe_actions, probe_rng),
                 steps=settings.probe_steps, threshold=settings.gaze.control_threshold,

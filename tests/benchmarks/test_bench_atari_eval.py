@@ -29,6 +29,7 @@ EPISODES = int(os.environ.get("GABRIL_BENCH_EVAL_EPISODES", "16"))
 MAX_STEPS = 300
 NUM_ENVS = 16
 SEED = 1
+MIN_SPEEDUP = float(os.environ.get("GABRIL_BENCH_EVAL_MIN_SPEEDUP", "3.0"))
 
 
 def make_cnn(in_ch: int, num_actions: int) -> nn.Module:
@@ -112,4 +113,4 @@ def test_bench_vector_eval_vs_sequential(benchmark):
     benchmark.extra_info.update(info)
     print("\n" + "\n".join(f"  {k}: {v}" for k, v in info.items()))
     assert len(vec) == len(seq) == EPISODES
-    assert ratio >= 3.0, f"batched eval only {ratio:.2f}x faster than sequential: {info}"
+    assert ratio >= MIN_SPEEDUP, f"batched eval only {ratio:.2f}x faster than sequential: {info}"

@@ -121,7 +121,7 @@ def test_confounded_env_draws_previous_chosen_action():
     assert d[:, REGION[0], REGION[1]].sum() > 0
     d[:, REGION[0], REGION[1]] = 0
     assert not d.any()  # nothing outside the digit region
-    prev_diff = None
+    prev_diff, prev_a = None, None
     for a in [5, 5, 12, 0, 17, 9]:
         on, rn, *_ = normal.step(a)
         oc, rc, *_ = conf.step(a)
@@ -130,8 +130,8 @@ def test_confounded_env_draws_previous_chosen_action():
         d = _diff(oc, on)
         for k in range(2):
             np.testing.assert_array_equal(oc[k], np.minimum(on[k].astype(int) + g[a], 255))
-        if prev_diff is not None and a != prev_a:
-            assert (d != prev_diff).any()
+        if prev_a is not None and a != prev_a:
+            assert (d != prev_diff).any()  # the drawn digit follows the action
         prev_diff, prev_a = d, a
     # the normal variant is untouched: it equals an env built without the confounder flag at all
     plain = make_atari_env("Seaquest", frame_stack=2)

@@ -83,3 +83,16 @@ def test_bad_policy_output_and_empty():
     with pytest.raises(ValueError):
         evaluate_atari(lambda obs: np.zeros(obs.shape[0] + 1, np.int64), "Pong", episodes=2, seed=0,
                        max_episode_steps=3, progress=False)
+
+
+def test_worker_processes_give_identical_results():
+    kw = dict(episodes=3, seed=2, max_episode_steps=300, progress=False)
+    workers = evaluate_atari(HashPolicy(6), "Qbert", num_envs=2, num_workers=2, **kw)
+    seq = evaluate_atari_sequential(HashPolicy(6), "Qbert", **kw)
+    assert key(workers) == key(seq)
+
+
+def test_worker_failure_is_reported():
+    with pytest.raises(RuntimeError, match="worker 0 failed"):
+        evaluate_atari(HashPolicy(4), "Breakout", episodes=1, seed=0, num_workers=1, frame_stack=0,
+                       progress=False)

@@ -128,3 +128,11 @@ def test_cli_rejects_unknown_game(tmp_path, capsys):
 
     assert main(["data", "synthesize", "--games", "nosuchgame", "--episodes", "1", "--out", str(tmp_path)]) == 2
     assert "unknown Atari game" in capsys.readouterr().err
+
+
+def test_recorded_actions_equal_unrecorded_play():
+    """The gaze probe changes nothing: recording and plain play (as expert_vs_random measures) agree."""
+    s = SynthSettings(seed=2, max_steps=15, planner=CHEAP)
+    rec = generate.record_episode("Assault", episode=0, settings=s)
+    play = generate.play_episode("Assault", episode=0, settings=s)
+    assert np.array_equal(rec.actions, play["actions"]) and rec.ret == play["return"]

@@ -39,7 +39,7 @@ PATH_HALF_WIDTH = 2.3  # lateral distance from the path centre that counts as "i
 IDM_A, IDM_B, IDM_S0, IDM_T = 3.0, 3.0, 3.0, 1.2
 A_LAT = 2.5  # comfortable lateral acceleration in curves [m/s^2]
 HORIZON_S, DT_PRED = 6.0, 0.2
-CONFLICT_RADIUS, CONFLICT_SLACK = 3.8, 1.2
+CONFLICT_RADIUS, CONFLICT_SLACK = 4.3, 1.2
 A_GO = 2.5
 
 
@@ -182,6 +182,18 @@ class ExpertDriver:
                 best = min(best, math.sqrt(v_curve ** 2 + 2 * 2.0 * max(d - 4.0, 0.0)))
         return max(best, 2.0)
 
+    def _curve_speed(self, s_local: float, length: float) -> float:
+        """Lowest curvature-limited speed over the next ``length`` metres of the plan."""
+        best = math.inf
+        _, prev_h = self._path_point(s_local, 0.0)
+        for d in np.arange(3.0, max(length, 3.0) + 3.0, 3.0):
+            _, h = self._path_point(s_local, float(d))
+            kappa = abs((h - prev_h + np.pi) % (2 * np.pi) - np.pi) / 3.0
+            prev_h = h
+            if kappa > 1e-3:
+                best = min(best, math.sqrt(A_LAT / kappa))
+        return best
+
     def _idm(self, v: float, v_des: float, gap: float, v_lead: float, s0: float = IDM_S0) -> float:
         s_star = s0 + max(0.0, v * IDM_T + v * (v - v_lead) / (2 * math.sqrt(IDM_A * IDM_B)))
         return IDM_A * (1 - (v / max(v_des, 0.1)) ** 4 - (s_star / max(gap, 0.1)) ** 2)
@@ -248,7 +260,7 @@ class ExpertDriver:
                        leader) -> tuple[bool, list]:
         """Would going now put the ego in the zone together with another vehicle? Also the watched vehicles."""
         times = np.arange(0.0, HORIZON_S + 1e-9, DT_PRED)
-        v_cross = min(self._desired_speed(s_local, v), 9.0)
+        v_cross = min(self._desired_speed(s_local, v), 9.0, self._curve_speed(s_local, zone["exit"] - s_route))
         if leader is not None and self._leader_gap < 25.0 and self._leader_speed > 1.0:
             v_cross = min(v_cross, max(self._leader_speed, 2.0))  # a slow leader keeps us in the zone longer
         sp = np.minimum(v + A_GO * times, max(v_cross, v))
@@ -268,6 +280,8 @@ class ExpertDriver:
         for k, o in enumerate(others):
             if o is leader or (lat[k] < PATH_HALF_WIDTH and ahead[k] > -EGO_LENGTH and ahead[k] < 1.0):
                 continue
+            if float(getattr(o, "speed", 0.0)) < 0.5:
+                continue  # waiting vehicles (they give way to us); parked ones in the path are the leader's job
             fut = self._predict(o, times)
             d = np.linalg.norm(ego_pts[:, None, :] - fut[None, :, :], axis=-1)
             close = (np.abs(t_in[:, None] - times[None, :]) <= CONFLICT_SLACK) & (d < CONFLICT_RADIUS)
@@ -297,6 +311,24 @@ class ExpertDriver:
             elif d < 0 and -d - EGO_LENGTH < r[0]:
                 r = (-d - EGO_LENGTH, float(o.speed), o)
         return (*f, *r)
+
+    def _beyond_busy(self, lane_index, others: list) -> bool:
+        """Is someone alongside in the lane beyond the target lane (it might move into the same gap)?"""
+        _from, _to, lid = lane_index
+        if not 0 <= lid < len(self.net.graph[_from][_to]):
+            return False
+        lane = self.net.get_lane(lane_index)
+        s_ego, _ = lane.local_coordinates(self.env.ego.position)
+        if not others:
+            return False
+        lon, lat = lane_coordinates(lane, np.array([o.position for o in others]))
+        toward = 1.0 if lid < self.state.plan[self.state.plan_i][2] else -1.0  # lateral direction to the target
+        for k, o in enumerate(others):
+            if abs(lat[k]) < 2.5 and abs(lon[k] - s_ego) < 12.0:
+                v_lat = o.speed * math.sin(o.heading - lane.heading_at(lon[k]))
+                if toward * v_lat > 0.1:
+                    return True  # it is already moving over
+        return False
 
     @staticmethod
     def _gap_ok(v: float, fg: float, fs: float, rg: float, rs: float) -> bool:
@@ -374,7 +406,7 @@ class ExpertDriver:
 
         # ---- lateral: pure pursuit
         s_local = self._advance_plan()
-        ld = float(np.clip(4.0 + 0.8 * v, 6.0, 22.0))
+        ld = float(np.clip(3.0 + 0.7 * v, 5.0, 20.0))
         if st.changing:
             ld = max(ld, 1.3 * v, 9.0)
         target_pt, _ = self._path_point(s_local, ld)
@@ -431,6 +463,16 @@ class ExpertDriver:
         st = self.state
         info = self.scene.info
         if st.merged:
+            if st.changing:  # abort if someone moves into the same gap from the far side
+                tid = info["target_lane_id"]
+                lane_t = self.net.get_lane(("b", "c", tid))
+                s_e, lat_e = lane_t.local_coordinates(self.env.ego.position)
+                if abs(lat_e) > 1.5 and others:
+                    lon, lat = lane_coordinates(lane_t, np.array([o.position for o in others]))
+                    if np.any((np.abs(lat) < 2.6) & (np.abs(lon - s_e) < 8.0)):
+                        st.plan, st.plan_i = [info["ramp_lane"]], 0
+                        st.merged = False
+                        st.changing = False
             return a
         ramp = info["ramp_lane"]
         tid = info["target_lane_id"]
@@ -444,7 +486,7 @@ class ExpertDriver:
             for o, w in ((fo, 2.5), (ro, 2.5)):
                 if o is not None:
                     targets.append(Target(id(o), np.array(o.position), w, "gap"))
-        if on_ramp_lane and self._gap_ok(v, fg, fs, rg, rs):
+        if on_ramp_lane and self._gap_ok(v, fg, fs, rg, rs) and not self._beyond_busy(("b", "c", tid - 1), others):
             st.plan = [("b", "c", tid), ("c", "d", tid)]
             st.plan_i = 0
             st.changing = True
@@ -454,7 +496,7 @@ class ExpertDriver:
             # adapt the speed to slot in: behind a car alongside, ahead of a slow one behind
             if fo is not None and fg < 10.0:
                 a = min(a, self._idm(v, v_des, fg + EGO_LENGTH - 8.0, fs))
-            elif ro is not None and rg < 8.0 and fg > 20.0:
+            elif ro is not None and rg < 8.0 and fg > 20.0 and self._leader_gap > 25.0:
                 a = max(a, 1.5)
         return a
 
@@ -479,7 +521,8 @@ class ExpertDriver:
                 if o is not None:
                     targets.append(Target(id(o), np.array(o.position), 1.5, "gap"))
             better = fg > gap + 15.0 or (fs > v_lead + 1.5 and fg > 15.0)
-            if better and self._gap_ok(v, fg, fs, rg, rs):
+            beyond = (cur[0], cur[1], nid + (nid - cur[2]))
+            if better and self._gap_ok(v, fg, fs, rg, rs) and not self._beyond_busy(beyond, others):
                 score = min(fs if fo is not None else 40.0, 40.0) + min(fg, 100.0) / 10.0 + (0.5 if nid < cur[2] else 0)
                 if best is None or score > best[0]:
                     best = (score, li)

@@ -19,7 +19,7 @@ The **seen** split is the setting of the training demonstrations (evaluated on n
 official "start seed for test"). The **unseen** split pairs every seen scenario with a held-out variant, as the
 paper pairs every seen route with an unseen route of the same scenario type in another town and weather:
 
-* ``intersection``: a left turn across oncoming traffic instead of straight on, denser traffic, ``night``.
+* ``intersection``: a left turn across oncoming traffic instead of straight on, 25 % denser traffic, ``night``.
 * ``merge``: a three-lane main road (two in the seen variant), denser and faster traffic, ``rain``.
 * ``highway``: four lanes (three seen), denser traffic, two broken-down cars, ``fog`` and a zoomed-out
   rendering (3.2 px/m instead of 4.0).
@@ -129,7 +129,7 @@ _SEEN = (
 )
 
 _UNSEEN = (
-    dataclasses.replace(_SEEN[0], split="unseen", route_id=201, paired_with=101, maneuver="left", density=1.5,
+    dataclasses.replace(_SEEN[0], split="unseen", route_id=201, paired_with=101, maneuver="left", density=1.25,
                         visual="night",
                         summary="unsignalised junction, left turn across oncoming traffic, denser traffic, night"),
     dataclasses.replace(_SEEN[1], split="unseen", route_id=202, paired_with=102, lanes=3, density=1.4,
@@ -583,7 +583,7 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     # no traffic behind the ego on its own approach (it would only queue behind it)
     road.vehicles = [v for v in road.vehicles if v is ego or v.lane_index[:2] != ("o0", "ir0")]
     poly, arc, starts = _polyline(road, route_lanes, s0, 45.0)
-    zones = [{"enter": starts[1], "exit": starts[2] + 8.0}]
+    zones = [{"enter": starts[1], "exit": starts[2] + 3.0}]
 
     def step_spawner(road_, rng_) -> None:
         spawner(road_, rng_)

@@ -1,0 +1,74 @@
+"""``gabril-bench check``: compare a store's results with a committed baseline (CI regression checks).
+
+    gabril-bench check --write-baseline baseline.json --store results/ci     # once, commit the file
+    gabril-bench check --against baseline.json --store results/ci            # in CI: exit 1 on a regression
+"""
+
+from __future__ import annotations
+
+import argparse
+
+TOLERANCE_KEYS = {"abs": "abs_tol", "rel": "rel_tol", "k": "k", "abc": "abc_tol"}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("check", help="regression check of a store's results against a baseline (for CI)")
+    p.add_argument("--store", default="results/default", help="the store with the new results (default results/default)")
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--against", metavar="BASELINE", help="a baseline store folder, or a .json/.csv baseline file")
+    what.add_argument("--write-baseline", metavar="FILE", help="write the store's per-seed scores as a baseline "
+                                                                "(.json, or .csv) and exit")
+    p.add_argument("--tolerance", default=None, metavar="abs=A,rel=R,k=K,abc=B",
+                   help="allowed drop: score below baseline by more than max(A, R x |baseline|, K x SE over seeds) "
+                        "fails (defaults abs=0, rel=0.1, k=2); ABC below baseline by more than B (fraction; "
+                        "default 0.25) fails")
+    p.add_argument("--metric", choices=["score", "abc", "both"], default="score", help="what to compare (score)")
+    p.add_argument("--methods", default=None, help="only check these methods (comma list; BC is kept for ABC)")
+    p.add_argument("--allow-missing", action="store_true", help="do not fail on baseline settings absent from the store")
+    p.add_argument("--format", choices=["text", "csv"], default="text")
+    p.set_defaults(func=run)
+
+
+def parse_tolerance(text: str | None):
+    from ..errors import ConfigError
+    from ..report.regression import Tolerance
+
+    if not text:
+        return Tolerance()
+    values = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        key, eq, value = part.partition("=")
+        if not eq:
+            try:  # a bare number is the absolute tolerance
+                values["abs_tol"] = float(part)
+                continue
+            except ValueError:
+                pass
+        if key.strip() not in TOLERANCE_KEYS:
+            raise ConfigError(f"--tolerance {text!r}: unknown entry {part!r}; use abs=, rel=, k=, abc=")
+        try:
+            values[TOLERANCE_KEYS[key.strip()]] = float(value)
+        except ValueError:
+            raise ConfigError(f"--tolerance {text!r}: {value!r} is not a number") from None
+    return Tolerance(**values)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..errors import ConfigError
+    from ..report.regression import compare, load_baseline, per_seed_frame, render_check, write_baseline
+    from ..runner.store import ResultStore
+
+    store = ResultStore(args.store)
+    df = store.collect()
+    if args.write_baseline:
+        path = write_baseline(df, args.write_baseline, source=str(store.root))
+        print(f"wrote baseline {path} ({df['cell'].nunique() if not df.empty else 0} cells)")
+        return 0
+    if df.empty:
+        raise ConfigError(f"store {store.root} has no finished cells to check; run the grid first "
+                          f"(`gabril-bench run ... --store {store.root}`)")
+    methods = [m.strip() for m in args.methods.split(",")] if args.methods else None
+    result = compare(per_seed_frame(df), load_baseline(args.against), parse_tolerance(args.tolerance),
+                     metric=args.metric, allow_missing=args.allow_missing, methods=methods)
+    print(render_check(result, fmt=args.format), end="")
+    return 0 if result.ok else 1

@@ -1,0 +1,184 @@
+"""Batched route runs of an image policy on the embedded backend, scored with the Leaderboard 2.0 driving score.
+
+Several environments are stepped together; every step makes **one** batched policy call on the stacked
+observations ``(B, 2, 180, 320)`` uint8 and decodes its ``(B, 7)`` output like the official CARLA agent
+(:func:`.env.decode_policy_output`). A finished slot starts the next pending route run.
+
+Seeds: a task evaluation with base ``seed`` runs route runs with environment seeds ``400 + seed + r`` where r is
+the run index on that route (the official "start seed for test" is 400 for both splits; the official repository
+does not record the seed list, so consecutive seeds are our choice, as in ``gabril_bench.driving.routes``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from . import EVAL_START_SEED, POLICY_HZ
+from .env import ACTION_DIM, EmbeddedDrivingEnv, decode_policy_output
+from .scenarios import ScenarioSpec
+
+PolicyFn = Callable[[np.ndarray], np.ndarray]
+
+
+def route_runs_for(specs: Sequence[ScenarioSpec], episodes: int, seed: int = 0) -> list[tuple[ScenarioSpec, int]]:
+    """(scenario, env seed) of ``episodes`` runs spread over ``specs`` (run e: route e % R, seed 400+seed+e//R)."""
+    r = len(specs)
+    return [(specs[e % r], EVAL_START_SEED + int(seed) + e // r) for e in range(int(episodes))]
+
+
+def run_policy(policy: PolicyFn, runs: Sequence[tuple[ScenarioSpec, int]], *, max_steps: int | None = None,
+               batch_size: int = 8, binary_brake: bool = True, progress: bool = False) -> list[dict[str, Any]]:
+    """Drive every ``(scenario, seed)`` run with ``policy``; return one dict per run, in order.
+
+    Each dict holds ``route_run`` (:class:`gabril_bench.driving.score.RouteRun`), ``steps`` and ``wall_s``.
+    ``max_steps`` caps a run below its route timeout (it then ends with ``route_timeout``).
+    """
+    n = len(runs)
+    results: list[dict[str, Any] | None] = [None] * n
+    slots: list[dict[str, Any]] = []
+    pending = list(range(n))
+    envs: dict[tuple[int, str], EmbeddedDrivingEnv] = {}
+    t_start = time.time()
+
+    def start(slot_id: int) -> dict[str, Any] | None:
+        if not pending:
+            return None
+        k = pending.pop(0)
+        spec, env_seed = runs[k]
+        env = envs.get((slot_id, spec.key))
+        if env is None:
+            env = envs[(slot_id, spec.key)] = EmbeddedDrivingEnv(spec)
+        obs = env.reset(env_seed)
+        return {"k": k, "env": env, "obs": obs, "t0": time.time()}
+
+    for sid in range(min(batch_size, n)):
+        s = start(sid)
+        if s is not None:
+            s["sid"] = sid
+            slots.append(s)
+    done_count = 0
+    while slots:
+        obs = np.stack([s["obs"] for s in slots])
+        raw = np.asarray(policy(obs))
+        if raw.ndim != 2 or raw.shape != (len(slots), ACTION_DIM):
+            raise ValueError(f"a driving policy must return ({len(slots)}, {ACTION_DIM}) actions for a batch of "
+                             f"{len(slots)} observations, got shape {raw.shape}")
+        controls = decode_policy_output(raw, binary_brake=binary_brake)
+        keep = []
+        for s, c in zip(slots, controls):
+            env = s["env"]
+            s["obs"], done, _ = env.step(c)
+            if not done and max_steps is not None and env.steps >= max_steps:
+                env.stats.timeout = True
+                env._finish("Failed - Agent timed out (evaluation step cap)")
+                done = True
+            if done:
+                results[s["k"]] = {"route_run": env.route_run(), "steps": env.steps, "wall_s": time.time() - s["t0"]}
+                done_count += 1
+                if progress:
+                    r = results[s["k"]]["route_run"]
+                    print(f"[embedded-driving] run {done_count}/{n} {env.spec.key} seed {env.seed}: DS "
+                          f"{r.driving_score:.1f} RC {r.route_completion:.1f} {r.status} ({env.steps} steps = "
+                          f"{env.steps / POLICY_HZ:.0f} s simulated; {time.time() - t_start:.0f} s elapsed)",
+                          flush=True)
+                nxt = start(s["sid"])
+                if nxt is not None:
+                    nxt["sid"] = s["sid"]
+                    keep.append(nxt)
+            else:
+                keep.append(s)
+        slots = keep
+    return [r for r in results if r is not None]
+
+
+def random_policy(seed: int = 0) -> PolicyFn:
+    """Uniform random raw outputs (throttle U[0,1], steer U[-1,1], brake U[0,1] so 20 % full brake)."""
+    rng = np.random.default_rng(seed)
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        b = len(obs)
+        out = np.zeros((b, ACTION_DIM), dtype=np.float32)
+        out[:, 0] = rng.uniform(0, 1, b)
+        out[:, 1] = rng.uniform(-1, 1, b)
+        out[:, 2] = rng.uniform(0, 1, b)
+        return out
+
+    return policy
+
+
+def run_expert_routes(runs: Sequence[tuple[ScenarioSpec, int]], *, render: bool = False) -> list[dict[str, Any]]:
+    """The expert driver on each run (reference scores)."""
+    from .expert import run_expert
+
+    out = []
+    envs: dict[str, EmbeddedDrivingEnv] = {}
+    for spec, env_seed in runs:
+        env = envs.setdefault(spec.key, EmbeddedDrivingEnv(spec, render=render))
+        t0 = time.time()
+        res = run_expert(env, env_seed)
+        out.append({"route_run": res["route_run"], "steps": res["steps"], "wall_s": time.time() - t0})
+    return out
+
+
+def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Leaderboard-style aggregate plus steps/s."""
+    from ..score import aggregate_route_runs
+
+    agg = aggregate_route_runs([r["route_run"] for r in results])
+    steps = sum(r["steps"] for r in results)
+    wall = sum(r["wall_s"] for r in results)
+    agg["steps"] = steps
+    agg["steps_per_s"] = steps / max(wall, 1e-9)
+    return agg
+
+
+def to_episode_results(results: Sequence[dict[str, Any]]):
+    """``EpisodeResult`` per run: score = driving score (0-100); extra has RC, infractions, route, status ..."""
+    from gabril_bench.task import EpisodeResult
+
+    out = []
+    for e, r in enumerate(results):
+        run = r["route_run"]
+        out.append(EpisodeResult(
+            episode=e, eval_seed=int(run.seed), score=float(run.driving_score), length=int(r["steps"]),
+            extra={"route_id": run.route_id, "scenario": run.extra.get("scenario"), "split": run.extra.get("split"),
+                   "route_completion": float(run.route_completion),
+                   "infraction_penalty": float(run.infraction_penalty),
+                   "infractions": run.infraction_counts(), "infraction_details": dict(run.infractions),
+                   "status": run.status, "route_length_m": float(run.route_length_m),
+                   "duration_game_s": float(run.duration_game_s), "outside_lanes_m": run.outside_lanes_m,
+                   "backend": "embedded"}))
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """``python -m gabril_bench.driving.embedded.evaluate [--split seen] [--runs 4]``: expert vs random table."""
+    import argparse
+
+    from .scenarios import scenarios
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("--split", default="seen", choices=["seen", "unseen"])
+    ap.add_argument("--runs", type=int, default=4, help="runs per scenario")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scenarios", nargs="*", default=None)
+    args = ap.parse_args(argv)
+    for spec in scenarios(args.split):
+        if args.scenarios and spec.name not in args.scenarios:
+            continue
+        runs = route_runs_for([spec], args.runs, args.seed)
+        exp = summarize(run_expert_routes(runs))
+        rnd = summarize(run_policy(random_policy(args.seed), runs))
+        print(f"{spec.key:22s} expert DS {exp['driving_score']['mean']:6.1f} +- {exp['driving_score']['std']:5.1f} "
+              f"RC {exp['route_completion']['mean']:5.1f} collisions {exp['infraction_counts']['collisions_vehicle']}"
+              f"  | random DS {rnd['driving_score']['mean']:6.1f} RC {rnd['route_completion']['mean']:5.1f} "
+              f"({rnd['steps_per_s']:.0f} steps/s rendered)  expert {exp['steps_per_s']:.0f} steps/s (no render)",
+              flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,376 @@
+"""Attention maps beside human gaze (the paper's Fig. 7): ``gabril-bench explain CELL_OR_CHECKPOINT``.
+
+For ``N`` frames of the cell's demonstration data (held-out validation samples first, frames whose human
+gaze is valid) or of an evaluation rollout of the policy, one PNG per frame shows side by side:
+
+1. the observation (the current frame, with the action digit where the task is confounded),
+2. the human gaze mask (demonstrations only: rollouts have no human gaze),
+3. the method's attention map: :meth:`Method.attention` ``(B, h, w)``, rescaled to the frame size
+   (bicubic) and Gaussian-smoothed (``sigma`` pixels), as the paper builds its maps,
+4. the same for BC (``--compare``, else the store's BC cell of the same task and seed).
+
+Alignment with human gaze per method, per frame and averaged (``summary.json``, ``summary.md``):
+
+* ``pearson``: Pearson correlation of the attention map and the gaze mask over pixels;
+* ``kl_gaze_attention``: KL(gaze || attention), both normalised to sum to 1 (eps 1e-8); lower is better.
+
+Checkpoints are ``<cell>/policy.pt`` = ``{"state_dict", "spec"}`` (written by ``runner.cell``). The method is
+rebuilt from the spec; a method that needs a pretrained gaze predictor or VQ-VAE gets it from the store's
+artefacts (nothing is trained here: a missing artefact is an error saying which one and how to make it).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError
+
+EPS = 1e-8
+
+
+@dataclass
+class LoadedPolicy:
+    method: Any
+    spec: dict[str, Any]
+    path: Path
+    label: str
+    notes: list[str] = field(default_factory=list)
+
+
+# ------------------------------------------------------------------------------------------ loading
+def resolve_checkpoint(ref: str, store_root: str | Path | None) -> Path:
+    """A checkpoint file, a cell folder, or a cell key (with ``store_root``) -> the ``policy.pt`` path."""
+    p = Path(ref)
+    if p.is_file():
+        return p
+    if p.is_dir() and (p / "policy.pt").is_file():
+        return p / "policy.pt"
+    if store_root is not None:
+        from ..runner.store import ResultStore
+
+        store = ResultStore(store_root)
+        candidates = [k for k in store.keys() if k == ref] or [k for k in store.keys() if k.startswith(ref)]
+        if len(candidates) > 1:
+            raise ConfigError(f"cell prefix {ref!r} is ambiguous in {store_root}: {', '.join(candidates[:5])}")
+        if candidates:
+            path = store.cell_dir(candidates[0]) / "policy.pt"
+            if path.is_file():
+                return path
+            raise ConfigError(f"cell {candidates[0]} has no policy.pt yet (state: {store.state(candidates[0])}); "
+                              f"finish it with `gabril-bench run-cell {store_root} {candidates[0]}`")
+    raise ConfigError(f"{ref!r} is neither a checkpoint file, a cell folder, nor a cell key"
+                      + (f" of store {store_root}" if store_root else " (pass --store STORE to look up keys)"))
+
+
+def _load_artefacts(needs, spec: dict, tspec, task, info, demo, request, store_root: Path | None, device):
+    """The pretrained artefacts the method declares, from the store; never trains."""
+    from ..method import Artefacts
+
+    out = Artefacts()
+    if not (needs.gaze_predictor or needs.vqvae):
+        return out
+    try:
+        from ..pretrain.artefacts import GAZE_PREDICTOR, VQVAE, artefact_identity, artefact_key, load_model
+    except ImportError:
+        raise ConfigError(f"method {spec['method']} needs a pretrained gaze predictor/VQ-VAE, and this build has "
+                          "no gabril_bench.pretrain to load it with") from None
+    from ..runner.store import ResultStore
+    from ..training.budgets import get_budget
+
+    if store_root is None:
+        raise ConfigError(f"method {spec['method']} needs its pretrained artefacts: pass --store STORE (the store "
+                          "the cell ran in, whose artefacts/ folder holds them)")
+    store = ResultStore(store_root)
+    budget = get_budget(spec["budget"])
+    for kind, wanted in ((GAZE_PREDICTOR, needs.gaze_predictor), (VQVAE, needs.vqvae)):
+        if not wanted:
+            continue
+        fields = artefact_identity(kind, task=task, tspec=tspec, demo=demo, info=info, budget=budget, request=request)
+        path = Path(store.artefacts_dir) / kind / artefact_key(fields) / "model.pt"
+        if not path.is_file():
+            raise ConfigError(f"method {spec['method']} needs the {kind} artefact {path.parent.name}, which is not in "
+                              f"{store.artefacts_dir}/{kind}/. Rerun the cell in this store "
+                              f"(`gabril-bench run-cell {store_root} {spec['key']}`) to build it, or copy the "
+                              "artefacts/ folder from the machine that trained it.")
+        model = load_model(path, device)
+        if kind == GAZE_PREDICTOR:
+            out.gaze_predictor = model
+        else:
+            out.vqvae = model
+    return out
+
+
+def load_demo_for_spec(spec: dict, progress: bool = False):
+    """(task spec, task, info, request, demo) of a cell spec, as the runner built them."""
+    from .. import registry
+    from ..runner.cell import data_request_for
+    from ..training.budgets import get_budget
+
+    tspec = registry.tasks.get(spec["task"])
+    task = tspec.load()
+    info = task.info()
+    request = data_request_for(tspec, get_budget(spec["budget"]), spec.get("data_root"))
+    demo = task.load_demos(request, progress=progress)
+    return tspec, task, info, request, demo
+
+
+def load_policy(path: Path, store_root: str | Path | None = None, device: str = "cpu", demo_bundle=None
+                ) -> LoadedPolicy:
+    """Rebuild the method of a ``policy.pt`` from its spec and load its weights."""
+    import torch
+
+    from .. import registry
+
+    blob = torch.load(path, map_location="cpu", weights_only=True)
+    if not isinstance(blob, dict) or "state_dict" not in blob or "spec" not in blob:
+        raise ConfigError(f"{path} is not a gabril-bench checkpoint (expected a dict with 'state_dict' and 'spec')")
+    spec = blob["spec"]
+    mspec = registry.methods.get(spec["method"])
+    cls = mspec.load()
+    params = mspec.params.resolve(spec["params"])
+    bundle = demo_bundle or load_demo_for_spec(spec)
+    tspec, task, info, request, demo = bundle
+    needs = cls.requirements_for(params)
+    if store_root is None and path.parent.parent.name == "cells":
+        store_root = path.parent.parent.parent  # <store>/cells/<key>/policy.pt
+    artefacts = _load_artefacts(needs, spec, tspec, task, info, demo, request,
+                                Path(store_root) if store_root else None, device)
+    method = cls(params, info, artefacts)
+    notes = []
+    missing, unexpected = method.load_state_dict(blob["state_dict"], strict=False)
+    if missing or unexpected:
+        notes.append(f"state dict mismatch: missing {list(missing)[:5]}, unexpected {list(unexpected)[:5]}")
+    method.to(device).eval()
+    label = spec.get("label", spec["method"]).split(" / ")[1] if " / " in spec.get("label", "") else spec["method"]
+    return LoadedPolicy(method, spec, path, label, notes)
+
+
+def find_bc_cell(store_root: str | Path, spec: dict) -> Path | None:
+    """The store's BC checkpoint of the same task (same seed preferred)."""
+    from ..runner.store import ResultStore
+
+    store = ResultStore(store_root)
+    best = None
+    for key in store.keys():
+        s = store.read_spec(key)
+        if s.get("method") != "bc" or s.get("task") != spec.get("task"):
+            continue
+        path = store.cell_dir(key) / "policy.pt"
+        if not path.is_file():
+            continue
+        if s.get("seed") == spec.get("seed"):
+            return path
+        best = best or path
+    return best
+
+
+# ------------------------------------------------------------------------------------------ frames
+def demo_frames(spec: dict, bundle, n: int) -> tuple[np.ndarray, np.ndarray | None, list[int]]:
+    """(obs uint8 (N,k,H,W), gaze masks float (N,H,W), sample ids): held-out samples with valid gaze first."""
+    import torch
+
+    from ..training.data import build_training_data
+
+    _, _, info, request, demo = bundle
+    data = build_training_data(demo, info, seed=int(spec["seed"]), gaze_fraction=1.0)
+    current = data.stack_index[:, -1].numpy()
+    has_gaze = np.asarray(data.frame_gaze_valid)[current]
+    pools = [data.val_idx.numpy(), data.train_idx.numpy()]
+    chosen: list[int] = []
+    for pool in pools:
+        pool = np.sort(pool[has_gaze[pool]])
+        if pool.size == 0:
+            continue
+        take = min(n - len(chosen), pool.size)
+        chosen += [int(i) for i in pool[np.linspace(0, pool.size - 1, take).round().astype(int)]]
+        if len(chosen) >= n:
+            break
+    if not chosen:
+        raise ConfigError(f"task {spec['task']}: no demonstration frame has valid human gaze")
+    idx = torch.as_tensor(sorted(set(chosen)))
+    obs = data.obs_uint8(idx).numpy()
+    masks = data.gaze_masks(idx, current_only=True)[:, 0].numpy().astype(np.float32)
+    return obs, masks, idx.tolist()
+
+
+def rollout_frames(spec: dict, policy: LoadedPolicy, n: int, device: str = "cpu", every: int = 5
+                   ) -> tuple[np.ndarray, None, list[int]]:
+    """Observations of a greedy evaluation rollout (Atari), one every ``every`` steps."""
+    from .. import registry
+    from ..envs.atari import make_atari_env
+    from ..training.engine import policy_fn
+
+    tspec = registry.tasks.get(spec["task"])
+    if tspec.domain != "atari":
+        raise ConfigError("--source rollout is available for Atari tasks; use --source demo for driving")
+    info = policy.method.info
+    env = make_atari_env(tspec.options["game"], frame_stack=info.obs_shape[0],
+                         confounded=tspec.options.get("variant") == "confounded",
+                         max_episode_steps=int(spec.get("eval", {}).get("max_steps", 5000)))
+    act = policy_fn(policy.method, __import__("torch").device(device))
+    obs, _ = env.reset(seed=int(spec["seed"]))
+    frames, steps, t = [], [], 0
+    while len(frames) < n and t < n * every * 20:
+        if t % every == 0:
+            frames.append(np.asarray(obs))
+            steps.append(t)
+        obs, _, term, trunc, _ = env.step(int(np.asarray(act(np.asarray(obs)[None]))[0]))
+        t += 1
+        if term or trunc:
+            obs, _ = env.reset()
+    env.close()
+    return np.stack(frames), None, steps
+
+
+# ------------------------------------------------------------------------------------------ maps
+def attention_maps(policy: LoadedPolicy, obs: np.ndarray, sigma: float = 2.0, device: str = "cpu"
+                   ) -> np.ndarray | None:
+    """Attention ``(N,H,W)`` in [0,1]: ``Method.attention``, bicubic to the frame size, Gaussian-smoothed."""
+    import torch
+    import torch.nn.functional as F
+    from scipy.ndimage import gaussian_filter
+
+    x = torch.from_numpy(np.ascontiguousarray(obs)).to(device).float().div_(255.0)
+    with torch.inference_mode():
+        att = policy.method.attention(x)
+    if att is None:
+        return None
+    att = att.float().reshape(att.shape[0], 1, att.shape[-2], att.shape[-1])
+    h, w = obs.shape[-2:]
+    up = F.interpolate(att, size=(h, w), mode="bicubic", align_corners=False)[:, 0].clamp_(min=0).cpu().numpy()
+    out = np.empty_like(up)
+    for i, m in enumerate(up):
+        m = gaussian_filter(m, sigma=sigma) if sigma > 0 else m
+        m = m - m.min()
+        out[i] = m / m.max() if m.max() > 0 else m
+    return out
+
+
+def alignment(att: np.ndarray, gaze: np.ndarray) -> dict[str, float]:
+    """Pearson correlation and KL(gaze || attention) of one map pair."""
+    a, g = att.ravel().astype(np.float64), gaze.ravel().astype(np.float64)
+    pearson = float(np.corrcoef(a, g)[0, 1]) if a.std() > 0 and g.std() > 0 else float("nan")
+    p = g / (g.sum() + EPS) + EPS
+    q = a / (a.sum() + EPS) + EPS
+    p, q = p / p.sum(), q / q.sum()
+    return {"pearson": pearson, "kl_gaze_attention": float(np.sum(p * np.log(p / q)))}
+
+
+# ------------------------------------------------------------------------------------------ output
+def _render_frame(path: Path, obs: np.ndarray, gaze: np.ndarray | None, maps: list[tuple[str, np.ndarray | None]],
+                  title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    frame = obs[-1]
+    panels = [("observation", None)] + ([("human gaze", gaze)] if gaze is not None else []) + maps
+    fig, axes = plt.subplots(1, len(panels), figsize=(2.6 * len(panels), 2.9))
+    axes = np.atleast_1d(axes)
+    for ax, (name, overlay) in zip(axes, panels):
+        ax.imshow(frame, cmap="gray", vmin=0, vmax=255)
+        if overlay is not None:
+            ax.imshow(overlay, cmap="jet", alpha=0.5, vmin=0, vmax=1)
+        elif name != "observation":
+            ax.text(0.5, 0.5, "no attention map", transform=ax.transAxes, ha="center", color="w")
+        ax.set_title(name, fontsize=8)
+        ax.axis("off")
+    fig.suptitle(title, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def explain(ref: str, *, out_dir: str | Path, frames: int = 8, store_root: str | Path | None = None,
+            compare: str | None = None, source: str = "demo", sigma: float = 2.0, device: str = "cpu"
+            ) -> dict[str, Any]:
+    """Render the attention figures and the alignment summary; returns the summary dict."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = resolve_checkpoint(ref, store_root)
+    import torch
+
+    spec = torch.load(path, map_location="cpu", weights_only=True)["spec"]
+    bundle = load_demo_for_spec(spec)
+    if store_root is None and path.parent.parent.name == "cells":
+        store_root = path.parent.parent.parent
+    policy = load_policy(path, store_root, device, demo_bundle=bundle)
+    policies = [policy]
+    notes = list(policy.notes)
+    bc_path = None
+    if compare:
+        bc_path = resolve_checkpoint(compare, store_root)
+    elif spec["method"] != "bc" and store_root is not None:
+        bc_path = find_bc_cell(store_root, spec)
+        if bc_path is None:
+            notes.append(f"no BC cell of task {spec['task']} in {store_root}: BC column left out (pass --compare)")
+    if bc_path is not None:
+        bc_spec = torch.load(bc_path, map_location="cpu", weights_only=True)["spec"]
+        same = bc_spec["task"] == spec["task"] and bc_spec.get("data") == spec.get("data")
+        bc = load_policy(bc_path, store_root, device, demo_bundle=bundle if same else None)
+        bc.label = "BC" if bc_spec["method"] == "bc" else bc.label
+        if bc.label == policy.label:
+            bc.label += " (compare)"
+        policies.append(bc)
+        notes += bc.notes
+    if source == "demo":
+        obs, gaze, ids = demo_frames(spec, bundle, frames)
+    elif source == "rollout":
+        obs, gaze, ids = rollout_frames(spec, policy, frames, device)
+    else:
+        raise ConfigError(f"unknown --source {source!r}; use demo or rollout")
+    maps = {p.label: attention_maps(p, obs, sigma, device) for p in policies}
+    per_frame = []
+    for i, fid in enumerate(ids):
+        entry: dict[str, Any] = {"frame": int(fid)}
+        if gaze is not None:
+            for label, m in maps.items():
+                if m is not None:
+                    entry[label] = alignment(m[i], gaze[i])
+        per_frame.append(entry)
+        title = f"{spec['task']} / seed {spec['seed']} / {'sample' if source == 'demo' else 'step'} {fid}"
+        _render_frame(out_dir / f"frame_{i:03d}.png", obs[i], None if gaze is None else gaze[i],
+                      [(f"{label} attention", m[i] if m is not None else None) for label, m in maps.items()], title)
+    summary: dict[str, Any] = {
+        "checkpoint": str(path), "task": spec["task"], "seed": spec["seed"], "source": source, "frames": len(ids),
+        "sigma": sigma, "methods": {}, "notes": notes,
+        "metrics": {"pearson": "Pearson correlation of the smoothed attention map and the human gaze mask "
+                               "(higher = more aligned)",
+                    "kl_gaze_attention": "KL(gaze || attention), both normalised to sum 1 (lower = more aligned)"},
+    }
+    for p in policies:
+        m = maps[p.label]
+        row: dict[str, Any] = {"checkpoint": str(p.path), "method": p.spec["method"], "params": p.spec["params"],
+                               "has_attention": m is not None}
+        if m is not None and gaze is not None:
+            vals = [f[p.label] for f in per_frame if p.label in f]
+            for key in ("pearson", "kl_gaze_attention"):
+                arr = np.array([v[key] for v in vals], float)
+                row[key] = float(np.nanmean(arr)) if np.isfinite(arr).any() else None
+        elif m is None:
+            notes.append(f"{p.label}: the method returns no attention map (Method.attention is None)")
+        summary["methods"][p.label] = row
+    summary["per_frame"] = per_frame
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    (out_dir / "summary.md").write_text(render_summary_md(summary))
+    return summary
+
+
+def render_summary_md(summary: dict[str, Any]) -> str:
+    lines = [f"# Attention vs human gaze: {summary['task']} (seed {summary['seed']})", "",
+             f"- frames: {summary['frames']} from the {'demonstrations' if summary['source'] == 'demo' else 'rollout'}"
+             f"; attention: Method.attention rescaled bicubic to the frame, Gaussian sigma {summary['sigma']} px",
+             *(f"- {k}: {v}" for k, v in summary["metrics"].items()), "",
+             "| method | Pearson (mean over frames) | KL(gaze‖attention) |", "|---|:-:|:-:|"]
+    for label, row in summary["methods"].items():
+        fmt = lambda v: "-" if v is None else f"{v:.3f}"  # noqa: E731
+        lines.append(f"| {label} | {fmt(row.get('pearson'))} | {fmt(row.get('kl_gaze_attention'))} |")
+    if summary["notes"]:
+        lines += ["", *(f"- note: {n}" for n in summary["notes"])]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,68 @@
+"""Embedded driving tasks (highway-env stand-ins for the paper's Bench2Drive routes), no CARLA server needed.
+
+Light module: specs only (no highway-env, pygame or torch imports). The task objects live in
+:mod:`gabril_bench_tasks.driving.task`; the backend in :mod:`gabril_bench.driving.embedded`.
+
+Tasks (``driving-<split>-<scenario>-v0``): one per scenario and split. A model is trained on the demonstrations of
+the **seen** route of the scenario (the unseen variant is paired with the seen route of the same scenario type,
+as in the paper) and evaluated on the task's own route. ``driving-<split>-mixed-v0`` trains on all four seen
+routes (the paper's single mixed model, ``Task_to_Route['Mixed_']``) and evaluates round-robin over the split's
+four routes.
+
+Suites: ``driving-seen`` and ``driving-unseen`` (the per-scenario tasks) and ``driving-mixed`` (the two mixed
+tasks: the paper's protocol of one model evaluated on seen and unseen routes).
+"""
+
+from gabril_bench.registry import SuiteSpec, TaskSpec
+
+VERSION = "v0"
+SCENARIOS = ("intersection", "merge", "highway", "roundabout")
+SPLITS = ("seen", "unseen")
+
+_SUMMARY = {
+    "intersection": "unsignalised junction from the minor road, yield to crossing traffic",
+    "merge": "on-ramp merge into slow traffic before the ramp ends",
+    "highway": "multi-lane road: follow, overtake, pass a broken-down car",
+    "roundabout": "enter a roundabout yielding to circulating traffic, take the assigned exit",
+    "mixed": "all four scenarios (one model trained on every seen route)",
+}
+_UNSEEN_NOTE = {
+    "intersection": "left turn, denser traffic, night",
+    "merge": "three-lane main road, denser faster traffic, rain",
+    "highway": "four lanes, denser traffic, two broken-down cars, fog, zoomed-out view",
+    "roundabout": "third exit, denser traffic, dusk",
+    "mixed": "held-out layouts, densities and visual conditions",
+}
+
+
+def task_id(split: str, scenario: str) -> str:
+    return f"driving-{split}-{scenario}-{VERSION}"
+
+
+TASKS = [
+    TaskSpec(
+        name=task_id(split, scenario),
+        version=VERSION,
+        summary=f"embedded driving ({split}): {_SUMMARY[scenario]}"
+        + (f" [unseen variant: {_UNSEEN_NOTE[scenario]}]" if split == "unseen" else ""),
+        factory="gabril_bench_tasks.driving.task:EmbeddedDrivingTask",
+        domain="driving",
+        options={"scenario": scenario, "split": split, "backend": "embedded"},
+        requires=("highway-env",),
+        tags=("driving", "embedded", split, scenario),
+    )
+    for split in SPLITS
+    for scenario in (*SCENARIOS, "mixed")
+]
+
+SUITES = [
+    SuiteSpec(name="driving-seen", version=VERSION,
+              summary="embedded driving, seen routes (training scenarios, new seeds from 400)",
+              tasks=tuple(task_id("seen", s) for s in SCENARIOS), seeds=(0, 1, 2), budget="quick"),
+    SuiteSpec(name="driving-unseen", version=VERSION,
+              summary="embedded driving, unseen variants (trained on the paired seen routes)",
+              tasks=tuple(task_id("unseen", s) for s in SCENARIOS), seeds=(0, 1, 2), budget="quick"),
+    SuiteSpec(name="driving-mixed", version=VERSION,
+              summary="embedded driving, the paper's protocol: one model on all seen routes, evaluated seen + unseen",
+              tasks=(task_id("seen", "mixed"), task_id("unseen", "mixed")), seeds=(0, 1, 2), budget="quick"),
+]

@@ -1,0 +1,120 @@
+"""The embedded driving task object: synthetic CARLA-format demonstrations and batched route-run evaluation."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from gabril_bench.errors import ConfigError, DataNotFoundError
+from gabril_bench.task import DataRequest, EpisodeResult, PolicyFn, TaskInfo
+
+#: Demonstrations per training route and a per-demonstration step cap, per budget. Smoke demos are short
+#: (first 150 steps = 15 s of driving); the paper budget matches the official 20 episodes per route.
+DEMO_SETTINGS: dict[str, tuple[int, int | None]] = {"smoke": (1, 150), "quick": (5, None), "paper": (20, None)}
+GENERATION_SEED = 0
+ACTION_NAMES = ("throttle", "steer", "brake", "hand_brake", "reverse", "manual_gear_shift", "gear")
+
+
+class EmbeddedDrivingTask:
+    """One scenario (or the mixed set) in one split of the embedded backend."""
+
+    def __init__(self, spec):
+        from gabril_bench.driving.embedded.scenarios import SCENARIO_NAMES
+
+        self.spec = spec
+        self.split: str = spec.options["split"]
+        self.scenario: str = spec.options["scenario"]
+        self.binary_brake: bool = bool(spec.options.get("binary_brake", True))
+        if self.split not in ("seen", "unseen"):
+            raise ConfigError(f"task {spec.name}: split must be 'seen' or 'unseen', got {self.split!r}")
+        if self.scenario != "mixed" and self.scenario not in SCENARIO_NAMES:
+            raise ConfigError(f"task {spec.name}: unknown scenario {self.scenario!r}; use one of "
+                              f"{', '.join(SCENARIO_NAMES)} or 'mixed'")
+
+    # ----------------------------------------------------------------- scenarios
+    def eval_scenarios(self):
+        from gabril_bench.driving.embedded.scenarios import get_scenario, scenarios
+
+        return list(scenarios(self.split)) if self.scenario == "mixed" else [get_scenario(self.scenario, self.split)]
+
+    def train_scenarios(self):
+        """The seen routes whose demonstrations train the model (the paired seen route for unseen tasks)."""
+        from gabril_bench.driving.embedded.scenarios import training_scenario
+
+        seen = []
+        for s in self.eval_scenarios():
+            t = training_scenario(s)
+            if t not in seen:
+                seen.append(t)
+        return seen
+
+    # ----------------------------------------------------------------- protocol
+    def info(self) -> TaskInfo:
+        from gabril_bench.driving.embedded import EVAL_START_SEED, FRAME_H, FRAME_STACK, FRAME_W, POLICY_HZ
+
+        return TaskInfo(
+            domain="driving", obs_shape=(FRAME_STACK, FRAME_H, FRAME_W), discrete=False, num_actions=7,
+            name=self.spec.name, drop_first=False, confounded=False, val_ratio=0.9999,
+            extra={"backend": "embedded", "split": self.split, "scenario": self.scenario,
+                   "eval_routes": [s.route_id for s in self.eval_scenarios()],
+                   "train_routes": [s.route_id for s in self.train_scenarios()],
+                   "action_names": list(ACTION_NAMES), "policy_hz": POLICY_HZ,
+                   "eval_start_seed": EVAL_START_SEED, "binary_brake": self.binary_brake},
+        )
+
+    def availability(self) -> tuple[bool, str]:
+        try:
+            import highway_env  # noqa: F401
+            import pygame  # noqa: F401
+        except Exception as exc:  # ImportError, or pygame failing to initialise
+            return False, (f"the embedded driving backend needs highway-env and pygame ({exc}); install them with "
+                           "`pip install 'gabril-bench[driving]'` (or `pip install highway-env`)")
+        return True, ""
+
+    def _settings(self, request: DataRequest) -> tuple[int, int | None]:
+        episodes, cap = DEMO_SETTINGS.get(request.budget, DEMO_SETTINGS["quick"])
+        if request.num_episodes is not None:
+            if int(request.num_episodes) < 1:
+                raise ConfigError(f"num_episodes must be >= 1 (episodes per route), got {request.num_episodes}")
+            episodes = int(request.num_episodes)
+        return episodes, cap
+
+    def data_identity(self, request: DataRequest) -> dict[str, Any]:
+        from gabril_bench.driving.embedded import GENERATOR_VERSION
+        from gabril_bench.driving.embedded.generate import cache_dir, cache_key
+
+        episodes, cap = self._settings(request)
+        root = cache_dir("seen", seed=GENERATION_SEED, max_demo_steps=cap, out_dir=request.data_root)
+        return {"source": "synthetic", "format": "gabril-carla", "generator": "gabril_bench.driving.embedded",
+                "generator_version": GENERATOR_VERSION, "cache": root.name,
+                "key": cache_key("seen", GENERATION_SEED, cap),
+                "train_routes": [s.route_id for s in self.train_scenarios()], "episodes_per_route": episodes,
+                "max_demo_steps": cap, "gaze_fraction": request.gaze_fraction}
+
+    def load_demos(self, request: DataRequest, progress: bool = True):
+        """Demonstrations of the training routes (generated on first use, then cached), route-major."""
+        from gabril_bench.driving.embedded.generate import load_synthetic_driving, synthesize_driving
+
+        ok, why = self.availability()
+        if not ok:
+            raise DataNotFoundError(f"{self.spec.name}: cannot generate its synthetic demonstrations: {why}")
+        episodes, cap = self._settings(request)
+        route_ids = [s.route_id for s in self.train_scenarios()]
+        root = synthesize_driving("seen", episodes_per_route=episodes, seed=GENERATION_SEED,
+                                  out_dir=request.data_root, progress=progress, routes=route_ids,
+                                  max_demo_steps=cap)
+        demo = load_synthetic_driving(root, route_ids, episodes)
+        demo.meta.update(task=self.spec.name, train_split="seen", eval_split=self.split, budget=request.budget)
+        return demo
+
+    def evaluate(self, policy: PolicyFn, *, episodes: int, seed: int, max_steps: int | None = None,
+                 progress: bool = True) -> list[EpisodeResult]:
+        """``episodes`` route runs; run e drives route ``e % R`` with environment seed ``400 + seed + e // R``.
+
+        One batched policy call per step over up to 8 simultaneous runs. ``max_steps`` caps each run (default:
+        the route's own timeout, 35-45 s of simulated time at 10 Hz).
+        """
+        from gabril_bench.driving.embedded.evaluate import route_runs_for, run_policy, to_episode_results
+
+        runs = route_runs_for(self.eval_scenarios(), episodes, seed)
+        results = run_policy(policy, runs, max_steps=max_steps, binary_brake=self.binary_brake, progress=progress)
+        return to_episode_results(results)
