@@ -52,6 +52,9 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
                 sections.append("(driving report not available in this build)\n")
                 continue
             sections.append(render_driving_report(block, fmt=fmt))
+            if stats:  # BC-normalised driving scores per split (no human reference for driving)
+                sections.append(render_stats_section(block, fmt=fmt, reps=bootstrap_reps, seed=bootstrap_seed,
+                                                     problems=[]))
             continue
         scores = score_table(block)
         problems = completeness_problems(scores)
@@ -79,7 +82,7 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
                 sections.append(f"% {title}\n" + "".join(f"% {h}\n" for h in head) + table)
             else:
                 sections.append(table)
-        if stats and domain != "driving":
+        if stats:
             sections.append(render_stats_section(block, fmt=fmt, reps=bootstrap_reps, seed=bootstrap_seed,
                                                  problems=problems))
     if not scaling.empty:

@@ -90,12 +90,13 @@ def train_gaze_predictor(data, config: FitConfig, *, device: torch.device | str 
     return model, logs
 
 
-def predict_masks(predictor: nn.Module, data, batch_size: int = 32) -> torch.Tensor:
+def predict_masks(predictor: nn.Module, data, batch_size: int = 32, *, current_only: bool = False) -> torch.Tensor:
     """The frozen predictor's masks for every sample of ``data``: float16 ``(N, k, H, W)`` in [0, 1].
 
     Runs once (batches of 32, as the official code) on the predictor's device; the result lies on the
     data's device. The output is clamped to [0, 1] (``GazePredictor.forward`` clamps; clamped again here
-    for any other module handed in as a predictor).
+    for any other module handed in as a predictor). ``current_only`` keeps only the last (current-frame)
+    channel, ``(N, 1, H, W)``, for methods that use nothing else (GMD, Teacher), saving memory.
     """
     dev = next(predictor.parameters()).device
     was_training = predictor.training
@@ -109,13 +110,16 @@ def predict_masks(predictor: nn.Module, data, batch_size: int = 32) -> torch.Ten
                 idx = torch.arange(s, min(s + batch_size, n), device=data.stack_index.device)
                 x = data.obs_uint8(idx).to(dev).float().div_(255.0)
                 m = predictor(x).clamp_(0.0, 1.0)
+                if current_only:
+                    m = m[:, -1:]
                 if out is None:
                     out = torch.empty((n, m.shape[1], h, w), dtype=torch.float16, device=data.frames.device)
                 out[s:s + len(idx)] = m.to(out.device, torch.float16)
     finally:
         predictor.train(was_training)
     if out is None:
-        out = torch.empty((0, data.stack, h, w), dtype=torch.float16, device=data.frames.device)
+        out = torch.empty((0, 1 if current_only else data.stack, h, w), dtype=torch.float16,
+                          device=data.frames.device)
     return out
 
 

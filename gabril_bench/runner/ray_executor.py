@@ -199,7 +199,7 @@ class RayExecutor(Executor):
                         _, state, host, pid = ray.get(ref)
                         self.hosts[key] = (host, pid)
                     except Exception as exc:  # worker crashed past its retries, or the task errored
-                        state = "failed?"
+                        state = "error"
                         if progress:
                             print(f"ray: cell {key}: {type(exc).__name__}: {exc}", flush=True)
                     if progress:

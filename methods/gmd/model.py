@@ -31,7 +31,7 @@ class GMD(PredictedMasks, EncoderPolicy):
 
     def prepare(self, data) -> dict[str, torch.Tensor]:
         # GMD only uses the current frame's mask: keep that channel alone.
-        return {"pred_masks": predict_masks(self.gaze_predictor, data)[:, -1:].contiguous()}
+        return {"pred_masks": predict_masks(self.gaze_predictor, data, current_only=True)}
 
     def features(self, obs: torch.Tensor, extras: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
         mask = self.masks_for(obs, extras)[:, -1:]

@@ -16,8 +16,9 @@ Presets: ``official-atari`` (target teacher, predicted), ``official-carla`` (lam
 
 from dataclasses import dataclass
 
-from gabril_bench.registry import MethodRequirements, MethodSpec
 from gabril_bench_methods.gabril import GabrilParams
+
+from gabril_bench.registry import MethodRequirements, MethodSpec
 
 GMD_SOURCES = ("predicted", "human")
 

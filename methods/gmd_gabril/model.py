@@ -5,12 +5,12 @@ from __future__ import annotations
 import dataclasses
 
 import torch
+from gabril_bench_methods.gabril.model import Gabril
+from gabril_bench_methods.gmd.model import gmd
 
 from gabril_bench.method import Batch, LossOutput
 from gabril_bench.pretrain.predictor import PredictedMasks, predict_masks
 from gabril_bench.registry import MethodRequirements
-from gabril_bench_methods.gabril.model import Gabril
-from gabril_bench_methods.gmd.model import gmd
 
 from . import SPEC
 
@@ -30,7 +30,7 @@ class GmdGabril(PredictedMasks, Gabril):
 
     def prepare(self, data) -> dict[str, torch.Tensor]:
         # Current-frame predicted mask: GMD's source (and the Teacher target when target="teacher").
-        return {"pred_masks": predict_masks(self.gaze_predictor, data)[:, -1:].contiguous()}
+        return {"pred_masks": predict_masks(self.gaze_predictor, data, current_only=True)}
 
     def gaze_target(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor | None]:
         if self.params.target == "teacher":

@@ -7,8 +7,9 @@ predictor), OREO parameters as for ``oreo`` (``num_masks`` 5, ``prob`` 0.5). Ata
 
 from dataclasses import dataclass
 
-from gabril_bench.registry import MethodRequirements, MethodSpec
 from gabril_bench_methods.gabril import GabrilParams
+
+from gabril_bench.registry import MethodRequirements, MethodSpec
 
 
 @dataclass(frozen=True)

@@ -5,12 +5,12 @@ from __future__ import annotations
 import dataclasses
 
 import torch
+from gabril_bench_methods.gabril.model import Gabril
+from gabril_bench_methods.oreo.model import init_encoder_from_vqvae, oreo_action_loss
 
 from gabril_bench.method import Batch, LossOutput
 from gabril_bench.pretrain.vqvae import compute_codes
 from gabril_bench.registry import MethodRequirements
-from gabril_bench_methods.gabril.model import Gabril
-from gabril_bench_methods.oreo.model import init_encoder_from_vqvae, oreo_action_loss
 
 from . import SPEC
 

@@ -22,8 +22,10 @@ class ViSaRL(PredictedMasks, EncoderPolicy):
         return self.precompute_masks(data)
 
     def features(self, obs: torch.Tensor, extras: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
-        masks = self.masks_for(obs, extras)
-        return self.encoder(torch.cat([obs, masks.to(obs.dtype)], dim=1))
+        x = torch.cat([obs, self.masks_for(obs, extras).to(obs.dtype)], dim=1)
+        if obs.is_contiguous(memory_format=torch.channels_last):  # keep the engine's fast conv layout
+            x = x.contiguous(memory_format=torch.channels_last)
+        return self.encoder(x)
 
     def loss(self, batch: Batch) -> LossOutput:
         loss = self.action_loss(self.head(self.features(batch.obs, batch.extras)), batch.actions)

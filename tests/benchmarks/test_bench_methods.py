@@ -3,19 +3,27 @@
 Run with ``pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_methods.py -s``.
 
 Each method does one full update (Batch construction, loss, backward, Adam step) on the same random uint8
-batch of 512 samples, in channels_last as the engine runs. Per-sample tensors that ``prepare`` would
-compute once (predicted masks, OREO code indices) are given as random tensors, so the timing is the
-per-step cost only. The ratio (best round / BC's best round) goes to ``benchmark.extra_info["ratio_to_bc"]``
-and a table is printed at the end. Rounds are few (the project machines have 2 shared cores).
+batch of 512 samples, in channels_last as the engine runs it. Per-sample tensors that ``prepare`` computes
+once (predicted masks, OREO code indices) are given as random tensors, so only the per-step cost is timed.
 
-Expected: GABRIL, GRIL, CGL close to BC (one encoder pass plus a small head); AGIL about 2x (two
-encoders); Contrastive about 3x (three encoder passes, plus the per-batch blur); GMD about 1x (a
-resize and a mask); OREO: the encoder runs once and only the small head sees 5 x 512 rows, so well below
-5x.
+The project machines have 2 cores shared with other jobs, so wall-clock timings drift by tens of percent
+within a minute. Three things keep the ratios stable: the methods are timed **interleaved** (every round
+runs one step of each method, in a rotated order, and a method's time is its best round, so drift hits all
+alike); the ratios use the **CPU time** of this process (``time.process_time``), which other jobs do not
+inflate; and torch runs on **one thread** (``GABRIL_BENCH_THREADS``, default 1), so no OpenMP spin-waiting
+under contention is counted as work. Wall-clock times are reported next to them. The ratios
+(best / BC's best) go to ``benchmark.extra_info`` and a table is printed. ``GABRIL_BENCH_ROUNDS`` sets the
+number of rounds (default 2, after one warm-up step per method).
+
+Expected: GABRIL, GRIL, CGL near BC (one encoder pass plus a small head or a bicubic map); ViSaRL and GMD
+near BC; AGIL about 2x (two encoders); Contrastive somewhat below 3x (three encoder passes, but the two
+extra passes only for samples with valid gaze, ~90 % here, plus the per-batch blur); OREO: the encoder runs
+once and only the small head sees 5 x 512 rows, so far below 5x (about 1.1-1.3x).
 """
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -25,14 +33,13 @@ import torch
 pytestmark = pytest.mark.benchmark
 
 BATCH = 512
-ROUNDS = 3
+ROUNDS = int(os.environ.get("GABRIL_BENCH_ROUNDS", "2"))
+THREADS = int(os.environ.get("GABRIL_BENCH_THREADS", "1"))
 METHODS = ["bc", "visarl", "agil", "contrastive", "cgl", "gril", "gabril", "gmd", "gmd+gabril", "oreo",
            "oreo+gabril"]
-RESULTS: dict[str, float] = {}
 
 
-@pytest.fixture(scope="module")
-def setup():
+def _setup():
     from gabril_bench.data.demos import DemoSet
     from gabril_bench.testing import tiny_info
     from gabril_bench.training.data import build_training_data
@@ -46,7 +53,7 @@ def setup():
                    lengths=np.full(episodes, length), returns=np.zeros(episodes), meta={"source": "benchmark"})
     info = tiny_info("atari", num_actions=6)
     data = build_training_data(demo, info, seed=0)
-    data.mask_frames()  # human masks built once, outside the timing (as the engine's first batch would)
+    data.mask_frames()  # human masks are built once per cell, outside the timing
     idx = data.train_idx[:BATCH]
     assert len(idx) == BATCH
     gen = torch.Generator().manual_seed(0)
@@ -92,37 +99,45 @@ def _step_fn(name: str, setup):
     return step
 
 
-def _manual_best(step) -> float:
-    step()
-    times = []
-    for _ in range(ROUNDS):
-        t0 = time.perf_counter()
+def test_step_time_relative_to_bc(benchmark):
+    threads = torch.get_num_threads()
+    torch.set_num_threads(THREADS)
+    try:
+        _run(benchmark)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _run(benchmark):
+    setup = _setup()
+    steps = {name: _step_fn(name, setup) for name in METHODS}
+    for step in steps.values():  # warm-up: allocator, lazily built tables
         step()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+    cpu: dict[str, list[float]] = {name: [] for name in METHODS}
+    wall: dict[str, list[float]] = {name: [] for name in METHODS}
+    counter = {"round": 0}
 
+    def one_round():
+        r = counter["round"] % len(METHODS)
+        counter["round"] += 1
+        for name in METHODS[r:] + METHODS[:r]:
+            c0, w0 = time.process_time(), time.perf_counter()
+            steps[name]()
+            cpu[name].append(time.process_time() - c0)
+            wall[name].append(time.perf_counter() - w0)
 
-@pytest.fixture(scope="module", autouse=True)
-def table():
-    yield
-    if "bc" not in RESULTS:
-        return
-    bc = RESULTS["bc"]
-    print(f"\n\nTraining-step time, Atari encoder, batch {BATCH}, {torch.get_num_threads()} threads (best of {ROUNDS})")
-    print(f"{'method':<14}{'s/step':>9}{'x BC':>8}")
+    benchmark.pedantic(one_round, rounds=ROUNDS, iterations=1)
+    best_cpu = {name: min(ts) for name, ts in cpu.items()}
+    best_wall = {name: min(ts) for name, ts in wall.items()}
+    ratios = {name: best_cpu[name] / best_cpu["bc"] for name in METHODS}
+    wall_ratios = {name: best_wall[name] / best_wall["bc"] for name in METHODS}
+    benchmark.extra_info.update({"batch": BATCH, "rounds": ROUNDS, "threads": torch.get_num_threads(),
+                                 "cpu_seconds_per_step": best_cpu, "wall_seconds_per_step": best_wall,
+                                 "ratio_to_bc": ratios, "wall_ratio_to_bc": wall_ratios,
+                                 "cpu_times": cpu, "wall_times": wall})
+    print(f"\n\nTraining step, Atari encoder, batch {BATCH}, {torch.get_num_threads()} thread(s), "
+          f"best of {ROUNDS} interleaved rounds")
+    print(f"{'method':<14}{'cpu s':>8}{'x BC':>7}{'wall s':>9}{'x BC':>7}")
     for name in METHODS:
-        if name in RESULTS:
-            print(f"{name:<14}{RESULTS[name]:>9.3f}{RESULTS[name] / bc:>8.2f}")
-
-
-@pytest.mark.parametrize("name", METHODS)
-def test_step_time_relative_to_bc(benchmark, setup, name):
-    if "bc" not in RESULTS and name != "bc":  # selected without BC: measure the reference first
-        RESULTS["bc"] = _manual_best(_step_fn("bc", setup))
-    step = _step_fn(name, setup)
-    benchmark.pedantic(step, rounds=ROUNDS, iterations=1, warmup_rounds=1)
-    best = benchmark.stats.stats.min if benchmark.stats is not None else _manual_best(step)
-    RESULTS[name] = best
-    ratio = best / RESULTS["bc"]
-    benchmark.extra_info.update({"seconds_per_step": best, "ratio_to_bc": ratio, "batch": BATCH})
-    assert np.isfinite(ratio)
+        print(f"{name:<14}{best_cpu[name]:>8.2f}{ratios[name]:>7.2f}{best_wall[name]:>9.2f}{wall_ratios[name]:>7.2f}")
+    assert all(np.isfinite(v) for v in ratios.values())

@@ -249,3 +249,21 @@ def test_spaces_and_game_tables():
 def test_sticky_probability_validated():
     with pytest.raises(ValueError):
         StickyAction(atari.make_base_env("Pong"), 1.5)
+
+
+def test_why_rgb_path_ale_gray_equals_cv2_per_frame_but_not_after_max():
+    """ALE's grayscale screen equals cv2 RGB->gray frame by frame, yet the protocol max-pools RGB first, and
+    gray(max(a, b)) != max(gray(a), gray(b)): so the env must take RGB frames (as it does) to stay faithful."""
+    raw = gym.make("MsPacmanNoFrameskip-v4")
+    raw.reset(seed=0)
+    ale = raw.unwrapped.ale
+    prev, order_differs = None, 0
+    for t in range(60):
+        rgb, *_ = raw.step(1 + t % 4)
+        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        np.testing.assert_array_equal(ale.getScreenGrayscale(), gray)
+        if prev is not None:
+            order_differs += int((cv2.cvtColor(np.maximum(prev, rgb), cv2.COLOR_RGB2GRAY)
+                                  != np.maximum(cv2.cvtColor(prev, cv2.COLOR_RGB2GRAY), gray)).any())
+        prev = rgb
+    assert order_differs > 0

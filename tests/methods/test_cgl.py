@@ -6,11 +6,10 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
+from gabril_bench_methods.cgl.model import area_resize, coverage_kl
+from methods_testlib import build, make_batch
 
 from gabril_bench.nets.attention import gaze_regularizer
-from gabril_bench_methods.cgl.model import area_resize, coverage_kl
-
-from methods_testlib import build, make_batch
 
 
 @pytest.mark.parametrize("src,dst", [((84, 84), (8, 8)), ((180, 320), (20, 38))])

@@ -2,13 +2,12 @@
 
 import torch
 import torch.nn.functional as F
+from methods_testlib import StubPredictor, build, make_batch
 
 from gabril_bench.method import Artefacts
 from gabril_bench.nets.attention import gaze_regularizer
 from gabril_bench.nets.dropout import apply_gmd, apply_oreo, gmd_keep_map, oreo_position_mask
 from gabril_bench.pretrain.vqvae import VQVAE
-
-from methods_testlib import StubPredictor, build, make_batch
 
 
 def test_gmd_gabril_loss(tiny_atari):

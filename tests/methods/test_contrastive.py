@@ -5,9 +5,7 @@ import pytest
 import scipy.ndimage as ndi
 import torch
 import torch.nn.functional as F
-
 from gabril_bench_methods.contrastive.model import gaussian_blur_uint8, triplet_images, triplet_loss
-
 from methods_testlib import build, make_batch
 
 

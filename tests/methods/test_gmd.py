@@ -2,11 +2,10 @@
 
 import pytest
 import torch
+from methods_testlib import StubPredictor, build, make_batch
 
 from gabril_bench.method import Artefacts
 from gabril_bench.nets.dropout import apply_gmd, gmd_keep_map
-
-from methods_testlib import StubPredictor, build, make_batch
 
 
 def _two_masks():

@@ -2,7 +2,6 @@
 
 import torch
 import torch.nn.functional as F
-
 from methods_testlib import build, make_batch
 
 

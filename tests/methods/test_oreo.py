@@ -3,12 +3,11 @@
 import pytest
 import torch
 import torch.nn.functional as F
+from methods_testlib import build, make_batch
 
 from gabril_bench.method import Artefacts
 from gabril_bench.nets.dropout import apply_oreo, oreo_position_mask
 from gabril_bench.pretrain.vqvae import VQVAE, compute_codes
-
-from methods_testlib import build, make_batch
 
 
 def test_positions_sharing_a_code_drop_together():

@@ -45,3 +45,18 @@ def test_report_without_stats_is_unchanged_and_csv_stats(tmp_path, capsys):
     assert main(["report", str(store.root), "--stats", "--format", "csv", "--bootstrap-reps", "200",
                  "--allow-incomplete"]) == 0
     assert "table,method,tasks,seeds,mean,mean_lo,mean_hi" in capsys.readouterr().out
+
+
+def test_report_stats_and_plots_with_driving_rows(tmp_path, capsys):
+    spec = {}
+    for split in ("seen", "unseen"):
+        spec[(f"driving-{split}-mixed-v0", "bc")] = [[40.0 + s, 42.0] for s in range(3)]
+        spec[(f"driving-{split}-mixed-v0", "gabril")] = [[50.0 + s, 47.0] for s in range(3)]
+    store = fake_store(tmp_path / "s", spec, extra={"route_completion": 0.6, "infraction_penalty": 0.8,
+                                                     "infractions": {}})
+    figs = tmp_path / "figs"
+    assert main(["report", str(store.root), "--stats", "--bootstrap-reps", "200", "--plots", str(figs)]) == 0
+    out = capsys.readouterr().out
+    assert "Driving, seen variant: BC-normalised" in out and "Driving, unseen variant: BC-normalised" in out
+    assert "human-normalised" not in out  # no reference scores for driving
+    assert (figs / "driving.png").exists() and (figs / "driving.pdf").exists()

@@ -118,3 +118,21 @@ def test_pool_executor_matches_inprocess_and_builds_the_artefact_once(tmp_path, 
     built = list((s.artefacts_dir / "gaze_predictor").iterdir())
     assert len(built) == 1 and json.loads((built[0] / "status.json").read_text())["attempts"] == 1
     pd.testing.assert_frame_equal(episode_table(store), episode_table(inprocess_reference))
+
+
+def test_stores_from_several_machines_merge_by_copying_cell_folders(tmp_path):
+    import shutil
+
+    def done_cell(store: ResultStore, key: str) -> None:
+        store.write_spec(key, {"key": key, "eval": {"episodes": 1}})
+        store.write_episodes(key, pd.DataFrame([{"cell": key, "episode": 0, "score": 1.0}]))
+        store.write_status(key, state="done")
+
+    a, b, merged = ResultStore(tmp_path / "a"), ResultStore(tmp_path / "b"), ResultStore(tmp_path / "merged")
+    done_cell(a, "k1")
+    done_cell(a, "k2")
+    done_cell(b, "k3")
+    b.write_spec("k4", {"key": "k4", "eval": {"episodes": 1}})  # still pending on machine b
+    for store in (a, b):
+        shutil.copytree(store.cells_dir, merged.cells_dir, dirs_exist_ok=True)
+    assert sorted(merged.collect()["cell"]) == ["k1", "k2", "k3"] and merged.state("k4") == "pending"

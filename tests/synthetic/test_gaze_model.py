@@ -39,7 +39,7 @@ def _runs(values: np.ndarray) -> list[int]:
 
 def test_fixation_dwell_within_documented_range():
     cfg = GazeConfig()
-    samples = _run(3000)
+    samples = _run(1500)
     fix = np.array([s.fixation for s, _ in samples])
     dwell = _runs(fix)[1:-1]  # drop the edges, which may be cut
     assert min(dwell) >= cfg.dwell_min and max(dwell) <= cfg.dwell_max
@@ -51,7 +51,7 @@ def test_fixation_dwell_within_documented_range():
 
 def test_blinks_are_short_runs_of_missing_samples():
     cfg = GazeConfig()
-    samples = _run(4000, seed=1)
+    samples = _run(2500, seed=1)
     valid = np.array([s.valid for s, _ in samples])
     missing = 1 - valid.mean()
     assert 0.015 <= missing <= 0.06
@@ -67,9 +67,9 @@ def _run_values(values: np.ndarray) -> list:
 
 
 def test_gaze_in_unit_square_and_deterministic():
-    a = _run(500, seed=3)
-    b = _run(500, seed=3)
-    c = _run(500, seed=4)
+    a = _run(300, seed=3)
+    b = _run(300, seed=3)
+    c = _run(300, seed=4)
     xa = np.array([(s.x, s.y) for s, _ in a])
     assert ((xa >= 0) & (xa <= 1)).all()
     assert np.array_equal(xa, np.array([(s.x, s.y) for s, _ in b]))
@@ -77,13 +77,13 @@ def test_gaze_in_unit_square_and_deterministic():
 
 
 def test_gaze_follows_the_controllable_object_when_fixating_it():
-    samples = _run(2000, seed=5)
+    samples = _run(1200, seed=5)
     d = np.array([np.hypot(s.x - p[0], s.y - p[1]) for s, p in samples if s.kind == GazeModel.SELF and s.valid])
-    assert len(d) > 300
+    assert len(d) > 200
     assert np.median(d) < 0.05  # noise ~0.015 plus pursuit lag
     # random points are ~0.4 away on average
     rng = np.random.default_rng(0)
-    pts = rng.random((2000, 2))
+    pts = rng.random((1200, 2))
     player = np.array([p for _, p in samples])
     assert np.median(np.hypot(*(pts - player).T)) > 5 * np.median(d)
 

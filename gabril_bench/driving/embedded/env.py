@@ -28,7 +28,8 @@ with the ramp barrier or the road edge (``collisions_layout``: the ego's centre 
 of every lane) **ends the run** (CARLA would let it go on). ``outside_route_lanes`` is the distance driven off the
 lanes (centre more than 1 m beyond every lane edge: highway-env's junction lanes leave small seams), against the
 traffic direction, or away from the route's lanes, as a percentage of the completed route.
-``min_speed_infractions``: at 4 checkpoints along the route, the ego's mean speed as a percentage of the mean
+``stop_infraction``: passing a stop line (the junction scenario's minor road) without halting (< 0.3 m/s)
+with the front bumper within 6 m before it. ``min_speed_infractions``: at 4 checkpoints along the route, the ego's mean speed as a percentage of the mean
 speed of the traffic on the ego's road (same lane edge, same direction, within 40 m), recorded when below 100. Running out of time ends the run
 with ``route_timeout``; more than ``tolerance + 10`` m away from the route ends it with ``route_dev``.
 """
@@ -56,6 +57,9 @@ LANE_SEAM_TOLERANCE = 1.0  # m beyond a lane edge still counted as on the lane (
 MIN_SPEED_RADIUS = 40.0  # m: "surrounding traffic" of the min-speed criterion
 MIN_SPEED_CHECKPOINTS = 4
 DEVIATION_MARGIN = 10.0  # m beyond the lateral tolerance that ends the run (route deviation)
+STOP_AREA_M = 6.0  # a stop sign needs a halt with the front bumper within this distance before the line
+STOP_SPEED = 0.3  # m/s that counts as a halt
+EGO_HALF_LENGTH = 2.5
 ACTION_DIM = 7
 
 
@@ -137,7 +141,7 @@ class Renderer:
     frame width (65 m ahead at 4 px/m); the driver's left is up, right is down (no mirroring).
     """
 
-    def __init__(self, spec: ScenarioSpec, road) -> None:
+    def __init__(self, spec: ScenarioSpec, road, stop_lanes: tuple = ()) -> None:
         pygame = _pygame()
         from highway_env.road.graphics import WorldSurface
 
@@ -145,7 +149,8 @@ class Renderer:
         self.scaling = float(spec.scaling)
         self.palette = VISUAL_CONDITIONS[spec.visual]
         self.size = (FRAME_W, FRAME_H)
-        key = (spec.name, spec.lanes, spec.visual, self.scaling)
+        self.stop_lanes = tuple(stop_lanes)
+        key = (spec.name, spec.lanes, spec.visual, self.scaling, self.stop_lanes)
         if key not in _LAYER_CACHE:
             _LAYER_CACHE[key] = self._build_layer(road)
         self.layer, self.layer_origin = _LAYER_CACHE[key]
@@ -191,6 +196,12 @@ class Renderer:
             pygame.draw.polygon(layer, palette.asphalt, [layer.vec2pix(p) for p in poly])
         for lane in lanes:
             LaneGraphics.display(lane, layer)
+        for idx in self.stop_lanes:  # stop lines: a thick bar across the lane end
+            lane = road.network.get_lane(idx)
+            s_end = lane.length - 0.6
+            w = lane.width_at(s_end) / 2
+            pygame.draw.line(layer, palette.lines, layer.vec2pix(lane.position(s_end, -w)),
+                             layer.vec2pix(lane.position(s_end, w)), max(2, layer.pix(0.6)))
         return layer, lo
 
     def set_view(self, ego) -> None:
@@ -310,6 +321,9 @@ class RouteStats:
     ref_sum: np.ndarray = field(default_factory=lambda: np.zeros(MIN_SPEED_CHECKPOINTS))
     ref_n: np.ndarray = field(default_factory=lambda: np.zeros(MIN_SPEED_CHECKPOINTS, dtype=np.int64))
     collided_with: str = ""
+    stop_infractions: int = 0
+    stop_min_speed: dict = field(default_factory=dict)  # zone index -> lowest speed in its stop area
+    stop_checked: set = field(default_factory=set)
 
 
 class EmbeddedDrivingEnv:
@@ -348,7 +362,7 @@ class EmbeddedDrivingEnv:
         self.last_control = np.zeros(ACTION_DIM, dtype=np.float32)
         self.status = "Started"
         if self.render_enabled:
-            self.renderer = Renderer(self.spec, self.road)
+            self.renderer = self._make_renderer()
             rgb = self.render_rgb()
             gray = to_gray(rgb)
             self._frames = [gray] * FRAME_STACK
@@ -360,9 +374,12 @@ class EmbeddedDrivingEnv:
     def observation(self) -> np.ndarray:
         return np.stack(self._frames[-FRAME_STACK:], axis=0)
 
+    def _make_renderer(self) -> Renderer:
+        return Renderer(self.spec, self.road, tuple(self.scene.info.get("stop_lanes", ())))
+
     def render_rgb(self) -> np.ndarray:
         if self.renderer is None:
-            self.renderer = Renderer(self.spec, self.road)
+            self.renderer = self._make_renderer()
         self.last_rgb = self.renderer.render(self.road, self.ego, self.visual_rng)
         return self.last_rgb
 
@@ -454,6 +471,17 @@ class EmbeddedDrivingEnv:
             st.speed_sum[b] += max(ego.speed, 0.0)
             st.ref_sum[b] += float(np.mean(refs))
             st.ref_n[b] += 1
+        # stop signs: the ego must come to a halt within STOP_AREA_M before the line
+        for zi, zone in enumerate(self.scene.zones):
+            if not zone.get("stop") or zi in st.stop_checked:
+                continue
+            front = s_route + EGO_HALF_LENGTH
+            if zone["enter"] - STOP_AREA_M <= front <= zone["enter"] + 0.5 and d_route <= tol:
+                st.stop_min_speed[zi] = min(st.stop_min_speed.get(zi, np.inf), abs(float(ego.speed)))
+            elif front > zone["enter"] + 0.5 and st.progress >= zone["enter"] - EGO_HALF_LENGTH:
+                st.stop_checked.add(zi)
+                if st.stop_min_speed.get(zi, np.inf) > STOP_SPEED:
+                    st.stop_infractions += 1
         # end conditions
         if ego.crashed:
             kind = self._collision_kind()
@@ -501,6 +529,8 @@ class EmbeddedDrivingEnv:
             out["collisions_vehicle"] = st.collisions_vehicle
         if st.collisions_layout:
             out["collisions_layout"] = st.collisions_layout
+        if st.stop_infractions:
+            out["stop_infraction"] = st.stop_infractions
         if st.outside_m > 0.05:
             pct = min(100.0, 100.0 * st.outside_m / max(st.progress, 1.0))
             out["outside_route_lanes"] = [round(pct, 3)]

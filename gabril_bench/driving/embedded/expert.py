@@ -7,6 +7,7 @@ Per 0.1 s step:
 * **Longitudinal**: IDM towards the desired speed (cruise speed, lowered ahead of curves for 2.5 m/s^2 lateral
   acceleration), the nearest vehicle or object on the planned path (also vehicles predicted to cut in within
   1.5 s), and a virtual stop line when it must give way.
+* **Stop signs** (junction): halts with the bumper at the line before anything else.
 * **Yielding** (junction, roundabout): before each yield zone the expert simulates its own "go" profile and the
   other vehicles' constant-speed motion along their routes over 6 s; if they would come within 5.5 m of each
   other (with 1 s of timing slack) while the ego is in the zone, it stops at the line. It commits once past the
@@ -64,6 +65,7 @@ class ExpertState:
     brake_acc: float = 0.0
     merged: bool = False
     clear_steps: int = 0
+    stopped: list = field(default_factory=list)
     was_yielding: bool = False
 
 
@@ -77,7 +79,8 @@ class ExpertDriver:
         self.scene = env.scene
         self.net = env.road.network
         self.kind = self.scene.info["kind"]
-        self.state = ExpertState(plan=list(self.scene.plan), committed=[False] * len(self.scene.zones))
+        self.state = ExpertState(plan=list(self.scene.plan), committed=[False] * len(self.scene.zones),
+                                 stopped=[False] * len(self.scene.zones))
         self.targets: list[Target] = []
         self.debug: dict[str, Any] = {}
 
@@ -227,7 +230,7 @@ class ExpertDriver:
         n_ = np.array([-u[1], u[0]])
         rel = pts - ego.position
         fwd, side = rel @ u, rel @ n_
-        reach = 2.5 + EGO_LENGTH + 0.6 * max(float(ego.speed), 0.0)
+        reach = (0.3 if self.state.changing else 2.5) + EGO_LENGTH + 0.6 * max(float(ego.speed), 0.0)
         for k, o in enumerate(objs):
             if abs(side[k]) < 1.9 and EGO_LENGTH * 0.5 < fwd[k] < reach:
                 gap = fwd[k] - EGO_LENGTH
@@ -353,7 +356,8 @@ class ExpertDriver:
         gap, v_lead, leader = self._leader(s_local, others)
         self._leader_gap, self._leader_speed = gap, v_lead
         # keep room to steer around stopped things (broken-down cars, a queue at a line)
-        s0 = 7.0 if leader is not None and abs(v_lead) < 0.5 and type(leader).__name__ == "HazardVehicle" else IDM_S0
+        static = type(leader).__name__ in ("HazardVehicle", "Obstacle")
+        s0 = 7.0 if leader is not None and abs(v_lead) < 0.5 and static else IDM_S0
         a = self._idm(v, v_des, gap, v_lead, s0=s0) if leader is not None else self._idm(v, v_des, math.inf, 0.0)
         if leader is not None and gap < 60:
             targets.append(Target(id(leader), np.array(leader.position), 3.0 if gap < 35 else 1.5,
@@ -373,6 +377,11 @@ class ExpertDriver:
             # hysteresis: after a conflict, go only once it has been clear for 0.3 s
             st.clear_steps = 0 if conflict else st.clear_steps + 1
             blocked = conflict or (st.was_yielding and st.clear_steps < 3)
+            if zone.get("stop") and not st.stopped[zi]:
+                if v < 0.2 and d_line < 2.0:
+                    st.stopped[zi] = True  # halted at the stop line
+                else:
+                    blocked = True
             for o, w in watched:
                 targets.append(Target(id(o), np.array(o.position), w, "crossing"))
             stop_line_pos, _ = self._path_point(s_local, d_line + EGO_LENGTH / 2)

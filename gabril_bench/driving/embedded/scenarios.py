@@ -6,7 +6,8 @@ Each scenario stands in for a Bench2Drive scenario type of the paper's routes (r
 scenario                what the driver must attend to                       Bench2Drive stand-in for
 ======================  ===================================================  ==============================================
 ``intersection``        unsignalised 4-way junction; the ego is on the minor  VanillaNonSignalizedTurnEncounterStopsign,
-                        road and must yield to crossing priority traffic      BlockedIntersection, CrossingBicycleFlow
+                        road: stop at the stop line, yield to crossing        BlockedIntersection, CrossingBicycleFlow
+                        priority traffic
 ``merge``               on-ramp: find a gap in slow main-road traffic and     MergerIntoSlowTrafficV2
                         merge before the ramp ends (a barrier closes it)
 ``highway``             multi-lane road: follow slow leaders, overtake, and  HazardAtSideLane, AccidentTwoWays,
@@ -19,7 +20,7 @@ The **seen** split is the setting of the training demonstrations (evaluated on n
 official "start seed for test"). The **unseen** split pairs every seen scenario with a held-out variant, as the
 paper pairs every seen route with an unseen route of the same scenario type in another town and weather:
 
-* ``intersection``: a left turn across oncoming traffic instead of straight on, 25 % denser traffic, ``night``.
+* ``intersection``: a left turn across oncoming traffic instead of straight on (gaps needed in both directions), ``night``.
 * ``merge``: a three-lane main road (two in the seen variant), denser and faster traffic, ``rain``.
 * ``highway``: four lanes (three seen), denser traffic, two broken-down cars, ``fog`` and a zoomed-out
   rendering (3.2 px/m instead of 4.0).
@@ -129,9 +130,9 @@ _SEEN = (
 )
 
 _UNSEEN = (
-    dataclasses.replace(_SEEN[0], split="unseen", route_id=201, paired_with=101, maneuver="left", density=1.25,
+    dataclasses.replace(_SEEN[0], split="unseen", route_id=201, paired_with=101, maneuver="left", density=1.0,
                         visual="night",
-                        summary="unsignalised junction, left turn across oncoming traffic, denser traffic, night"),
+                        summary="unsignalised junction, left turn across oncoming traffic, night"),
     dataclasses.replace(_SEEN[1], split="unseen", route_id=202, paired_with=102, lanes=3, density=1.4,
                         traffic_speed=(13.0, 17.0), cruise_speed=16.0, visual="rain",
                         summary="on-ramp merge into denser, faster three-lane traffic, rain"),
@@ -322,8 +323,15 @@ def _vehicle_classes():
             v0 = max(self.target_speed, 1.0)
             gap = max(d, 0.1)
             a_stop = self.COMFORT_ACC_MAX * (1 - (v / v0) ** self.DELTA - ((1.5 + v * 1.0) / gap) ** 2)
-            self.action["acceleration"] = float(np.clip(min(self.action["acceleration"], a_stop),
-                                                        -self.ACC_MAX, self.ACC_MAX))
+            a = min(self.action["acceleration"], a_stop)
+            if self.speed <= 0.05:
+                a = max(a, 0.0)  # hold still; never reverse
+            self.action["acceleration"] = float(np.clip(a, -self.ACC_MAX, self.ACC_MAX))
+
+        def step(self, dt: float) -> None:
+            super().step(dt)
+            if self.speed < 0.0:  # IDM braking can overshoot below zero
+                self.speed = 0.0
 
     class HazardVehicle(Vehicle):
         """A broken-down car: never moves."""
@@ -560,7 +568,7 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     IntersectionEnv._make_road(stub)  # highway-env's junction geometry (priority road: west-east)
     road = cls["road"](network=stub.road.network, np_random=rng, record_history=False)
     lo, hi = spec.traffic_speed
-    p_main = min(0.9, 0.015 * spec.density)  # per policy step, per priority approach
+    p_main = min(0.9, 0.018 * spec.density)  # per policy step, per priority approach
     p_minor = min(0.5, 0.01 * spec.density)
     rule = _intersection_yield_rule(road)
 
@@ -583,7 +591,7 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     # no traffic behind the ego on its own approach (it would only queue behind it)
     road.vehicles = [v for v in road.vehicles if v is ego or v.lane_index[:2] != ("o0", "ir0")]
     poly, arc, starts = _polyline(road, route_lanes, s0, 45.0)
-    zones = [{"enter": starts[1], "exit": starts[2] + 3.0}]
+    zones = [{"enter": starts[1], "exit": starts[2] + 3.0, "stop": True}]  # stop sign on the minor road
 
     def step_spawner(road_, rng_) -> None:
         spawner(road_, rng_)
@@ -591,7 +599,8 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
 
     return Scene(road=road, ego=ego, route_lanes=route_lanes, plan=list(route_lanes), polyline=poly, arc=arc,
                  lane_start_s=starts, route_length=float(arc[-1]), lateral_tolerance=3.5, zones=zones,
-                 spawner=step_spawner, info={"kind": "intersection"})
+                 spawner=step_spawner,
+                 info={"kind": "intersection", "stop_lanes": [("o0", "ir0", 0), ("o2", "ir2", 0)]})
 
 
 # ---------------------------------------------------------------------------- roundabout
@@ -728,6 +737,28 @@ def _merge_network(lanes: int):
     return net, float(x[3])
 
 
+def _merge_courtesy_rule(road, ramp_lane, right: int, ramp_end_x: float) -> Callable:
+    """The first main-lane car behind an ego stuck at the end of the ramp lets it in (zipper courtesy)."""
+    ego_holder: dict[str, Any] = {}
+
+    def rule(v) -> float | None:
+        ego = ego_holder.get("ego")
+        li = v.lane_index
+        if ego is None or li is None or li[2] != right or li[0] not in ("a", "b"):
+            return None
+        if ego.lane_index != ramp_lane or ego.speed > 3.0 or ramp_end_x - ego.position[0] > 30.0:
+            return None
+        d = ego.position[0] - v.position[0]
+        if not 4.0 < d < 45.0:
+            return None
+        behind = [o for o in road.vehicles if o is not v and o is not ego and getattr(o, "lane_index", None)
+                  and o.lane_index[2] == right and 0.0 < ego.position[0] - o.position[0] < d]
+        return None if behind else d - 14.0  # stop ~14 m short of the ego position: room to merge
+
+    rule.ego_holder = ego_holder
+    return rule
+
+
 def _build_merge(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     from highway_env.vehicle.objects import Obstacle
 
@@ -743,6 +774,7 @@ def _build_merge(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     first = net.get_lane(("j", "k", 0))
     lo, hi = spec.traffic_speed
     ego_x = first.position(s0, 0)[0]
+    courtesy = _merge_courtesy_rule(road, ramp_lane, right, ramp_end_x)
     for lane_id in range(spec.lanes):
         x = ego_x - 70.0 + rng.uniform(0, 15)
         while x < 440.0:
@@ -750,10 +782,11 @@ def _build_merge(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
             lane = net.get_lane((*edge, lane_id))
             slow = 0.85 if lane_id == right else 1.0  # the merge lane is the slow one
             _spawn_npc(road, rng, (*edge, lane_id), lane.local_coordinates(np.array([x, 0.0]))[0],
-                       rng.uniform(lo, hi) * slow, "d", min_gap=10.0)
+                       rng.uniform(lo, hi) * slow, "d", min_gap=10.0, yield_rule=courtesy)
             x += rng.uniform(24.0, 40.0) / spec.density
     ego = cls["ego"](road, first.position(s0, 0.0), heading=first.heading_at(s0), speed=spec.cruise_speed * 0.9)
     road.vehicles.append(ego)
+    courtesy.ego_holder["ego"] = ego
     route_lanes = [("j", "k", 0), ("k", "b", 0), ("b", "c", right), ("c", "d", right)]
     poly, arc, starts = _polyline(road, route_lanes, s0, 70.0)
     plan = [("j", "k", 0), ("k", "b", 0), ramp_lane]
