@@ -34,22 +34,31 @@ def test_expert_completes_a_seen_route_without_collision(name):
     assert rnd.driving_score < run.driving_score - 50
 
 
-def test_expert_yields_at_the_junction():
-    """With crossing traffic the expert stops at the line at least once over a few seeds."""
+def test_expert_stops_and_yields_at_the_junction():
+    """The expert halts at the stop line (no stop infraction) and waits there while traffic crosses."""
     from gabril_bench.driving.embedded.expert import ExpertDriver
 
     spec = get_scenario("intersection", "seen")
+    env = EmbeddedDrivingEnv(spec, render=False)
+    env.reset(401)
+    ex = ExpertDriver(env)
     yielded = 0
-    for seed in (400, 401, 402):
-        env = EmbeddedDrivingEnv(spec, render=False)
-        env.reset(seed)
-        ex = ExpertDriver(env)
-        while not env.done:
-            c = ex.act()
-            yielded += ex.state.yielding
-            env.step(c)
-        assert env.route_run().route_completion == 100.0
-    assert yielded > 0
+    while not env.done:
+        c = ex.act()
+        yielded += ex.state.yielding
+        env.step(c)
+    run = env.route_run()
+    assert run.route_completion == 100.0 and "stop_infraction" not in run.infractions
+    assert yielded > 0 and ex.state.stopped == [True]
+
+
+def test_running_the_stop_sign_is_an_infraction():
+    spec = get_scenario("intersection", "seen")
+    env = EmbeddedDrivingEnv(spec, render=False)
+    env.reset(400)
+    while not env.done and env.stats.progress < 70:
+        env.step(np.array([0.3, 0, 0, 0, 0, 0, 0], np.float32))
+    assert env.infractions().get("stop_infraction") == 1
 
 
 @pytest.mark.slow

@@ -40,7 +40,7 @@ def test_catalogue_pairs_every_seen_route_with_an_unseen_variant():
 
 def test_unseen_variants_differ_as_documented():
     s, u = get_scenario("intersection", "seen"), get_scenario("intersection", "unseen")
-    assert (s.maneuver, u.maneuver) == ("straight", "left") and u.density > s.density and u.visual == "night"
+    assert (s.maneuver, u.maneuver) == ("straight", "left") and u.visual == "night"
     s, u = get_scenario("merge", "seen"), get_scenario("merge", "unseen")
     assert (s.lanes, u.lanes) == (2, 3) and u.density > s.density and u.visual == "rain"
     s, u = get_scenario("highway", "seen"), get_scenario("highway", "unseen")

@@ -40,8 +40,8 @@ PATH_HALF_WIDTH = 2.3  # lateral distance from the path centre that counts as "i
 IDM_A, IDM_B, IDM_S0, IDM_T = 3.0, 3.0, 3.0, 1.2
 A_LAT = 2.5  # comfortable lateral acceleration in curves [m/s^2]
 HORIZON_S, DT_PRED = 6.0, 0.2
-CONFLICT_RADIUS, CONFLICT_SLACK = 4.3, 1.2
-A_GO = 2.5
+CONFLICT_RADIUS, CONFLICT_SLACK = 4.3, 0.9
+A_GO = 2.8
 
 
 @dataclass

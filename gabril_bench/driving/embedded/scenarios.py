@@ -591,7 +591,7 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     # no traffic behind the ego on its own approach (it would only queue behind it)
     road.vehicles = [v for v in road.vehicles if v is ego or v.lane_index[:2] != ("o0", "ir0")]
     poly, arc, starts = _polyline(road, route_lanes, s0, 45.0)
-    zones = [{"enter": starts[1], "exit": starts[2] + 3.0, "stop": True}]  # stop sign on the minor road
+    zones = [{"enter": starts[1], "exit": starts[2], "stop": True}]  # stop sign on the minor road
 
     def step_spawner(road_, rng_) -> None:
         spawner(road_, rng_)
