@@ -5,8 +5,8 @@ The blurred images are built per batch, on the device (only for valid-gaze sampl
 (mode 'reflect', radius ``int(4 * sigma + 0.5)``, weights normalised to sum 1), and stores each pass
 in a uint8 array, truncating. We do the same: the stack-axis pass exactly (a lookup table of scipy's
 own summation for k <= 2), the H and W passes as float64 products with a small matrix that folds in
-the reflect boundary, each floored. Measured against scipy: bitwise equal on random 84x84 stacks,
-a rare off-by-one at 180x320 (tests/methods/test_contrastive.py).
+the reflect boundary, each floored. Measured against scipy: bitwise equal for single 84x84 frames
+(Atari, k=1); otherwise off by one grey level on < 0.01 % of pixels (tests/methods/test_contrastive.py).
 """
 
 from __future__ import annotations
