@@ -48,7 +48,7 @@ TASKS = [
         factory="gabril_bench_tasks.driving.task:EmbeddedDrivingTask",
         domain="driving",
         options={"scenario": scenario, "split": split, "backend": "embedded"},
-        requires=("highway-env",),
+        # no `requires`: gabril_bench.requirements knows only "carla-server"; availability() checks highway-env
         tags=("driving", "embedded", split, scenario),
     )
     for split in SPLITS

@@ -34,7 +34,8 @@ def test_unknown_method_and_bad_expression_errors():
 
 def test_task_expressions_suites_globs_and_errors():
     assert len(parse_task_expr("atari-confounded")) == 15
-    assert parse_task_expr("Breakout-*") == ["Breakout-confounded-v0", "Breakout-normal-v0"]
+    assert parse_task_expr("Breakout-*al-v0") == ["Breakout-normal-v0"]
+    assert set(parse_task_expr("Breakout-*ed-v0")) == {"Breakout-confounded-v0"}
     with pytest.raises(ConfigError, match="unknown task or suite"):
         parse_task_expr("Pong-normal-v0")
 
