@@ -152,7 +152,9 @@ def execute_cell(spec: dict[str, Any], store: ResultStore, *, progress: bool = T
                           seed=int(spec["seed"]), device=dev, progress=progress,
                           log_path=cell_dir / "train_log.csv")
     save_checkpoint(cell_dir / "policy.pt", method, spec)
-    episodes = task.evaluate(policy_fn(method, dev), episodes=int(spec["eval"]["episodes"]),
+    policy = policy_fn(method, dev)
+    policy.checkpoint_path = str(cell_dir / "policy.pt")  # for evaluators that run the policy out of process
+    episodes = task.evaluate(policy, episodes=int(spec["eval"]["episodes"]),
                              seed=int(spec["seed"]), max_steps=int(spec["eval"]["max_steps"]), progress=progress)
     rows = [episode_row(spec, tspec, demo, ep) for ep in episodes]
     extra = {"train_seconds": result.seconds, "updates": result.updates,
