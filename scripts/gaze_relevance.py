@@ -58,6 +58,10 @@ def analyse(path: Path, radius: int, rng: np.random.Generator) -> dict:
            "ratio_shuffled": m_g / m_s if m_s > 0 else float("inf"),
            "valid_fraction": float(demo.gaze_valid.mean())}
     if aux is not None:
+        fix = aux["fixation"].astype(np.int64) + 1_000_000 * eid  # fixation ids restart per episode
+        change = np.flatnonzero(np.diff(fix) != 0)
+        runs = np.diff(np.concatenate([[-1], change, [len(fix) - 1]]))
+        out["dwell_mean"] = float(runs[1:-1].mean()) if len(runs) > 2 else float("nan")
         c = aux["control_xy"][t].astype(np.float64)
         ok = np.isfinite(c).all(axis=1)
         if ok.any():
@@ -89,13 +93,14 @@ def main(argv: list[str] | None = None) -> int:
             continue
         rows.append(analyse(p, args.radius, rng))
     print(f"window {2 * args.radius + 1}x{2 * args.radius + 1} px of 84x84; motion = mean |frame_t - frame_t-1|\n")
-    print("| game | samples | motion at gaze | at uniform | ratio vs uniform | ratio vs shuffled gaze "
-          "| dist. to controllable: gaze | uniform | within 0.1: gaze | uniform |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| game | samples | missing | dwell (samples) | motion at gaze | at uniform | ratio vs uniform "
+          "| ratio vs shuffled gaze | dist. to controllable: gaze | uniform | within 0.1: gaze | uniform |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         ctrl = (f"{r['dist_gaze']:.3f} | {r['dist_uniform']:.3f} | {r['near_gaze']:.2f} | {r['near_uniform']:.2f}"
                 if "dist_gaze" in r else "- | - | - | -")
-        print(f"| {r['game']} | {r['samples']} | {r['motion_gaze']:.2f} | {r['motion_uniform']:.2f} | "
+        print(f"| {r['game']} | {r['samples']} | {100 * (1 - r['valid_fraction']):.1f}% | "
+              f"{r.get('dwell_mean', float('nan')):.1f} | {r['motion_gaze']:.2f} | {r['motion_uniform']:.2f} | "
               f"{r['ratio_uniform']:.1f} | {r['ratio_shuffled']:.1f} | {ctrl} |")
     if rows:
         ru = [r["ratio_uniform"] for r in rows if np.isfinite(r["ratio_uniform"])]

@@ -222,6 +222,9 @@ def _save_npz_atomic(path: Path, **arrays: np.ndarray) -> None:
     try:
         with os.fdopen(fd, "wb") as f:
             np.savez(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp makes it 0600; data files are meant to be shared
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -1,6 +1,7 @@
 """Named compute budgets and per-domain optimisation defaults (light module: no torch).
 
 * ``smoke``: seconds per cell; for tests and plugin CI.
+* ``small``: a few minutes per cell; studies on a small CPU machine (the quick data, fewer epochs).
 * ``quick``: minutes per cell on a laptop CPU; the quickstart.
 * ``paper``: the official schedule (500 epochs, 100 evaluation episodes of up to 5000 steps); a GPU job.
 
@@ -36,6 +37,9 @@ class Budget:
 BUDGETS: dict[str, Budget] = {
     "smoke": Budget("smoke", epochs=1, max_updates_per_epoch=3, eval_episodes=2, eval_max_steps=60, batch_size=32,
                     predictor_epochs=1, vqvae_epochs=1, pretrain_max_updates_per_epoch=2, num_episodes=2),
+    # Between smoke and quick: for studies on a loaded 2-core machine (same data as quick).
+    "small": Budget("small", epochs=4, max_updates_per_epoch=None, eval_episodes=3, eval_max_steps=500,
+                    predictor_epochs=4, vqvae_epochs=4),
     "quick": Budget("quick", epochs=15, max_updates_per_epoch=None, eval_episodes=10, eval_max_steps=2000,
                     predictor_epochs=15, vqvae_epochs=15),
     "paper": Budget("paper", epochs=500, max_updates_per_epoch=None, eval_episodes=100, eval_max_steps=5000),
