@@ -1,7 +1,8 @@
 """pyproject.toml lists every package explicitly (methods/ and tasks/ install under other names)."""
 
-import tomllib
 from pathlib import Path
+
+import tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 MAPPING = {"gabril_bench": "gabril_bench", "methods": "gabril_bench_methods", "tasks": "gabril_bench_tasks"}

@@ -4,10 +4,9 @@ import dataclasses
 
 import torch
 
-from gabril_bench.registry import MethodRequirements
-
 from gabril_bench.method import Batch, EncoderPolicy, LossOutput
 from gabril_bench.nets.attention import gaze_regularizer
+from gabril_bench.registry import MethodRequirements
 
 from . import SPEC
 

@@ -19,8 +19,8 @@ import torch.nn.functional as F
 
 from gabril_bench.method import Batch
 from gabril_bench.registry import methods
-from gabril_bench.testing import tiny_demo
 from gabril_bench.task import TaskInfo
+from gabril_bench.testing import tiny_demo
 from gabril_bench.training.data import build_training_data
 
 pytestmark = pytest.mark.benchmark

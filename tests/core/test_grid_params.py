@@ -4,7 +4,13 @@ import pytest
 
 from gabril_bench import registry
 from gabril_bench.errors import ConfigError
-from gabril_bench.runner.grid import expand_grid, parse_method_expr, parse_seeds, parse_task_expr, split_top_level
+from gabril_bench.runner.grid import (
+    expand_grid,
+    parse_method_expr,
+    parse_seeds,
+    parse_task_expr,
+    split_top_level,
+)
 
 
 def test_split_top_level_respects_brackets():
@@ -54,7 +60,9 @@ def test_params_reject_unknown_keys_and_coerce_types():
         spec.params.resolve({"lamda": 1})
     with pytest.raises(ConfigError, match="cannot use"):
         spec.params.resolve({"lam": "ten"})
-    with pytest.raises(Exception):
+    import dataclasses
+
+    with pytest.raises(dataclasses.FrozenInstanceError):
         p.lam = 3  # frozen
 
 

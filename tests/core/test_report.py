@@ -8,7 +8,13 @@ import pytest
 
 from gabril_bench.errors import ConfigError
 from gabril_bench.report.driving import driving_summary, render_driving_report
-from gabril_bench.report.tables import abc_summary, abc_table, completeness_problems, render_variant, score_table
+from gabril_bench.report.tables import (
+    abc_summary,
+    abc_table,
+    completeness_problems,
+    render_variant,
+    score_table,
+)
 
 
 def _rows(spec):

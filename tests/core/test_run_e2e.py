@@ -1,6 +1,5 @@
 """`gabril-bench run` end to end on tiny GABRIL-format data: results, report, resume, failures."""
 
-import json
 import os
 import signal
 import subprocess
@@ -8,7 +7,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 

@@ -27,7 +27,7 @@ def test_paper_routes_registered_with_requirement():
 def test_list_explains_what_is_missing(capsys):
     assert main(["list", "tasks"]) == 0
     out = capsys.readouterr().out
-    line = next(l for l in out.splitlines() if "carla-seen-route24759-v0" in l)
+    line = next(row for row in out.splitlines() if "carla-seen-route24759-v0" in row)
     assert "unavailable" in line and "GABRIL_BENCH_CARLA_ROOT" in line
 
 
