@@ -30,7 +30,7 @@ STEPS = 3
 
 @pytest.fixture(scope="module")
 def data():
-    info = TaskInfo("atari", (4, 84, 84), True, 6, drop_first=True, confounded=True, val_ratio=1.0)
+    info = TaskInfo("atari", (1, 84, 84), True, 6, drop_first=True, confounded=True, val_ratio=1.0)  # official stack 1
     demo = tiny_demo("atari", episodes=4, length=2 * BATCH // 4 + 1, num_actions=6)
     d = build_training_data(demo, info, seed=0)
     d.mask_frames()  # built once up front (not timed), as the official precomputation
