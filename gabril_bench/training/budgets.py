@@ -40,8 +40,9 @@ BUDGETS: dict[str, Budget] = {
     # Between smoke and quick: for studies on a loaded 2-core machine (same data as quick).
     "small": Budget("small", epochs=4, max_updates_per_epoch=None, eval_episodes=3, eval_max_steps=500,
                     predictor_epochs=4, vqvae_epochs=4),
-    "quick": Budget("quick", epochs=15, max_updates_per_epoch=None, eval_episodes=10, eval_max_steps=2000,
-                    predictor_epochs=15, vqvae_epochs=15),
+    # Sized from measurements: one update of the OREO encoder at batch 512 takes ~2 s on a 2-core CPU.
+    "quick": Budget("quick", epochs=6, max_updates_per_epoch=None, eval_episodes=8, eval_max_steps=1500,
+                    predictor_epochs=6, vqvae_epochs=6),
     "paper": Budget("paper", epochs=500, max_updates_per_epoch=None, eval_episodes=100, eval_max_steps=5000),
 }
 
