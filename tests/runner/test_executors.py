@@ -76,8 +76,11 @@ def test_cell_lock_race_between_processes_has_exactly_one_winner(tmp_path):
 
 
 def _probe_worker(_):
+    import time
+
     import torch
 
+    time.sleep(0.5)  # keep each task busy so that the pool must start its second worker (workers spawn on demand)
     return os.environ.get("CUDA_VISIBLE_DEVICES"), torch.get_num_threads(), os.environ.get("GABRIL_BENCH_PROBE")
 
 
