@@ -5,13 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..training.budgets import BUDGETS
+
 
 def add_grid_arguments(p: argparse.ArgumentParser) -> None:
     """Options shared by run, status and report for selecting a grid."""
     p.add_argument("--tasks", default=None, help="suites, task ids or globs, comma separated (e.g. atari-confounded)")
     p.add_argument("--methods", default=None, help="'all', a comma list, or grids like gabril[lam=1,10]")
     p.add_argument("--seeds", default=None, help="e.g. 0-7, 0,3,5 (default: the suite's seeds, else 0)")
-    p.add_argument("--budget", default=None, choices=["smoke", "small", "quick", "paper"], help="compute budget")
+    p.add_argument("--budget", default=None, choices=list(BUDGETS), help="compute budget")
     p.add_argument("--eval-episodes", type=int, default=None, help="override the budget's evaluation episodes")
     p.add_argument("--eval-max-steps", type=int, default=None, help="override the budget's evaluation step cap")
     p.add_argument("--data-root", default=None, help="demonstration data root (else $GABRIL_BENCH_DATA)")

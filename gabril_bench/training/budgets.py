@@ -2,6 +2,7 @@
 
 * ``smoke``: seconds per cell; for tests and plugin CI.
 * ``small``: a few minutes per cell; studies on a small CPU machine (the quick data, fewer epochs).
+* ``study``: the ``small`` data with ~10x its updates (batch 64); the CPU phenomenon study.
 * ``quick``: minutes per cell on a laptop CPU; the quickstart.
 * ``paper``: the official schedule (500 epochs, 100 evaluation episodes of up to 5000 steps); a GPU job.
 
@@ -40,6 +41,10 @@ BUDGETS: dict[str, Budget] = {
     # Between smoke and quick: for studies on a loaded 2-core machine (same data as quick).
     "small": Budget("small", epochs=4, max_updates_per_epoch=None, eval_episodes=3, eval_max_steps=500,
                     predictor_epochs=4, vqvae_epochs=4),
+    # The phenomenon study on a 2-core CPU (docs/phenomenon.md): the small data, but ~10x the updates of
+    # ``small`` through a smaller batch (throughput in samples/s is flat in the batch size on CPU).
+    "study": Budget("study", epochs=10, max_updates_per_epoch=None, eval_episodes=8, eval_max_steps=1500,
+                    batch_size=64, predictor_epochs=10, vqvae_epochs=10),
     # Sized from measurements: one update of the OREO encoder at batch 512 takes ~2 s on a 2-core CPU.
     "quick": Budget("quick", epochs=6, max_updates_per_epoch=None, eval_episodes=8, eval_max_steps=1500,
                     predictor_epochs=6, vqvae_epochs=6),
