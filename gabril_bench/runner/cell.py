@@ -105,11 +105,26 @@ def _run_locked(store: ResultStore, key: str, *, progress: bool, device: str | N
         store.write_episodes(key, frame)
         store.write_status(key, state=STATUS_DONE, finished=time.time(), seconds=time.time() - started,
                            versions=_versions(), **extra)
+        # Done: the final policy.pt supersedes the resumable training state.
+        from ..training.train_state import STATE_FILE, remove_train_state
+
+        remove_train_state(store.cell_dir(key) / STATE_FILE)
         return STATUS_DONE
     except Exception as exc:  # the grid goes on; the reason is kept
         store.write_status(key, state=STATUS_FAILED, finished=time.time(), seconds=time.time() - started,
                            error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
         return STATUS_FAILED
+
+
+def cell_budget(spec: dict[str, Any]) -> Budget:
+    """The spec's budget with its overrides (``train.epochs``) applied."""
+    from dataclasses import replace
+
+    budget = get_budget(spec["budget"])
+    overrides = spec.get("train") or {}
+    if "epochs" in overrides:
+        budget = replace(budget, epochs=int(overrides["epochs"]))
+    return budget
 
 
 def execute_cell(spec: dict[str, Any], store: ResultStore, *, progress: bool = True,
@@ -123,8 +138,9 @@ def execute_cell(spec: dict[str, Any], store: ResultStore, *, progress: bool = T
     from ..training.budgets import optim_for
     from ..training.data import build_training_data
     from ..training.engine import default_device, policy_fn, train_method
+    from ..training.train_state import STATE_FILE
 
-    budget = get_budget(spec["budget"])
+    budget = cell_budget(spec)
     tspec = registry.tasks.get(spec["task"])
     mspec = registry.methods.get(spec["method"])
     task = tspec.load()
@@ -148,9 +164,11 @@ def execute_cell(spec: dict[str, Any], store: ResultStore, *, progress: bool = T
     torch.manual_seed(int(spec["seed"]))
     method = method_cls(params, info, artefacts)
     cell_dir = store.cell_dir(spec["key"])
+    # Per-epoch training state in the cell folder: a preempted, killed or requeued attempt resumes from it.
     result = train_method(method, data, optim=optim_for(info.domain, budget), budget=budget,
                           seed=int(spec["seed"]), device=dev, progress=progress,
-                          log_path=cell_dir / "train_log.csv")
+                          log_path=cell_dir / "train_log.csv", state_path=cell_dir / STATE_FILE,
+                          state_tag=spec["key"])
     save_checkpoint(cell_dir / "policy.pt", method, spec)
     policy = policy_fn(method, dev)
     policy.checkpoint_path = str(cell_dir / "policy.pt")  # for evaluators that run the policy out of process
@@ -159,7 +177,8 @@ def execute_cell(spec: dict[str, Any], store: ResultStore, *, progress: bool = T
     rows = [episode_row(spec, tspec, demo, ep) for ep in episodes]
     extra = {"train_seconds": result.seconds, "updates": result.updates,
              "samples_per_second": result.samples_per_second, "final_losses": result.final_logs,
-             "data_source": demo.meta.get("source", "unknown"), "device": str(dev)}
+             "data_source": demo.meta.get("source", "unknown"), "device": str(dev),
+             "resumed_from_epoch": result.resumed_from_epoch}
     return pd.DataFrame(rows), extra
 
 

@@ -143,11 +143,15 @@ class Cell:
     budget: str
     eval: dict[str, Any]
     data: dict[str, Any] = field(default_factory=dict)
+    train: dict[str, Any] = field(default_factory=dict)  # budget overrides (``epochs``); empty = the budget's
 
     def identity(self) -> dict[str, Any]:
-        return {"task": self.task, "task_version": self.task_version, "method": self.method,
-                "method_version": self.method_version, "params": self.params, "seed": self.seed,
-                "budget": self.budget, "eval": self.eval, "data": self.data}
+        ident = {"task": self.task, "task_version": self.task_version, "method": self.method,
+                 "method_version": self.method_version, "params": self.params, "seed": self.seed,
+                 "budget": self.budget, "eval": self.eval, "data": self.data}
+        if self.train:  # only when set, so that cells without overrides keep their keys
+            ident["train"] = self.train
+        return ident
 
     @property
     def key(self) -> str:
@@ -170,9 +174,16 @@ class Cell:
 
 def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: str,
                 *, eval_episodes: int | None = None, eval_max_steps: int | None = None,
-                data_root: str | None = None, with_data_identity: bool = True) -> list[Cell]:
-    """All cells of the grid; methods incompatible with a task's domain are skipped."""
+                data_root: str | None = None, with_data_identity: bool = True,
+                epochs: int | None = None) -> list[Cell]:
+    """All cells of the grid; methods incompatible with a task's domain are skipped.
+
+    ``epochs`` overrides the budget's training epochs (part of each cell's identity).
+    """
     b = get_budget(budget)
+    if epochs is not None and int(epochs) < 1:
+        raise ConfigError(f"epochs must be a positive integer, got {epochs!r}")
+    train = {"epochs": int(epochs)} if epochs is not None else {}
     task_names = parse_task_expr(tasks)
     method_items = parse_method_expr(methods)
     seed_list = parse_seeds(seeds)
@@ -196,6 +207,6 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
                     method_version=mspec.version, params=params, seed=seed, budget=b.name,
                     eval={"episodes": eval_episodes or b.eval_episodes,
                           "max_steps": eval_max_steps or b.eval_max_steps},
-                    data=data_identity,
+                    data=data_identity, train=train,
                 ))
     return cells

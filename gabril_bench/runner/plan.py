@@ -47,9 +47,13 @@ def plan(cells: list[Cell], store: ResultStore, *, force: bool = False, retry_fa
 
 
 def reset_for_force(store: ResultStore, keys: list[str]) -> None:
+    """Forget the results and any resumable training state, so that the cells train from scratch."""
+    from ..training.train_state import STATE_FILE, remove_train_state
+
     for key in keys:
         if store.episodes_path(key).exists():
             store.episodes_path(key).unlink()
+        remove_train_state(store.cell_dir(key) / STATE_FILE)
         store.write_status(key, state=STATUS_PENDING)
 
 

@@ -5,8 +5,10 @@
 * Each array task runs :class:`CellJob`, a submitit ``Checkpointable``: on preemption or at the time limit
   Slurm signals the task, :meth:`CellJob.checkpoint` releases the cell (status back to ``pending``, lock
   removed, ``preemptions`` counted) and returns the same call, which submitit requeues. The requeued task
-  runs the cell again **from scratch** (training is not checkpointed per epoch: the engine has no resume
-  hook; at the budgets here a cell is minutes to hours, so size ``--slurm-time`` to a cell).
+  **resumes from the cell's checkpoint**: the engine saves the full training state after every epoch
+  (``train_state.pt`` in the cell folder: weights, optimiser, StepLR, generator and RNG states), so at most
+  the epoch in flight is recomputed, and the result is bitwise that of an uninterrupted run. A cell whose
+  training had finished and that was preempted during evaluation skips straight to evaluation.
 * The launcher submits and returns (``--slurm-wait`` to block until the array ends). It can die at any
   point: the store has every spec, every finished cell, and the job ids (``<store>/slurm/<time>.json``).
   Rerunning the same ``gabril-bench run`` skips done cells and cells whose lock a live job holds.
@@ -52,6 +54,7 @@ class CellJob(_Checkpointable):
         """Release the cell this process holds, then resubmit the same call (submitit requeues it)."""
         from submitit.helpers import DelayedSubmission
 
+        from ..training.train_state import STATE_FILE, read_summary
         from .store import STATUS_RUNNING, ResultStore, read_json
 
         store = ResultStore(store_root)
@@ -62,9 +65,12 @@ class CellJob(_Checkpointable):
         if owner.get("host") == socket.gethostname() and int(owner.get("pid", -1)) == os.getpid():
             status = store.read_status(key)
             if status.get("state") == STATUS_RUNNING:
+                saved = read_summary(store.cell_dir(key) / STATE_FILE) or {}
+                epoch = int(saved.get("epoch", 0)) if saved.get("tag") == key else 0
+                where = f"resumes after epoch {epoch}" if epoch else "restarts (no epoch finished yet)"
                 store.write_status(key, state="pending", preempted=time.time(),
-                                   preemptions=int(status.get("preemptions", 0)) + 1,
-                                   error="preempted or timed out; requeued (the cell restarts from scratch)")
+                                   preemptions=int(status.get("preemptions", 0)) + 1, checkpoint_epoch=epoch,
+                                   error=f"preempted or timed out; requeued ({where})")
             store.unlock(key)
         return DelayedSubmission(self, store_root, key)
 

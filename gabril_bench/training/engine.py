@@ -33,6 +33,7 @@ class TrainResult:
     seconds: float
     samples_per_second: float
     final_logs: dict[str, float] = field(default_factory=dict)
+    resumed_from_epoch: int = 0  # epochs restored from a saved training state (0: started from scratch)
 
 
 def default_device() -> torch.device:
@@ -73,11 +74,26 @@ def use_channels_last(device: torch.device) -> bool:
     return True
 
 
+def _truncate_log(log_path: Path, epochs: int) -> list[dict[str, str]]:
+    """Rows of an existing per-epoch log up to ``epochs`` (a resumed run rewrites the rest)."""
+    if not log_path.exists():
+        return []
+    with open(log_path, newline="") as fh:
+        return [row for row in csv.DictReader(fh) if int(row.get("epoch", 0)) <= epochs]
+
+
 def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budget: Budget, seed: int,
                  device: torch.device | None = None, progress: bool = True, log_path: Path | None = None,
-                 on_epoch: Callable[[int, dict[str, float]], None] | None = None) -> TrainResult:
-    """Train ``method`` in place on ``data.train_idx`` for ``budget.epochs`` epochs."""
+                 on_epoch: Callable[[int, dict[str, float]], None] | None = None,
+                 state_path: Path | None = None, state_tag: str = "") -> TrainResult:
+    """Train ``method`` in place on ``data.train_idx`` for ``budget.epochs`` epochs.
+
+    With ``state_path``, the full training state is saved there after every epoch, and a state found
+    there with the same ``state_tag`` is resumed from (bitwise the result of an uninterrupted run).
+    """
     from tqdm.auto import tqdm
+
+    from .train_state import load_train_state, save_train_state
 
     device = device or default_device()
     seed_everything(seed)
@@ -91,20 +107,34 @@ def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budg
     optimizer = torch.optim.Adam(params, lr=optim.lr, weight_decay=optim.weight_decay)
     scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=optim.lr_step_epochs, gamma=optim.lr_gamma)
     generator = torch.Generator().manual_seed(seed)
+    resume = None
+    if state_path is not None:
+        resume = load_train_state(state_path, tag=state_tag, method=method, optimizer=optimizer,
+                                  scheduler=scheduler, generator=generator)
+    start_epoch = resume.epoch if resume else 0
 
     n_train = len(data.train_idx)
     per_epoch = math.ceil(n_train / optim.batch_size)
     if budget.max_updates_per_epoch is not None:
         per_epoch = min(per_epoch, budget.max_updates_per_epoch)
     total = per_epoch * budget.epochs
-    bar = tqdm(total=total, desc="train", unit="upd", disable=not progress, leave=False)
+    bar = tqdm(total=total, initial=min(total, per_epoch * start_epoch), desc="train", unit="upd",
+               disable=not progress, leave=False)
+    kept_rows = _truncate_log(log_path, start_epoch) if (log_path and resume) else []
     log_file = open(log_path, "w", newline="") if log_path else None  # noqa: SIM115 - closed below
     writer = None
-    updates, samples, t0 = 0, 0, time.perf_counter()
-    logs: dict[str, float] = {}
+    if log_file is not None and kept_rows:
+        writer = csv.DictWriter(log_file, fieldnames=list(kept_rows[0]))
+        writer.writeheader()
+        writer.writerows(kept_rows)
+        log_file.flush()
+    updates, samples = (resume.updates, resume.samples) if resume else (0, 0)
+    spent_before = resume.seconds if resume else 0.0
+    t0 = time.perf_counter()
+    logs: dict[str, float] = dict(resume.logs) if resume else {}
     method.train()
     try:
-        for epoch in range(budget.epochs):
+        for epoch in range(start_epoch, budget.epochs):
             sums: dict[str, float] = {}
             count = 0
             for idx in iterate_batches(data.train_idx, optim.batch_size, generator, budget.max_updates_per_epoch):
@@ -134,15 +164,21 @@ def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budg
                     writer.writeheader()
                 writer.writerow(row)
                 log_file.flush()
+            if state_path is not None:
+                save_train_state(state_path, tag=state_tag, epoch=epoch + 1, total_epochs=budget.epochs,
+                                 updates=updates, samples=samples,
+                                 seconds=spent_before + time.perf_counter() - t0, logs=logs, method=method,
+                                 optimizer=optimizer, scheduler=scheduler, generator=generator)
             if on_epoch is not None:
                 on_epoch(epoch + 1, logs)
     finally:
         bar.close()
         if log_file is not None:
             log_file.close()
-    seconds = time.perf_counter() - t0
+    seconds = spent_before + time.perf_counter() - t0
     method.eval()
-    return TrainResult(budget.epochs, updates, seconds, samples / max(seconds, 1e-9), logs)
+    return TrainResult(budget.epochs, updates, seconds, samples / max(seconds, 1e-9), logs,
+                       resumed_from_epoch=start_epoch)
 
 
 def policy_fn(method: Method, device: torch.device | None = None):

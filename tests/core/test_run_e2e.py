@@ -128,3 +128,41 @@ def test_kill_minus_9_loses_at_most_the_cell_in_flight(tmp_path, data_root):
     df = s.collect()
     assert len(df) == 8 and not df.duplicated(["cell", "episode"]).any()
     assert not any(p.name.endswith(".tmp") for p in Path(store).rglob("*"))
+
+
+def test_kill_minus_9_mid_training_resumes_from_the_last_epoch(tmp_path, data_root):
+    """A cell killed while training resumes from its per-epoch state, with the uninterrupted result."""
+    from gabril_bench.training.train_state import STATE_FILE, read_summary
+
+    epochs = 30
+    args = ["run", "--methods", "bc", "--tasks", "Breakout-confounded-v0", "--seeds", "0", "--budget", "smoke",
+            "--epochs", str(epochs), "--data-root", str(data_root), "--quiet", "--no-report"]
+    assert main([*args, "--store", str(tmp_path / "reference")]) == 0
+    store = tmp_path / "store"
+    cmd = [sys.executable, "-m", "gabril_bench.cli.main", *args, "--store", str(store)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    s = ResultStore(store)
+    killed_at = 0
+    deadline = time.time() + 240
+    while time.time() < deadline and proc.poll() is None:
+        keys = s.keys() if s.cells_dir.is_dir() else []
+        saved = (read_summary(s.cell_dir(keys[0]) / STATE_FILE) or {}) if keys else {}
+        if 2 <= int(saved.get("epoch", 0)) < epochs - 5:
+            proc.send_signal(signal.SIGKILL)
+            killed_at = int(saved["epoch"])
+            break
+        time.sleep(0.05)
+    proc.wait()
+    assert killed_at, "the kill never landed mid-training (the cell finished too fast?)"
+    (key,) = s.keys()
+    assert s.state(key) != "done"
+    assert subprocess.run(cmd).returncode == 0
+    status = s.read_status(key)
+    assert status["state"] == "done" and status["attempts"] == 2
+    assert killed_at <= status["resumed_from_epoch"] < epochs
+    a = ResultStore(tmp_path / "reference").collect().sort_values("episode").reset_index(drop=True)
+    b = s.collect().sort_values("episode").reset_index(drop=True)
+    pd.testing.assert_frame_equal(a[["cell", "episode", "eval_seed", "score", "length"]],
+                                  b[["cell", "episode", "eval_seed", "score", "length"]])
+    with open(s.cell_dir(key) / "train_log.csv") as fh:
+        assert [line.split(",")[0] for line in fh.read().splitlines()[1:]] == [str(e) for e in range(1, epochs + 1)]

@@ -18,31 +18,39 @@ from gabril_bench.runner.store import ResultStore
 submitit = pytest.importorskip("submitit")
 
 
-def _preempt_first_running_cell(store_root, stop: threading.Event, hits: list) -> None:
-    """Like Slurm before a preemption: send the job's signal (USR2) to the first cell seen training."""
+EPOCHS = "30"  # enough epochs that the preemption lands between two per-epoch checkpoints
+
+
+def _preempt_first_cell_mid_training(store_root, stop: threading.Event, hits: list) -> None:
+    """Like Slurm before a preemption: send the job's signal (USR2) to the first cell seen training,
+    once it has saved at least two epochs of training state and is still short of the last one."""
+    from gabril_bench.training.train_state import STATE_FILE, read_summary
+
     s = ResultStore(store_root)
     while not stop.is_set():
         for key in s.keys() if s.cells_dir.is_dir() else []:
             status = s.read_status(key)
-            if status.get("state") == "running" and s.lock_held(key) and status.get("pid"):
-                time.sleep(1.0)  # well inside the cell's work
-                if s.read_status(key).get("state") != "running":
-                    continue
+            saved = read_summary(s.cell_dir(key) / STATE_FILE) or {}
+            if (status.get("state") == "running" and s.lock_held(key) and status.get("pid")
+                    and 2 <= int(saved.get("epoch", 0)) < int(EPOCHS) - 5):
                 os.kill(int(status["pid"]), signal.SIGUSR2)
-                hits.append(key)
+                hits.append((key, int(saved["epoch"])))
                 return
-        time.sleep(0.2)
+        time.sleep(0.05)
 
 
-def test_slurm_array_through_submitit_local_requeues_a_preempted_cell(tmp_path, smoke_data, inprocess_reference):
+def test_slurm_requeue_resumes_a_preempted_cell_from_its_checkpoint(tmp_path, smoke_data):
+    reference = tmp_path / "reference"
+    assert main(grid_args(reference, smoke_data, REF_TASK, REF_METHODS, "0-1", "--epochs", EPOCHS,
+                          "--no-report")) == 0
     store = tmp_path / "store"
     stop, hits = threading.Event(), []
-    watcher = threading.Thread(target=_preempt_first_running_cell, args=(store, stop, hits), daemon=True)
+    watcher = threading.Thread(target=_preempt_first_cell_mid_training, args=(store, stop, hits), daemon=True)
     watcher.start()
     try:
-        code = main(grid_args(store, smoke_data, REF_TASK, REF_METHODS, "0-1", "--executor", "slurm",
-                              "--slurm-cluster", "local", "--slurm-wait", "--slurm-time", "20",
-                              "--slurm-array-parallelism", "2", "--no-report"))
+        code = main(grid_args(store, smoke_data, REF_TASK, REF_METHODS, "0-1", "--epochs", EPOCHS,
+                              "--executor", "slurm", "--slurm-cluster", "local", "--slurm-wait",
+                              "--slurm-time", "20", "--slurm-array-parallelism", "2", "--no-report"))
     finally:
         stop.set()
         watcher.join(5)
@@ -50,14 +58,22 @@ def test_slurm_array_through_submitit_local_requeues_a_preempted_cell(tmp_path, 
     s = ResultStore(store)
     assert len(s.keys()) == 2 and all(s.state(k) == "done" for k in s.keys())
     assert len(hits) == 1, "the preemption signal was never sent (the cells finished too fast?)"
-    preempted = s.read_status(hits[0])
-    assert preempted["preemptions"] == 1 and preempted["attempts"] == 2  # requeued, then run again from scratch
-    others = [k for k in s.keys() if k != hits[0]]
-    assert all(s.read_status(k).get("attempts") == 1 for k in others)
+    key, epoch_seen = hits[0]
+    preempted = s.read_status(key)
+    assert preempted["preemptions"] == 1 and preempted["attempts"] == 2  # requeued once, then run again
+    # ...from its checkpoint: at least the epochs saved when the signal went out, not from scratch
+    assert epoch_seen <= preempted["resumed_from_epoch"] < int(EPOCHS)
+    assert preempted["checkpoint_epoch"] == preempted["resumed_from_epoch"]
+    others = [k for k in s.keys() if k != key]
+    assert all(s.read_status(k).get("attempts") == 1 and s.read_status(k)["resumed_from_epoch"] == 0
+               for k in others)
+    # done cells keep their final policy, not the resumable state
+    assert not list(store.rglob("train_state.*")) and all((s.cell_dir(k) / "policy.pt").exists() for k in s.keys())
     # the launcher recorded the array's job ids in the store
     manifest = json.loads(next((store / "slurm").glob("*.json")).read_text())
     assert set(manifest["jobs"]) == set(s.keys()) and manifest["cluster"] == "local"
-    pd.testing.assert_frame_equal(episode_table(store), episode_table(inprocess_reference))
+    # resumed training is bitwise the uninterrupted one: identical per-episode results
+    pd.testing.assert_frame_equal(episode_table(store), episode_table(reference))
 
 
 def test_slurm_executor_passes_the_array_cap_and_options_to_sbatch(tmp_path, monkeypatch):
