@@ -2,7 +2,8 @@
 
 * ``smoke``: seconds per cell; for tests and plugin CI.
 * ``small``: a few minutes per cell; studies on a small CPU machine (the quick data, fewer epochs).
-* ``study``: the ``small`` data with ~10x its updates (batch 64); the CPU phenomenon study.
+* ``study``: the ``small`` data, batch 64, the first 10 epochs of the official LR schedule; the CPU
+  phenomenon study.
 * ``quick``: minutes per cell on a laptop CPU; the quickstart.
 * ``paper``: the official schedule (500 epochs, 100 evaluation episodes of up to 5000 steps); a GPU job.
 
@@ -30,6 +31,9 @@ class Budget:
     vqvae_epochs: int = 1000  # VQ-VAE pretraining (official Atari: 1000)
     pretrain_max_updates_per_epoch: int | None = None
     num_episodes: int | None = None  # demonstrations used; None: the task's default
+    # True: compress the StepLR period with the epochs (a short run sees the whole decay). False: keep the
+    # paper's period, so a short run is the first epochs of the official schedule.
+    scale_lr_schedule: bool = True
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -41,10 +45,11 @@ BUDGETS: dict[str, Budget] = {
     # Between smoke and quick: for studies on a loaded 2-core machine (same data as quick).
     "small": Budget("small", epochs=4, max_updates_per_epoch=None, eval_episodes=3, eval_max_steps=500,
                     predictor_epochs=4, vqvae_epochs=4),
-    # The phenomenon study on a 2-core CPU (docs/phenomenon.md): the small data, but ~10x the updates of
-    # ``small`` through a smaller batch (throughput in samples/s is flat in the batch size on CPU).
+    # The phenomenon study on a 2-core CPU (docs/phenomenon.md): the small data, ~20x the updates of
+    # ``small`` through a smaller batch (throughput in samples/s is flat in the batch size on CPU), and the
+    # first 10 epochs of the official schedule (no compressed LR decay: that left little learning).
     "study": Budget("study", epochs=10, max_updates_per_epoch=None, eval_episodes=8, eval_max_steps=1500,
-                    batch_size=64, predictor_epochs=10, vqvae_epochs=10),
+                    batch_size=64, predictor_epochs=10, vqvae_epochs=10, scale_lr_schedule=False),
     # Sized from measurements: one update of the OREO encoder at batch 512 takes ~2 s on a 2-core CPU.
     "quick": Budget("quick", epochs=6, max_updates_per_epoch=None, eval_episodes=8, eval_max_steps=1500,
                     predictor_epochs=6, vqvae_epochs=6),
@@ -82,7 +87,9 @@ def get_budget(name: str) -> Budget:
 
 
 def optim_for(domain: str, budget: Budget) -> OptimConfig:
-    """The domain's optimiser with the StepLR period scaled to the budget's epoch count."""
+    """The domain's optimiser with the StepLR period scaled to the budget's epoch count (if it asks)."""
     base = DOMAIN_OPTIM[domain]
-    step = max(1, round(base.lr_step_epochs * budget.epochs / PAPER_EPOCHS))
+    step = base.lr_step_epochs
+    if budget.scale_lr_schedule:
+        step = max(1, round(base.lr_step_epochs * budget.epochs / PAPER_EPOCHS))
     return replace(base, batch_size=budget.batch_size or base.batch_size, lr_step_epochs=step)
