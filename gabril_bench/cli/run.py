@@ -16,6 +16,9 @@ def add_grid_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--budget", default=None, choices=list(BUDGETS), help="compute budget")
     p.add_argument("--epochs", type=int, default=None,
                    help="override the budget's training epochs (recorded in each cell's identity)")
+    p.add_argument("--precision", default=None, choices=["fp32", "bf16"],
+                   help="training precision: fp32 (default, the official arithmetic) or bf16 autocast "
+                        "(faster on CPUs with AVX512-BF16 and on GPUs; different numerics, so part of the cell identity)")
     p.add_argument("--eval-episodes", type=int, default=None, help="override the budget's evaluation episodes")
     p.add_argument("--eval-max-steps", type=int, default=None, help="override the budget's evaluation step cap")
     p.add_argument("--data-root", default=None, help="demonstration data root (else $GABRIL_BENCH_DATA)")
@@ -107,7 +110,7 @@ def resolve_grid_args(args: argparse.Namespace) -> dict:
         with open(args.config) as fh:
             cfg = yaml.safe_load(fh) or {}
         unknown = set(cfg) - {"tasks", "methods", "seeds", "budget", "eval_episodes", "eval_max_steps",
-                              "epochs", "data_root", "store"}
+                              "epochs", "precision", "data_root", "store"}
         if unknown:
             raise ConfigError(f"{args.config}: unknown keys {sorted(unknown)}")
     get = lambda name: getattr(args, name) if getattr(args, name) is not None else cfg.get(name)  # noqa: E731
@@ -130,7 +133,7 @@ def resolve_grid_args(args: argparse.Namespace) -> dict:
     store = args.store if args.store != "results/default" or "store" not in cfg else cfg["store"]
     return {"tasks": tasks, "methods": methods, "seeds": seeds, "budget": budget,
             "eval_episodes": get("eval_episodes"), "eval_max_steps": get("eval_max_steps"),
-            "epochs": get("epochs"), "data_root": get("data_root"), "store": store}
+            "epochs": get("epochs"), "precision": get("precision"), "data_root": get("data_root"), "store": store}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -141,7 +144,8 @@ def run(args: argparse.Namespace) -> int:
     grid = resolve_grid_args(args)
     cells = expand_grid(grid["tasks"], grid["methods"], grid["seeds"], grid["budget"],
                         eval_episodes=grid["eval_episodes"], eval_max_steps=grid["eval_max_steps"],
-                        data_root=grid["data_root"], epochs=grid["epochs"])
+                        data_root=grid["data_root"], epochs=grid["epochs"],
+                        precision=grid["precision"])
     store = ResultStore(grid["store"])
     planned = plan(cells, store, force=args.force, retry_failed=args.retry_failed, data_root=grid["data_root"],
                    require_available=args.require_available)

@@ -32,7 +32,17 @@ def method_columns(df: pd.DataFrame) -> pd.Series:
         rows = df["method"] == method
         defaults = _default_params(method, df.loc[rows, "domain"].iloc[0])
         labels[rows] = df.loc[rows, "params"].map(lambda p, m=method, d=defaults: _param_label(m, p, d))
+    if "train" in df.columns:  # budget overrides (--epochs, --precision) make a separate column, never a merge
+        suffix = df["train"].fillna("").map(_train_label)
+        labels = labels + suffix
     return labels
+
+
+def _train_label(train_json: str) -> str:
+    if not train_json:
+        return ""
+    train = json.loads(train_json)
+    return "@" + ",".join(f"{k}={v}" for k, v in sorted(train.items())) if train else ""
 
 
 def _default_params(method: str, domain: str) -> dict:
@@ -49,7 +59,7 @@ def _param_label(method: str, params_json: str, defaults: dict) -> str:
 
 
 def _order_key(label: str) -> tuple[int, str]:
-    base = label.split("[")[0]
+    base = label.split("[")[0].split("@")[0]
     if base in PAPER_ORDER:
         return PAPER_ORDER.index(base), label
     try:

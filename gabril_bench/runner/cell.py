@@ -168,7 +168,7 @@ def execute_cell(spec: dict[str, Any], store: ResultStore, *, progress: bool = T
     result = train_method(method, data, optim=optim_for(info.domain, budget), budget=budget,
                           seed=int(spec["seed"]), device=dev, progress=progress,
                           log_path=cell_dir / "train_log.csv", state_path=cell_dir / STATE_FILE,
-                          state_tag=spec["key"])
+                          state_tag=spec["key"], precision=(spec.get("train") or {}).get("precision", "fp32"))
     save_checkpoint(cell_dir / "policy.pt", method, spec)
     policy = policy_fn(method, dev)
     policy.checkpoint_path = str(cell_dir / "policy.pt")  # for evaluators that run the policy out of process
@@ -178,7 +178,8 @@ def execute_cell(spec: dict[str, Any], store: ResultStore, *, progress: bool = T
     extra = {"train_seconds": result.seconds, "updates": result.updates,
              "samples_per_second": result.samples_per_second, "final_losses": result.final_logs,
              "data_source": demo.meta.get("source", "unknown"), "device": str(dev),
-             "resumed_from_epoch": result.resumed_from_epoch}
+             "resumed_from_epoch": result.resumed_from_epoch, "epochs": budget.epochs,
+             "precision": (spec.get("train") or {}).get("precision", "fp32")}
     return pd.DataFrame(rows), extra
 
 
@@ -190,7 +191,8 @@ def episode_row(spec: dict, tspec, demo, ep) -> dict[str, Any]:
         "game": _first(tspec.options, ("game", "scenario", "route"), spec["task"]),
         "variant": _first(tspec.options, ("variant", "split"), ""),
         "method": spec["method"], "params_hash": spec["params_hash"], "params": json.dumps(spec["params"], sort_keys=True),
-        "budget": spec["budget"], "train_seed": int(spec["seed"]), "episode": int(ep.episode),
+        "budget": spec["budget"], "train": json.dumps(spec["train"], sort_keys=True) if spec.get("train") else "",
+        "train_seed": int(spec["seed"]), "episode": int(ep.episode),
         "eval_seed": int(ep.eval_seed), "score": float(ep.score), "length": int(ep.length),
         "data_source": demo.meta.get("source", "unknown"), "extra": json.dumps(ep.extra, sort_keys=True, default=str),
     }

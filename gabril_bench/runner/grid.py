@@ -175,15 +175,22 @@ class Cell:
 def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: str,
                 *, eval_episodes: int | None = None, eval_max_steps: int | None = None,
                 data_root: str | None = None, with_data_identity: bool = True,
-                epochs: int | None = None) -> list[Cell]:
+                epochs: int | None = None, precision: str | None = None) -> list[Cell]:
     """All cells of the grid; methods incompatible with a task's domain are skipped.
 
-    ``epochs`` overrides the budget's training epochs (part of each cell's identity).
+    ``epochs`` overrides the budget's training epochs and ``precision`` the training precision (``fp32``,
+    the default, or ``bf16``); both become part of each cell's identity when given.
     """
     b = get_budget(budget)
-    if epochs is not None and int(epochs) < 1:
-        raise ConfigError(f"epochs must be a positive integer, got {epochs!r}")
-    train = {"epochs": int(epochs)} if epochs is not None else {}
+    train: dict[str, Any] = {}
+    if epochs is not None:
+        if int(epochs) < 1:
+            raise ConfigError(f"epochs must be a positive integer, got {epochs!r}")
+        train["epochs"] = int(epochs)
+    if precision not in (None, "fp32"):
+        if precision != "bf16":
+            raise ConfigError(f"unknown precision {precision!r}; choose fp32 (default) or bf16")
+        train["precision"] = precision
     task_names = parse_task_expr(tasks)
     method_items = parse_method_expr(methods)
     seed_list = parse_seeds(seeds)

@@ -7,6 +7,7 @@ Python ``random`` shuffle). On a GPU the official code also forces deterministic
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import time
@@ -69,6 +70,40 @@ def iterate_batches(train_idx: torch.Tensor, batch_size: int, generator: torch.G
         yield perm[b * batch_size:(b + 1) * batch_size]
 
 
+#: Training precisions. ``fp32`` is the official arithmetic and the default; ``bf16`` runs the forward
+#: pass and the loss under bfloat16 autocast (weights, gradients and Adam stay fp32). bf16 changes the
+#: numerics, so it is opt-in and part of a cell's identity (``--precision bf16``).
+PRECISIONS = ("fp32", "bf16")
+
+
+def autocast_for(device: torch.device, precision: str):
+    """The autocast context of ``precision`` on ``device`` (a no-op for fp32)."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"unknown precision {precision!r}; choose one of {PRECISIONS}")
+    if precision == "fp32":
+        return contextlib.nullcontext()
+    return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
+
+
+def optimisation_step(method: Method, optimizer: torch.optim.Optimizer, batch: Batch, *,
+                      precision: str = "fp32", device: torch.device | None = None):
+    """One update: the method's loss on ``batch`` (checked finite), backward, optimiser step.
+
+    Returns the method's ``LossOutput``. Shared by :func:`train_method` and the training benchmarks,
+    so that what is timed is what trains.
+    """
+    device = device or batch.obs.device
+    with autocast_for(device, precision):
+        out = method.loss(batch)
+    if not torch.isfinite(out.loss):
+        raise NonFiniteLossError(f"loss became {out.loss.item()} (parts: {out.logs}); lower the learning rate "
+                                 "or check the method's loss")
+    optimizer.zero_grad(set_to_none=True)
+    out.loss.backward()
+    optimizer.step()
+    return out
+
+
 def use_channels_last(device: torch.device) -> bool:
     # Measured on the project CPUs: the OREO encoder runs ~1.5x faster in channels_last (machine notes).
     return True
@@ -85,17 +120,19 @@ def _truncate_log(log_path: Path, epochs: int) -> list[dict[str, str]]:
 def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budget: Budget, seed: int,
                  device: torch.device | None = None, progress: bool = True, log_path: Path | None = None,
                  on_epoch: Callable[[int, dict[str, float]], None] | None = None,
-                 state_path: Path | None = None, state_tag: str = "") -> TrainResult:
+                 state_path: Path | None = None, state_tag: str = "", precision: str = "fp32") -> TrainResult:
     """Train ``method`` in place on ``data.train_idx`` for ``budget.epochs`` epochs.
 
     With ``state_path``, the full training state is saved there after every epoch, and a state found
     there with the same ``state_tag`` is resumed from (bitwise the result of an uninterrupted run).
+    ``precision`` is one of :data:`PRECISIONS` (``fp32`` default).
     """
     from tqdm.auto import tqdm
 
     from .train_state import load_train_state, save_train_state
 
     device = device or default_device()
+    autocast_for(device, precision)  # validates the name before any work
     seed_everything(seed)
     channels_last = use_channels_last(device)
     method.to(device)
@@ -139,15 +176,10 @@ def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budg
             count = 0
             for idx in iterate_batches(data.train_idx, optim.batch_size, generator, budget.max_updates_per_epoch):
                 batch = Batch(data, idx, data.obs_uint8(idx), gather_extras(extras, idx), channels_last)
-                out = method.loss(batch)
-                if not torch.isfinite(out.loss):
-                    raise NonFiniteLossError(
-                        f"loss became {out.loss.item()} at epoch {epoch + 1}, update {updates + 1} "
-                        f"(parts: {out.logs}); lower the learning rate or check the method's loss"
-                    )
-                optimizer.zero_grad(set_to_none=True)
-                out.loss.backward()
-                optimizer.step()
+                try:
+                    out = optimisation_step(method, optimizer, batch, precision=precision, device=device)
+                except NonFiniteLossError as exc:
+                    raise NonFiniteLossError(f"at epoch {epoch + 1}, update {updates + 1}: {exc}") from None
                 updates += 1
                 samples += batch.size
                 count += 1

@@ -4,8 +4,11 @@ Run: ``pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_traini
 
 * naive: a ``DataLoader`` over a list of per-item tuples (obs, action, float32 mask per stacked channel),
   collated per item, as the official ``train_bc.py`` does (notes 9);
-* ours: uint8 frames gathered by index, masks float16 per frame gathered by index, channels_last.
-Targets: our BC >= 2x the naive loop's samples/s; a GABRIL step <= 1.15x a BC step.
+* ours: uint8 frames gathered by index, masks float16 per frame gathered by index, channels_last, through
+  the engine's own ``optimisation_step``; in the default fp32 and in the opt-in bf16 autocast
+  (``--precision bf16``).
+Targets: our BC >= 2x the naive loop's samples/s; a GABRIL step <= 1.15x a BC step. Each target is
+asserted on its own, for fp32 and for bf16, so that a miss shows which one.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from gabril_bench.registry import methods
 from gabril_bench.task import TaskInfo
 from gabril_bench.testing import tiny_demo
 from gabril_bench.training.data import build_training_data
+from gabril_bench.training.engine import optimisation_step
 
 pytestmark = pytest.mark.benchmark
 BATCH = 512
@@ -43,7 +47,7 @@ def _method(name, info):
     return spec.load()(spec.params.resolve({}, domain="atari"), info)
 
 
-def _ours_step_fn(name, data):
+def _ours_step_fn(name, data, precision="fp32"):
     m = _method(name, data.info).to(memory_format=torch.channels_last)
     m.train()
     opt = torch.optim.Adam(m.parameters(), lr=1e-3)
@@ -52,10 +56,7 @@ def _ours_step_fn(name, data):
     def step():
         idx = data.train_idx[torch.randperm(len(data.train_idx), generator=gen)[:BATCH]]
         batch = Batch(data, idx, data.obs_uint8(idx), {}, channels_last=True)
-        loss = m.loss(batch).loss
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
+        optimisation_step(m, opt, batch, precision=precision, device=torch.device("cpu"))
     return step
 
 
@@ -95,23 +96,52 @@ def _time(step, reps=STEPS):
     return (time.perf_counter() - t) / reps
 
 
-def test_training_throughput_ratios(benchmark, data):
-    """Interleaved rounds so that machine noise hits all three alike; medians of per-round times."""
-    fns = {"naive-bc": _naive_step_fn(data), "bc": _ours_step_fn("bc", data), "gabril": _ours_step_fn("gabril", data)}
+@pytest.fixture(scope="module")
+def ratios(data):
+    """Interleaved rounds so that machine noise hits all variants alike; medians of per-round times."""
+    fns = {"naive-bc": _naive_step_fn(data), "bc": _ours_step_fn("bc", data),
+           "gabril": _ours_step_fn("gabril", data), "bc-bf16": _ours_step_fn("bc", data, "bf16"),
+           "gabril-bf16": _ours_step_fn("gabril", data, "bf16")}
     times = {k: [] for k in fns}
     for _ in range(3):
         for name, fn in fns.items():
             times[name].append(_time(fn, 2))
     med = {k: float(np.median(v)) for k, v in times.items()}
     sps = {k: BATCH / v for k, v in med.items()}
-    bc_vs_naive = sps["bc"] / sps["naive-bc"]
-    gabril_vs_bc = med["gabril"] / med["bc"]
-    benchmark.extra_info.update({"samples_per_s": sps, "bc_vs_naive": bc_vs_naive, "gabril_step_vs_bc": gabril_vs_bc})
-    print(f"\nsamples/s: {', '.join(f'{k} {v:.0f}' for k, v in sps.items())}; "
-          f"ours/naive BC {bc_vs_naive:.2f}x; GABRIL/BC step time {gabril_vs_bc:.3f}")
-    benchmark.pedantic(fns["bc"], rounds=1, iterations=1)
-    assert bc_vs_naive >= 2.0
-    assert gabril_vs_bc <= 1.15
+    out = {"samples_per_s": sps,
+           "bc_vs_naive": sps["bc"] / sps["naive-bc"], "gabril_step_vs_bc": med["gabril"] / med["bc"],
+           "bc_bf16_vs_naive": sps["bc-bf16"] / sps["naive-bc"],
+           "gabril_bf16_step_vs_bc_bf16": med["gabril-bf16"] / med["bc-bf16"], "fns": fns}
+    print(f"\nsamples/s: {', '.join(f'{k} {v:.0f}' for k, v in sps.items())}\n"
+          f"fp32: ours/naive BC {out['bc_vs_naive']:.2f}x; GABRIL/BC step time {out['gabril_step_vs_bc']:.3f}\n"
+          f"bf16: ours/naive BC {out['bc_bf16_vs_naive']:.2f}x; "
+          f"GABRIL/BC step time {out['gabril_bf16_step_vs_bc_bf16']:.3f}")
+    return out
+
+
+def _record(benchmark, ratios, fn):
+    benchmark.extra_info.update({k: v for k, v in ratios.items() if k != "fns"})
+    benchmark.pedantic(ratios["fns"][fn], rounds=1, iterations=1)
+
+
+def test_ratio_bc_fp32_vs_naive(benchmark, ratios):
+    _record(benchmark, ratios, "bc")
+    assert ratios["bc_vs_naive"] >= 2.0
+
+
+def test_ratio_bc_bf16_vs_naive(benchmark, ratios):
+    _record(benchmark, ratios, "bc-bf16")
+    assert ratios["bc_bf16_vs_naive"] >= 2.0
+
+
+def test_ratio_gabril_step_vs_bc_fp32(benchmark, ratios):
+    _record(benchmark, ratios, "gabril")
+    assert ratios["gabril_step_vs_bc"] <= 1.15
+
+
+def test_ratio_gabril_step_vs_bc_bf16(benchmark, ratios):
+    _record(benchmark, ratios, "gabril-bf16")
+    assert ratios["gabril_bf16_step_vs_bc_bf16"] <= 1.15
 
 
 @pytest.mark.parametrize("name", ["bc", "gabril"])
