@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -61,6 +61,19 @@ class _Slot:
     score: float = 0.0
     length: int = 0
     t0: float = 0.0
+    # Action statistics: a policy that copies its previous action (causal confusion) shows as a repeat rate
+    # near 1 and one dominant action.
+    prev_action: int = -1
+    repeats: int = 0
+    counts: dict = field(default_factory=dict)
+
+    def reset_stats(self) -> None:
+        self.prev_action, self.repeats, self.counts = -1, 0, {}
+
+    def record(self, action: int) -> None:
+        self.repeats += int(action == self.prev_action)
+        self.counts[action] = self.counts.get(action, 0) + 1
+        self.prev_action = action
 
 
 def _progress(total: int, enabled: bool, desc: str):
@@ -84,6 +97,8 @@ def _result(slot: _Slot, seed: int, terminated: bool, truncated: bool, info: dic
             "truncated": bool(truncated),
             "step_cap": bool(info.get("step_cap", False)),
             "seconds": time.perf_counter() - slot.t0,
+            "action_repeat_rate": slot.repeats / max(1, slot.length - 1),
+            "top_action_share": max(slot.counts.values(), default=0) / max(1, slot.length),
         },
     )
 
@@ -103,6 +118,7 @@ class _EnvGroup:
             return False
         slot = self.slots[i]
         slot.episode, slot.score, slot.length, slot.t0 = e, 0.0, 0, time.perf_counter()
+        slot.reset_stats()
         slot.obs, _ = slot.env.reset(seed=episode_seed(self.seed, e))
         return True
 
@@ -122,6 +138,7 @@ class _EnvGroup:
         still: list[int] = []
         for i, action in zip(self.active, actions):
             slot = self.slots[i]
+            slot.record(int(action))
             obs, reward, terminated, truncated, info = slot.env.step(int(action))
             slot.score += float(reward)
             slot.length += 1
@@ -290,6 +307,7 @@ def evaluate_atari_sequential(
             obs, _ = env.reset(seed=episode_seed(seed, e))
             while True:
                 action = _to_actions(policy(obs[None]), 1)[0]
+                slot.record(int(action))
                 obs, reward, terminated, truncated, info = env.step(int(action))
                 slot.score += float(reward)
                 slot.length += 1

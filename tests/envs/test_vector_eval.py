@@ -96,3 +96,16 @@ def test_worker_failure_is_reported():
     with pytest.raises(RuntimeError, match="worker 0 failed"):
         evaluate_atari(HashPolicy(4), "Breakout", episodes=1, seed=0, num_workers=1, frame_stack=0,
                        progress=False)
+
+
+def test_action_statistics_expose_a_copying_policy():
+    """A constant policy (what a fully confused, copying policy does) repeats every action; a varied one does not.
+    The statistics are the same batched and sequential."""
+    kw = dict(episodes=2, seed=0, max_episode_steps=40, progress=False)
+    const = evaluate_atari(lambda obs: np.full(len(obs), 3, np.int64), "Breakout", num_envs=2, **kw)
+    assert all(r.extra["action_repeat_rate"] == 1.0 and r.extra["top_action_share"] == 1.0 for r in const)
+    vec = evaluate_atari(HashPolicy(4), "Breakout", num_envs=2, **kw)
+    seq = evaluate_atari_sequential(HashPolicy(4), "Breakout", **kw)
+    stats = lambda rs: [(r.extra["action_repeat_rate"], r.extra["top_action_share"]) for r in rs]  # noqa: E731
+    assert stats(vec) == stats(seq)
+    assert all(rate < 1.0 and share < 1.0 for rate, share in stats(vec))
