@@ -16,7 +16,13 @@ from collections import defaultdict
 
 import numpy as np
 
-from gabril_bench.report.explain import alignment, attention_maps, demo_frames, load_demo_for_spec, load_policy
+from gabril_bench.report.explain import (
+    alignment,
+    attention_maps,
+    demo_frames,
+    load_demo_for_spec,
+    load_policy,
+)
 from gabril_bench.runner.store import ResultStore
 
 DIGIT_BOX = (slice(56, 73), slice(8, 32))  # rows, columns of the 84x84 frame
