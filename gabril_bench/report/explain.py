@@ -122,17 +122,11 @@ def load_demo_for_spec(spec: dict, progress: bool = False):
 def load_policy(path: Path, store_root: str | Path | None = None, device: str = "cpu", demo_bundle=None
                 ) -> LoadedPolicy:
     """Rebuild the method of a ``policy.pt`` from its spec and load its weights."""
-    import torch
+    from ..training.checkpoint import read_checkpoint
 
-    from .. import registry
-
-    blob = torch.load(path, map_location="cpu", weights_only=True)
-    if not isinstance(blob, dict) or "state_dict" not in blob or "spec" not in blob:
-        raise ConfigError(f"{path} is not a gabril-bench checkpoint (expected a dict with 'state_dict' and 'spec')")
-    spec = blob["spec"]
-    mspec = registry.methods.get(spec["method"])
-    cls = mspec.load()
-    params = mspec.params.resolve(spec["params"])
+    path = Path(path)
+    ckpt = read_checkpoint(path)
+    spec, cls, params = ckpt.spec, ckpt.method_cls, ckpt.params
     bundle = demo_bundle or load_demo_for_spec(spec)
     tspec, task, info, request, demo = bundle
     needs = cls.requirements_for(params)
@@ -142,7 +136,7 @@ def load_policy(path: Path, store_root: str | Path | None = None, device: str = 
                                 Path(store_root) if store_root else None, device)
     method = cls(params, info, artefacts)
     notes = []
-    missing, unexpected = method.load_state_dict(blob["state_dict"], strict=False)
+    missing, unexpected = method.load_state_dict(ckpt.state_dict, strict=False)
     if missing or unexpected:
         notes.append(f"state dict mismatch: missing {list(missing)[:5]}, unexpected {list(unexpected)[:5]}")
     method.to(device).eval()

@@ -2,26 +2,45 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 
-def load_method(path: str | Path, *, store_root: str | Path | None = None, device: str = "cpu"):
-    """Rebuild the method saved in ``path`` (``{"state_dict", "spec"}``) and load its weights."""
+@dataclass
+class Checkpoint:
+    """A ``policy.pt`` read back: its weights, its cell spec, and the method class and parameters it names."""
+
+    state_dict: dict
+    spec: dict
+    method_cls: type
+    params: Any
+
+
+def read_checkpoint(path: str | Path) -> Checkpoint:
+    """Read ``path`` (``{"state_dict", "spec"}``, weights-only) and resolve its method; nothing is built yet."""
     import torch
 
     from .. import registry
     from ..errors import ConfigError
 
-    path = Path(path)
-    blob = torch.load(path, map_location="cpu", weights_only=True)
+    blob = torch.load(Path(path), map_location="cpu", weights_only=True)
     if not isinstance(blob, dict) or "state_dict" not in blob or "spec" not in blob:
-        raise ConfigError(f"{path} is not a gabril-bench checkpoint (expected 'state_dict' and 'spec')")
+        raise ConfigError(f"{path} is not a gabril-bench checkpoint (expected a dict with 'state_dict' and 'spec')")
     spec = blob["spec"]
     mspec = registry.methods.get(spec["method"])
-    cls = mspec.load()
-    params = mspec.params.resolve(spec["params"])
+    return Checkpoint(blob["state_dict"], spec, mspec.load(), mspec.params.resolve(spec["params"]))
+
+
+def load_method(path: str | Path, *, store_root: str | Path | None = None, device: str = "cpu"):
+    """Rebuild the method saved in ``path`` (``{"state_dict", "spec"}``) and load its weights."""
+    from .. import registry
+
+    path = Path(path)
+    ckpt = read_checkpoint(path)
+    cls, params, spec = ckpt.method_cls, ckpt.params, ckpt.spec
     needs = cls.requirements_for(params)
     if needs.gaze_predictor or needs.vqvae:
         # Artefact-dependent methods need the task's data to find their artefacts: the explain loader does that.
@@ -30,7 +49,7 @@ def load_method(path: str | Path, *, store_root: str | Path | None = None, devic
         return load_with_artefacts(path, store_root=store_root, device=device).method
     info = registry.tasks.get(spec["task"]).load().info()
     method = cls(params, info)
-    method.load_state_dict(blob["state_dict"])
+    method.load_state_dict(ckpt.state_dict)
     return method.to(device).eval()
 
 
