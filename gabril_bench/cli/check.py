@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import argparse
 
-TOLERANCE_KEYS = {"abs": "abs_tol", "rel": "rel_tol", "k": "k", "abc": "abc_tol"}
+TOLERANCE_KEYS = {"abs": "abs_tol", "rel": "rel_tol", "k": "k", "abc": "abc_tol", "acc": "acc_tol",
+                  "loss": "loss_tol", "align": "align_tol"}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,14 +17,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--store", default="results/default", help="the store with the new results (default results/default)")
     what = p.add_mutually_exclusive_group(required=True)
     what.add_argument("--against", metavar="BASELINE", help="a baseline store folder, or a .json/.csv baseline file")
-    what.add_argument("--write-baseline", metavar="FILE", help="write the store's per-seed scores as a baseline "
-                                                                "(.json, or .csv) and exit")
-    p.add_argument("--tolerance", default=None, metavar="abs=A,rel=R,k=K,abc=B",
-                   help="allowed drop: score below baseline by more than max(A, R x |baseline|, K x SE over seeds) "
-                        "fails (defaults abs=0, rel=0.1, k=2); ABC below baseline by more than B (fraction; "
-                        "default 0.25) fails")
-    p.add_argument("--metric", choices=["score", "abc", "both"], default="score", help="what to compare (score)")
-    p.add_argument("--methods", default=None, help="only check these methods (comma list; BC is kept for ABC)")
+    what.add_argument("--write-baseline", metavar="FILE", help="write the store's per-seed signals (score and "
+                                                                "held-out metrics) as a baseline (.json, or .csv) "
+                                                                "and exit")
+    p.add_argument("--tolerance", default=None, metavar="KEY=V,...",
+                   help="allowed move the wrong way: max(floor, K x SE over seeds), floors per signal: score "
+                        "max(abs, rel x |baseline|), accuracies acc, cross-entropy/MSE loss x baseline, gaze "
+                        "alignment align; ABC abc (fraction). Defaults abs=0,rel=0.1,k=2,acc=0.03,loss=0.05,"
+                        "align=0.05,abc=0.25")
+    p.add_argument("--metric", default="all",
+                   help="signals to compare: all (default: score and the held-out val_acc, val_ce, val_act_acc, "
+                        "val_gaze_alignment for gaze methods; driving: the action MSEs), validation, score, abc, "
+                        "both (score and abc), or a comma list of signal names")
+    p.add_argument("--methods", default=None, help="only check these methods (comma list); BC results are still "
+                                                   "used to compute ABC")
     p.add_argument("--allow-missing", action="store_true", help="do not fail on baseline settings absent from the store")
     p.add_argument("--format", choices=["text", "csv"], default="text")
     p.set_defaults(func=run)
@@ -55,20 +62,26 @@ def parse_tolerance(text: str | None):
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import ConfigError
-    from ..report.regression import compare, load_baseline, per_seed_frame, render_check, write_baseline
+    from ..report.regression import compare, load_baseline, parse_metrics, render_check, write_baseline
+    from ..report.validation import validation_rows
     from ..runner.store import ResultStore
 
+    parse_metrics(args.metric)  # a bad --metric fails before the store is read
+    tolerance = parse_tolerance(args.tolerance)
     store = ResultStore(args.store)
     df = store.collect()
     if args.write_baseline:
-        path = write_baseline(df, args.write_baseline, source=str(store.root))
+        path = write_baseline(df, args.write_baseline, source=str(store.root), validation=validation_rows(store))
         print(f"wrote baseline {path} ({df['cell'].nunique() if not df.empty else 0} cells)")
         return 0
     if df.empty:
         raise ConfigError(f"store {store.root} has no finished cells to check; run the grid first "
                           f"(`gabril-bench run ... --store {store.root}`)")
     methods = [m.strip() for m in args.methods.split(",")] if args.methods else None
-    result = compare(per_seed_frame(df), load_baseline(args.against), parse_tolerance(args.tolerance),
-                     metric=args.metric, allow_missing=args.allow_missing, methods=methods)
+    from ..report.regression import per_seed_frame
+
+    new = per_seed_frame(df, validation_rows(store))
+    result = compare(new, load_baseline(args.against), tolerance, metric=args.metric,
+                     allow_missing=args.allow_missing, methods=methods)
     print(render_check(result, fmt=args.format), end="")
     return 0 if result.ok else 1

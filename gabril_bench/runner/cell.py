@@ -124,6 +124,15 @@ def cell_budget(spec: dict[str, Any]) -> Budget:
 def execute_cell(spec: dict[str, Any], store: ResultStore, *, progress: bool = True,
                  device: str | None = None):
     """Train and evaluate; returns (per-episode DataFrame, status extras)."""
+    from ..training.engine import torch_threads
+
+    budget = cell_budget(spec)
+    with torch_threads(budget.threads):  # a budget that fixes the threads gets them for training and evaluation
+        return _execute_cell(spec, store, budget, progress=progress, device=device)
+
+
+def _execute_cell(spec: dict[str, Any], store: ResultStore, budget: Budget, *, progress: bool,
+                  device: str | None):
     import pandas as pd
     import torch
 
@@ -135,7 +144,6 @@ def execute_cell(spec: dict[str, Any], store: ResultStore, *, progress: bool = T
     from ..training.train_state import STATE_FILE
     from ..training.validation import finite_or_none
 
-    budget = cell_budget(spec)
     tspec = registry.tasks.get(spec["task"])
     mspec = registry.methods.get(spec["method"])
     task = tspec.load()

@@ -140,7 +140,10 @@ def budget_identity(budget: str, train: Mapping[str, Any] | None, domain: str | 
     """
     resolved = resolve_budget(budget, train)
     optim = asdict(optim_for(domain, resolved)) if domain in DOMAIN_OPTIM else None
-    return {"budget_resolved": asdict(resolved), "optim": optim}
+    fields = asdict(resolved)
+    if fields.get("threads") is None:  # added later: budgets that leave it unset keep their earlier identity
+        fields.pop("threads", None)
+    return {"budget_resolved": fields, "optim": optim}
 
 
 def stale_reason(spec: Mapping[str, Any]) -> str | None:

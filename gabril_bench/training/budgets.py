@@ -5,6 +5,10 @@
   data learns the game at it. About 2000 updates of batch 64 at the official learning rate (no decay:
   the first epochs of the official schedule), bfloat16 autocast (measured faster with the same learning),
   6 demonstration episodes of up to 1000 steps, 8 evaluation episodes of up to 1500 steps.
+* ``ci``: the regression-gate budget of ``docs/ci-recipe.md``: about 400 updates of batch 64 on the shipped
+  synthetic Breakout data, where BC's held-out accuracy is far above the majority-action baseline and a gaze
+  regulariser's attention-gaze alignment far above BC's, with a seed spread of about 0.01 (measured; see
+  docs/ci-recipe.md). One torch thread per cell, so results do not depend on the runner's core count.
 * ``paper``: the official schedule (500 epochs, batch 512, StepLR halving every 100, fp32, 100 evaluation
   episodes of up to 5000 steps); a GPU job.
 
@@ -43,6 +47,10 @@ class Budget:
     scale_lr_schedule: bool = True
     # Training arithmetic: "fp32" (the official) or "bf16" (forward and loss under bfloat16 autocast).
     precision: str = "fp32"
+    # torch threads for the cell's training and evaluation; None: the executor's choice. CPU arithmetic is
+    # bitwise reproducible only at a fixed thread count, so a budget whose results are compared across
+    # machines (``ci``) fixes it.
+    threads: int | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -60,6 +68,11 @@ BUDGETS: dict[str, Budget] = {
     "quick": Budget("quick", epochs=17, max_updates_per_epoch=None, eval_episodes=8, eval_max_steps=1500,
                     batch_size=64, predictor_epochs=6, vqvae_epochs=6, scale_lr_schedule=False,
                     precision="bf16"),
+    # Sized from learning curves of BC and GABRIL on synthetic Breakout (docs/ci-recipe.md): at 400 updates BC's
+    # held-out accuracy is 0.60 +- 0.01 (majority action 0.38) and GABRIL's alignment 0.81 (BC 0.5).
+    "ci": Budget("ci", epochs=5, max_updates_per_epoch=80, eval_episodes=4, eval_max_steps=400, batch_size=64,
+                 predictor_epochs=2, vqvae_epochs=2, pretrain_max_updates_per_epoch=40, num_episodes=6,
+                 scale_lr_schedule=False, precision="bf16", threads=1),
     "paper": Budget("paper", epochs=500, max_updates_per_epoch=None, eval_episodes=100, eval_max_steps=5000),
 }
 #: Budgets that existed once; a store's cells made under them show as stale, with this reason.
@@ -135,7 +148,8 @@ def describe_budget(name: str, overrides: Mapping[str, Any] | None = None, domai
                 else "constant")
     precision = "bf16 autocast" if budget.precision == "bf16" else "fp32"
     epochs = f"{budget.epochs} epoch" + ("s" if budget.epochs != 1 else "")
-    return f"{name} ({epochs}, batch {optim.batch_size}, lr {optim.lr:g} {schedule}, {precision})"
+    threads = f", {budget.threads} torch thread" + ("s" if budget.threads != 1 else "") if budget.threads else ""
+    return f"{name} ({epochs}, batch {optim.batch_size}, lr {optim.lr:g} {schedule}, {precision}{threads})"
 
 
 def optim_for(domain: str, budget: Budget) -> OptimConfig:

@@ -58,6 +58,25 @@ def seed_everything(seed: int) -> None:
         torch.backends.cudnn.benchmark = False
 
 
+@contextlib.contextmanager
+def torch_threads(threads: int | None):
+    """Run the block with ``threads`` intra-op torch threads (None: leave the current setting).
+
+    CPU results are bitwise reproducible for a fixed thread count only (reductions split by thread), so a
+    budget whose numbers are compared across machines fixes it; the previous count is restored after."""
+    if threads is None:
+        yield
+        return
+    if threads < 1:
+        raise ValueError(f"threads must be >= 1, got {threads}")
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def gather_extras(extras: dict[str, torch.Tensor], idx: torch.Tensor) -> dict[str, torch.Tensor]:
     return {name: value[idx] for name, value in extras.items()}
 

@@ -10,6 +10,10 @@ training precision, batches of :data:`VAL_BATCH`, the global RNGs untouched) and
 * driving (continuous): ``val_action_mse`` (mean squared error of the predicted action vector, over samples
   and action dimensions, as the training loss) and ``val_mean_action_mse`` (the same for the constant
   prediction of the training split's mean action);
+* the test-time policy: ``val_act_acc`` (discrete: accuracy of :meth:`~gabril_bench.method.Method.act`, the
+  greedy action evaluation runs, in fp32 as at test time) or ``val_act_mse`` (continuous: the MSE of its
+  action vector). Unlike ``val_acc``, which comes from the policy output, this measures what is played, so
+  an ``act`` that ignores its observation (a constant or random action) shows here;
 * both: ``val_gaze_alignment``, the mean Pearson correlation of the policy's attention map with the human
   gaze mask over held-out samples whose current frame has gaze, and ``val_gaze_kl``, KL(gaze || attention):
   exactly the measures of ``gabril-bench explain`` (:func:`~gabril_bench.report.explain.smooth_attention`,
@@ -41,8 +45,8 @@ from .data import TrainingData
 
 #: Held-out samples per forward pass.
 VAL_BATCH = 512
-DISCRETE_KEYS = ("val_ce", "val_acc", "val_majority_acc")
-CONTINUOUS_KEYS = ("val_action_mse", "val_mean_action_mse")
+DISCRETE_KEYS = ("val_ce", "val_acc", "val_majority_acc", "val_act_acc")
+CONTINUOUS_KEYS = ("val_action_mse", "val_mean_action_mse", "val_act_mse")
 GAZE_KEYS = ("val_gaze_alignment", "val_gaze_kl")
 
 
@@ -138,6 +142,7 @@ def validate(method: Method, data: TrainingData, *, device: torch.device | None 
     gaze_slot = np.full(n, -1, dtype=np.int64)
     gaze_slot[vs.gaze_pos] = np.arange(len(vs.gaze_pos))
     loss_sum, correct, has_loss = 0.0, 0, True
+    act_correct, act_sq = 0, 0.0
     pearson: list[float] = []
     kl: list[float] = []
     with _frozen_state(method, device), torch.inference_mode():
@@ -163,6 +168,12 @@ def validate(method: Method, data: TrainingData, *, device: torch.device | None 
             else:
                 action = (pred if pred is not None else acted).float()
                 loss_sum += float(F.mse_loss(action, target.float(), reduction="sum"))
+            # What evaluation plays: act() on the observation alone, fp32 (no autocast, no extras).
+            played = method.act(x)
+            if discrete:
+                act_correct += int((played.view(-1) == target).sum())
+            else:
+                act_sq += float(F.mse_loss(played.float(), target.float(), reduction="sum"))
             rows = gaze_slot[s:s + len(idx)]
             keep = np.nonzero(rows >= 0)[0]
             if att is not None and keep.size and vs.gaze_masks is not None:
@@ -175,8 +186,10 @@ def validate(method: Method, data: TrainingData, *, device: torch.device | None 
     if discrete:
         out["val_acc"] = correct / n
         out["val_ce"] = loss_sum / n if has_loss else math.nan
+        out["val_act_acc"] = act_correct / n
     else:
         out["val_action_mse"] = loss_sum / (n * data.actions.shape[1])
+        out["val_act_mse"] = act_sq / (n * data.actions.shape[1])
     out["val_gaze_alignment"] = _nanmean(pearson)
     out["val_gaze_kl"] = _nanmean(kl)
     return out

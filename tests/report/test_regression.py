@@ -50,7 +50,7 @@ def test_missing_and_new_settings_and_abc(tmp_path):
     by = {(row.task, row.label, row.metric): row for row in r.rows}
     assert by[(TASK, "gabril", "score")].status == "ok"  # within 50% of 150
     assert by[(TASK, "gabril", "abc")].status == "FAIL"  # ABC 50% -> 10%, more than 25 points down
-    assert by[("Breakout-normal-v0", "bc", "score")].status == "new"
+    assert by[("Breakout-normal-v0", "bc", "setting")].status == "new"  # once per setting, not per signal
     only_bc = fake_store(tmp_path / "only", {(TASK, "bc"): [[100], [100]]})
     r = compare(_seeds(only_bc), _seeds(base))
     assert [row.status for row in r.failed] == ["missing"]
@@ -71,7 +71,7 @@ def test_cli_write_baseline_then_check(tmp_path, capsys, suffix):
     out = capsys.readouterr().out
     first = out.splitlines()[2]
     assert first.startswith("FAIL") and "gabril" in first and "result: FAILED (1 of 2" in out
-    assert "fail if new mean < baseline mean - max(5" in out
+    assert "score max(5, 0 x |baseline|)" in out and "failed: score)" in out  # says which signal failed
 
 
 def test_cli_check_errors_are_readable(tmp_path, capsys):

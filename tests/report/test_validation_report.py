@@ -67,11 +67,11 @@ def test_a_store_without_validation_metrics_says_how_to_get_them(tmp_path):
 def test_driving_gets_its_own_section_with_action_mse(tmp_path):
     store = ResultStore(tmp_path / "store")
     key = add_cell(store, "driving-seen-merge-v0", "bc", 0, [50.0])
-    store.write_status(key, validation={"val_action_mse": 0.25, "val_mean_action_mse": 0.5,
+    store.write_status(key, validation={"val_action_mse": 0.25, "val_act_mse": 0.26, "val_mean_action_mse": 0.5,
                                         "val_gaze_alignment": 0.3, "val_gaze_kl": 0.4})
     key = add_cell(store, TASK, "bc", 0, [1.0])
     store.write_status(key, validation=_val(0.5))
     md = render_validation(store)
     assert "## Held-out validation, atari" in md and "## Held-out validation, driving" in md
     driving = md[md.index("## Held-out validation, driving"):]
-    assert "val action MSE" in driving and "val CE" not in driving and "| 0.250 | 0.500 | 0.300 |" in driving
+    assert "val action MSE" in driving and "val CE" not in driving and "| 0.250 | 0.260 | 0.500 | 0.300 |" in driving

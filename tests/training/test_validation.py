@@ -19,6 +19,7 @@ from gabril_bench.training.data import build_training_data
 from gabril_bench.training.engine import _EpochLog, train_method
 from gabril_bench.training.validation import (
     GAZE_KEYS,
+    VAL_BATCH,
     majority_action,
     prepare_validation,
     validate,
@@ -177,9 +178,13 @@ def test_predictor_methods_validate_on_the_precomputed_masks(atari, name):
     extras = method.prepare(data)
     calls.clear()
     pre = validate(method, data, device=CPU, extras=extras)
-    assert not calls  # the frozen predictor's masks are reused, not recomputed
-    online = validate(method, data, device=CPU)  # the test-time path: the predictor runs
-    assert calls
+    # the policy output reuses the frozen predictor's masks; only act() (what evaluation plays, for
+    # val_act_acc) runs the predictor: once per held-out batch
+    batches = -(-len(data.val_idx) // VAL_BATCH)
+    assert len(calls) == batches
+    calls.clear()
+    online = validate(method, data, device=CPU)  # the test-time path for both: the predictor runs twice
+    assert len(calls) == 2 * batches
     for key in ("val_ce", "val_gaze_alignment"):  # the same up to the float16 storage of the masks
         assert pre[key] == pytest.approx(online[key], rel=1e-2, abs=1e-3), key
 
@@ -264,3 +269,25 @@ def test_epoch_log_keeps_one_header_when_old_rows_lack_the_new_columns(tmp_path)
         rows = list(csv.DictReader(fh))
     assert list(rows[0]) == ["epoch", "lr", "loss", "val_acc"]
     assert [r["epoch"] for r in rows] == ["1", "2"] and rows[0]["val_acc"] == "" and rows[1]["val_acc"] == "0.5"
+
+
+def test_act_accuracy_measures_what_evaluation_plays(atari):
+    """val_act_acc follows act(): a BC whose act() ignores its input keeps its val_acc but not its act accuracy."""
+    from gabril_bench_methods.bc.model import BC
+
+    class ConstantAct(BC):
+        def act(self, obs):
+            return torch.full((obs.shape[0],), 2, dtype=torch.long)
+
+    info, demo = atari
+    data = build_training_data(demo, info, seed=0)
+    params = registry.methods.get("bc").params.resolve({}, domain="atari")
+    torch.manual_seed(0)
+    honest = BC(params, info)
+    torch.manual_seed(0)
+    constant = ConstantAct(params, info)
+    a, b = validate(honest, data, device=CPU), validate(constant, data, device=CPU)
+    assert a["val_act_acc"] == a["val_acc"]  # BC's act is the argmax of its logits
+    assert b["val_acc"] == a["val_acc"] and b["val_ce"] == a["val_ce"]
+    expected = float((data.actions[data.val_idx] == 2).float().mean())
+    assert b["val_act_acc"] == pytest.approx(expected)
