@@ -75,15 +75,20 @@ METRIC_GROUPS = {"all": ("score", *VALIDATION_SIGNALS), "validation": VALIDATION
 
 
 def parse_metrics(text: str) -> tuple[str, ...]:
-    """``all``, ``validation``, ``score``, ``abc``, ``both`` or a comma list of signal names (and ``abc``)."""
-    if text in METRIC_GROUPS:
-        return METRIC_GROUPS[text]
-    names = tuple(n.strip() for n in text.split(",") if n.strip())
-    unknown = [n for n in names if n not in SIGNALS and n != "abc"]
-    if unknown or not names:
-        raise ConfigError(f"unknown --metric {text!r}; use one of {sorted(METRIC_GROUPS)} or a comma list of "
-                          f"{sorted([*SIGNALS, 'abc'])}")
-    return names
+    """A comma list of groups (``all``, ``validation``, ``score``, ``abc``, ``both``) and signal names."""
+    names: list[str] = []
+    for item in (t.strip() for t in text.split(",")):
+        if not item:
+            continue
+        if item not in METRIC_GROUPS and item not in SIGNALS:
+            raise ConfigError(f"unknown --metric entry {item!r} in {text!r}; use groups {sorted(METRIC_GROUPS)} "
+                              f"or signals {sorted(SIGNALS)}, comma separated (e.g. all,abc)")
+        for name in METRIC_GROUPS.get(item, (item,)):
+            if name not in names:
+                names.append(name)
+    if not names:
+        raise ConfigError("--metric is empty; use e.g. all, validation, score or abc")
+    return tuple(names)
 
 
 @dataclass(frozen=True)
@@ -230,7 +235,6 @@ def load_baseline(ref: str | Path) -> pd.DataFrame:
         out["gaze"] = [_declares_gaze(m) for m in out["method"]]
     for col in VALIDATION_SIGNALS:
         out[col] = pd.to_numeric(out[col], errors="coerce") if col in out.columns else math.nan
-    out.attrs["absent"] = [c for c in VALIDATION_SIGNALS if out[c].isna().all()]
     return out
 
 
@@ -317,7 +321,8 @@ def compare(new: pd.DataFrame, base: pd.DataFrame, tol: Tolerance = Tolerance(),
     nb, bb = sorted(set(new["budget"].astype(str))), sorted(set(base["budget"].astype(str)))
     if nb and bb and nb != bb:
         notes.append(f"budgets differ: new {nb}, baseline {bb}")
-    absent = [c for c in wanted_signals if c in VALIDATION_SIGNALS and c in base.attrs.get("absent", [])]
+    # signals the new results have but the baseline lacks (a file written before they were recorded)
+    absent = [c for c in wanted_signals if c in VALIDATION_SIGNALS and new[c].notna().any() and base[c].isna().all()]
     if absent and len(base):
         notes.append(f"the baseline holds no {', '.join(absent)} (written before they were recorded): rewrite it "
                      "with `gabril-bench check --write-baseline` to compare them")

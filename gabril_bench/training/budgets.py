@@ -5,7 +5,7 @@
   data learns the game at it. About 2000 updates of batch 64 at the official learning rate (no decay:
   the first epochs of the official schedule), bfloat16 autocast (measured faster with the same learning),
   6 demonstration episodes of up to 1000 steps, 8 evaluation episodes of up to 1500 steps.
-* ``ci``: the regression-gate budget of ``docs/ci-recipe.md``: about 400 updates of batch 64 on the shipped
+* ``ci``: the regression-gate budget of ``docs/ci-recipe.md``: 300 updates of batch 64 on the shipped
   synthetic Breakout data, where BC's held-out accuracy is far above the majority-action baseline and a gaze
   regulariser's attention-gaze alignment far above BC's, with a seed spread of about 0.01 (measured; see
   docs/ci-recipe.md). One torch thread per cell, so results do not depend on the runner's core count.
@@ -68,9 +68,10 @@ BUDGETS: dict[str, Budget] = {
     "quick": Budget("quick", epochs=17, max_updates_per_epoch=None, eval_episodes=8, eval_max_steps=1500,
                     batch_size=64, predictor_epochs=6, vqvae_epochs=6, scale_lr_schedule=False,
                     precision="bf16"),
-    # Sized from learning curves of BC and GABRIL on synthetic Breakout (docs/ci-recipe.md): at 400 updates BC's
-    # held-out accuracy is 0.60 +- 0.01 (majority action 0.38) and GABRIL's alignment 0.81 (BC 0.5).
-    "ci": Budget("ci", epochs=5, max_updates_per_epoch=80, eval_episodes=4, eval_max_steps=400, batch_size=64,
+    # Sized from learning curves of BC and GABRIL on synthetic Breakout (docs/ci-recipe.md): from 300 updates on
+    # BC's held-out accuracy is about 0.6 (majority action 0.34-0.38) and GABRIL's gaze alignment about 0.8
+    # (BC's 0.45); 4 epochs of at most 75 updates.
+    "ci": Budget("ci", epochs=4, max_updates_per_epoch=75, eval_episodes=4, eval_max_steps=400, batch_size=64,
                  predictor_epochs=2, vqvae_epochs=2, pretrain_max_updates_per_epoch=40, num_episodes=6,
                  scale_lr_schedule=False, precision="bf16", threads=1),
     "paper": Budget("paper", epochs=500, max_updates_per_epoch=None, eval_episodes=100, eval_max_steps=5000),

@@ -3,17 +3,11 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 
 import pytest
-import torch
 from _report_fakes import fake_store
-from gabril_bench_methods.bc.model import BC
 
-from gabril_bench import registry
 from gabril_bench.cli.main import main
-from gabril_bench.params import MethodParams
-from gabril_bench.registry import MethodSpec
 from gabril_bench.report.regression import Tolerance, compare, load_baseline, per_seed_frame
 
 TASK = "Alien-normal-v0"
@@ -86,57 +80,76 @@ def test_cli_check_errors_are_readable(tmp_path, capsys):
     assert main(["check", "--against", str(tmp_path / "bad.json"), "--store", str(base.root)]) == 2
 
 
-# ----------------------------------------------------------------------------- real runs, a weakened plugin
-class SampleBC(BC):
-    """A plugin method: BC that samples its action (so it plays like a random agent at the smoke budget)."""
-
-    def act(self, obs):
-        return torch.distributions.Categorical(logits=self.forward(obs)).sample()
-
-
-class NoopBC(SampleBC):
-    """The same plugin after a "regression": it always returns NOOP."""
-
-    def act(self, obs):
-        return torch.zeros(obs.shape[0], dtype=torch.long, device=obs.device)
+# ----------------------------------------------------------------------------- held-out signals
+def _with_validation(store, values_by_method):
+    """Write per-cell validation metrics: {method: [dict per seed]} in seed order."""
+    for key in store.iter_done():
+        spec = store.read_spec(key)
+        store.write_status(key, validation=values_by_method[spec["method"]][int(spec["seed"])])
 
 
-@dataclass(frozen=True)
-class _Params(MethodParams):
-    pass
+def _val(acc, ce, act=None, align=0.5):
+    return {"val_acc": acc, "val_ce": ce, "val_act_acc": acc if act is None else act, "val_gaze_alignment": align}
 
 
-def _register(cls_name: str) -> None:
-    registry.reset_all()
-    registry.methods.register(MethodSpec(name="sample-bc", version="1.0", summary="test plugin",
-                                         factory=f"{__name__}:{cls_name}", params=_Params,
-                                         distribution="test-plugin"))
+def _signals(store):
+    from gabril_bench.report.regression import store_seed_frame
+
+    return store_seed_frame(store)
 
 
-def test_a_weakened_method_fails_the_baseline_of_a_normal_run(tmp_path, capsys):
-    """Alien at the smoke budget: the sampling method scores (random play gets points), NOOP scores 0."""
-    from gabril_bench.testing.datasets import write_random_play_dataset
+def test_held_out_signals_fail_in_their_own_direction(tmp_path):
+    scores = {(TASK, "bc"): [[10], [10], [10]], (TASK, "gabril"): [[10], [10], [10]]}
+    base = fake_store(tmp_path / "base", scores)
+    _with_validation(base, {"bc": [_val(0.60, 1.00), _val(0.61, 1.01), _val(0.59, 0.99)],
+                            "gabril": [_val(0.55, 1.1, align=0.80), _val(0.56, 1.1, align=0.81),
+                                       _val(0.54, 1.1, align=0.79)]})
+    same = fake_store(tmp_path / "same", scores)
+    _with_validation(same, {"bc": [_val(0.60, 1.00), _val(0.61, 1.01), _val(0.59, 0.99)],
+                            "gabril": [_val(0.55, 1.1, align=0.80), _val(0.56, 1.1, align=0.81),
+                                       _val(0.54, 1.1, align=0.79)]})
+    r = compare(_signals(same), _signals(base))
+    assert r.ok
+    checked = {(row.label, row.metric) for row in r.rows}
+    assert ("gabril", "val_gaze_alignment") in checked and ("bc", "val_gaze_alignment") not in checked  # gaze only
+    bad = fake_store(tmp_path / "bad", scores)
+    # BC: cross-entropy up (worse) with accuracy unchanged; act() accuracy down. GABRIL: alignment down.
+    _with_validation(bad, {"bc": [_val(0.60, 1.3, act=0.3), _val(0.61, 1.31, act=0.3), _val(0.59, 1.29, act=0.3)],
+                           "gabril": [_val(0.55, 1.1, align=0.5), _val(0.56, 1.1, align=0.5),
+                                      _val(0.54, 1.1, align=0.5)]})
+    r = compare(_signals(bad), _signals(base))
+    failed = {(row.label, row.metric) for row in r.failed}
+    assert failed == {("bc", "val_ce"), ("bc", "val_act_acc"), ("gabril", "val_gaze_alignment")}
+    # lower cross-entropy is better: a drop never fails
+    good = fake_store(tmp_path / "good", scores)
+    _with_validation(good, {"bc": [_val(0.7, 0.5)] * 3, "gabril": [_val(0.6, 0.9, align=0.9)] * 3})
+    assert compare(_signals(good), _signals(base)).ok
+    # --metric picks signals
+    assert compare(_signals(bad), _signals(base), metric="score").ok
+    assert {row.metric for row in compare(_signals(bad), _signals(base), metric="val_ce").failed} == {"val_ce"}
 
-    data = tmp_path / "data"
-    write_random_play_dataset(data, "Alien", episodes=2, max_steps=40, seed=1)
 
-    def run(store):
-        return main(["run", "--tasks", TASK, "--methods", "sample-bc", "--seeds", "0", "--budget", "smoke",
-                     "--eval-max-steps", "60", "--store", str(store), "--data-root", str(data), "--quiet",
-                     "--no-report"])
+def test_methods_checks_only_those_but_keeps_bc_for_abc(tmp_path):
+    base = fake_store(tmp_path / "base", {(TASK, "bc"): [[100], [100]], (TASK, "gabril"): [[150], [150]]})
+    new = fake_store(tmp_path / "new", {(TASK, "bc"): [[10], [10]], (TASK, "gabril"): [[150], [150]]})
+    r = compare(_seeds(new), _seeds(base), methods=["gabril"], metric="score,abc")
+    assert {row.label for row in r.rows} == {"gabril"}  # BC's own drop is not checked ...
+    abc = next(row for row in r.rows if row.metric == "abc")
+    assert abc.new_mean == pytest.approx(14.0) and abc.base_mean == pytest.approx(0.5)  # ... but gives ABC
+    assert r.ok
+    assert not compare(_seeds(new), _seeds(base), metric="score").ok  # without --methods BC's drop fails
 
-    try:
-        _register("SampleBC")
-        assert run(tmp_path / "base") == 0
-        assert main(["check", "--write-baseline", str(tmp_path / "baseline.json"),
-                     "--store", str(tmp_path / "base")]) == 0
-        assert load_baseline(tmp_path / "baseline.json")["score"].mean() > 0, "the normal run scored nothing"
-        assert run(tmp_path / "again") == 0  # a normal rerun meets its baseline
-        assert main(["check", "--against", str(tmp_path / "baseline.json"), "--store", str(tmp_path / "again")]) == 0
-        _register("NoopBC")
-        assert run(tmp_path / "weak") == 0
-        capsys.readouterr()
-        assert main(["check", "--against", str(tmp_path / "baseline.json"), "--store", str(tmp_path / "weak")]) == 1
-        assert "FAIL" in capsys.readouterr().out
-    finally:
-        registry.reset_all()
+
+def test_an_old_baseline_without_signals_is_compared_on_what_it_has(tmp_path, capsys):
+    base = fake_store(tmp_path / "base", {(TASK, "bc"): [[100], [110]]})
+    blob = {"format": "gabril-bench-baseline", "version": 1, "rows": [
+        {"task": TASK, "method": "bc", "params_hash": r.params_hash, "train_seed": int(r.train_seed),
+         "score": float(r.score)} for r in per_seed_frame(base.collect()).itertuples()]}
+    (tmp_path / "v1.json").write_text(json.dumps(blob))
+    new = fake_store(tmp_path / "new", {(TASK, "bc"): [[100], [110]]})
+    _with_validation(new, {"bc": [_val(0.6, 1.0), _val(0.6, 1.0)]})
+    assert main(["check", "--against", str(tmp_path / "v1.json"), "--store", str(new.root)]) == 0
+    out = capsys.readouterr().out
+    assert "the baseline holds no val_acc, val_ce, val_act_acc" in out and "skipped" in out
+    assert main(["check", "--against", str(tmp_path / "v1.json"), "--store", str(new.root), "--metric", "x"]) == 2
+    assert "unknown --metric entry 'x'" in capsys.readouterr().err

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from gabril_bench_tasks.atari.task import SYNTHETIC_SETTINGS
-from gabril_bench_tasks.quickstart import QUICKSTART_BUDGET, QUICKSTART_GAMES
+from gabril_bench_tasks.quickstart import BUNDLED, QUICKSTART_BUDGET, QUICKSTART_GAMES
 
 from gabril_bench.data.gabril_atari import read_gabril_atari
 from gabril_bench.synthetic import generate
@@ -19,8 +19,9 @@ def _quickstart_settings():
 
 def test_bundle_matches_the_current_generator_and_quickstart_settings():
     # Fails after a generator or settings change until `python scripts/make_bundle.py` is rerun.
-    episodes, _, h = _quickstart_settings()
-    for game in QUICKSTART_GAMES:
+    for game, budget in BUNDLED:  # the quickstart's and the ci suite's data
+        episodes, max_steps = SYNTHETIC_SETTINGS[budget]
+        h = settings_hash(SynthSettings(max_steps=max_steps))
         assert bundled_file(h, game, episodes) is not None, (
             f"no bundled data for {game} under settings {h}: run `python scripts/make_bundle.py`")
 
