@@ -31,13 +31,22 @@ def test_identity_holds_the_resolved_budget_and_optimiser():
     ident = cell.identity()
     expected = dataclasses.replace(get_budget("smoke"), epochs=7)
     assert ident["budget"] == "smoke" and ident["train"] == {"epochs": 7}
-    assert ident["budget_resolved"] == dataclasses.asdict(expected)  # every field, after the override
+    # every field after the override; ``threads`` only when set, so stores made before it existed stay current
+    unset = {k: v for k, v in dataclasses.asdict(expected).items() if k != "threads"}
+    assert expected.threads is None and ident["budget_resolved"] == unset
     assert ident["optim"] == dataclasses.asdict(optim_for("atari", expected))
     assert ident["optim"]["batch_size"] == 32 and ident["optim"]["lr"] == 1e-3
     # cell_budget rebuilds exactly that budget from the spec the runner stores
     spec = json.loads(json.dumps(resolved_spec(cell, None)))
-    assert cell_budget(spec) == expected and dataclasses.asdict(cell_budget(spec)) == spec["budget_resolved"]
+    assert cell_budget(spec) == expected and unset == spec["budget_resolved"]
     assert stale_reason(spec) is None
+
+
+def test_a_budget_that_fixes_threads_records_them():
+    (ci,) = expand_grid(TASK, "bc", 0, "ci", with_data_identity=False)
+    assert ci.identity()["budget_resolved"]["threads"] == 1
+    spec = json.loads(json.dumps(resolved_spec(ci, None)))
+    assert cell_budget(spec).threads == 1 and stale_reason(spec) is None
 
 
 def test_a_changed_budget_definition_changes_the_key(monkeypatch):
