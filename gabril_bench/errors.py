@@ -23,3 +23,19 @@ class ConfigError(GabrilBenchError):
 
 class UnavailableError(GabrilBenchError):
     """A task cannot run here (for example: no CARLA server configured)."""
+
+
+class StoreError(GabrilBenchError):
+    """The result store cannot be read or written (a file where a folder belongs, read-only, full disk)."""
+
+
+class DamagedCellError(GabrilBenchError, ValueError):
+    """A file of one cell is unreadable or inconsistent (the rest of the store is unaffected).
+
+    Also a ``ValueError``, as the ``json`` errors it replaces were, for callers that treat it as unreadable.
+    """
+
+    def __init__(self, key: str, file: str, problem: str):
+        self.key, self.file, self.problem = key, file, problem
+        super().__init__(f"cell {key}: {file} {problem}; `gabril-bench run` with the cell's grid recomputes it "
+                         "(the damaged file is kept aside as <file>.damaged-<time>)")

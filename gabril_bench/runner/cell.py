@@ -1,8 +1,12 @@
 """``run_cell``: the stateless unit of work every executor calls.
 
 It reads the cell's spec from the store, trains the method, evaluates it, and writes the per-episode
-rows and the status. Any exception (including a NaN loss) marks the cell ``failed`` with its reason;
-the grid goes on.
+rows and the status. Any exception (including a NaN loss or non-finite final weights) marks the cell
+``failed`` with its reason; the grid goes on. A cell is computed at most once however many workers share
+the store: its state is read again under its lock, and a cell another worker finished meanwhile is skipped.
+Before the policy is evaluated the training data's human gaze is poisoned (see
+:meth:`gabril_bench.training.data.TrainingData.poison_gaze`), so no policy can read it at test time.
+A store that cannot be written (read-only, full disk) stops the run with a :class:`StoreError`.
 """
 
 from __future__ import annotations
@@ -18,10 +22,16 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__, registry
-from ..task import DataRequest
 from ..training.budgets import Budget, resolve_budget
-from .grid import Cell
-from .store import STATUS_DONE, STATUS_FAILED, STATUS_RUNNING, ResultStore
+from .data_request import data_request_for  # noqa: F401 - re-exported: callers import it from here
+from .grid import Cell, installed_version
+from ..atomic import atomic_write_bytes, clean_temp_files
+from ..errors import DamagedCellError, StoreError
+from .store import STATUS_DAMAGED, STATUS_DONE, STATUS_FAILED, STATUS_RUNNING, ResultStore
+
+
+#: Version of the spec.json layout: 2 records the method's distribution version.
+SPEC_VERSION = 2
 
 
 @lru_cache(maxsize=1)
@@ -39,16 +49,6 @@ def git_commit() -> str:
     return "unknown"
 
 
-def data_request_for(task_spec, budget: Budget, data_root: str | None) -> DataRequest:
-    opts = task_spec.options
-    return DataRequest(
-        data_root=Path(data_root) if data_root else None,
-        num_episodes=opts.get("num_episodes", budget.num_episodes),
-        gaze_fraction=float(opts.get("gaze_fraction", 1.0)),
-        budget=budget.name,
-    )
-
-
 def resolved_spec(cell: Cell, data_root: str | None) -> dict[str, Any]:
     """Everything needed to run the cell again, plus provenance."""
     mspec = registry.methods.get(cell.method)
@@ -61,6 +61,9 @@ def resolved_spec(cell: Cell, data_root: str | None) -> dict[str, Any]:
         "domain": tspec.domain,
         "task_options": tspec.options,
         "method_distribution": mspec.distribution,
+        # the installed version of the method's distribution: a store reused after an upgrade shows it stale
+        "method_distribution_version": installed_version(mspec.distribution) if mspec.distribution else None,
+        "spec_version": SPEC_VERSION,
         "task_distribution": tspec.distribution,
         "data_root": data_root,
         "suite_version": __version__,
@@ -84,35 +87,82 @@ def _versions() -> dict[str, str]:
 
 
 def run_cell(store_root: str | Path, key: str, *, progress: bool = True, device: str | None = None) -> str:
-    """Run one cell whose spec is in the store; returns the final state (done or failed)."""
+    """Run one cell whose spec is in the store; returns the final state.
+
+    ``done`` or ``failed`` (also ``done`` when another worker finished it meanwhile), ``running`` when another
+    worker holds it, ``damaged`` when its spec is unreadable (nothing is written then). A bad key raises
+    :class:`ConfigError`; a store that cannot be written raises :class:`StoreError`.
+    """
     store = ResultStore(store_root)
-    if not store.try_lock(key):
+    store.cell_dir(key)  # validates the key before anything is touched
+    try:
+        store.read_spec(key)
+    except DamagedCellError:
+        return STATUS_DAMAGED
+    with _store_writes(store):
+        locked = store.try_lock(key)
+    if not locked:
         return STATUS_RUNNING
     try:
         return _run_locked(store, key, progress=progress, device=device)
     finally:
-        store.unlock(key)
+        try:
+            store.unlock(key)
+        except OSError:
+            pass  # a read-only store: the lock names this (soon dead) process, so it is broken on the next run
+
+
+class _store_writes:
+    """Turn an ``OSError`` of a store write into one :class:`StoreError` line (no chained tracebacks)."""
+
+    def __init__(self, store: ResultStore):
+        self.store = store
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None and issubclass(exc_type, OSError):
+            raise store_write_error(self.store, exc) from None
+        return False
+
+
+def store_write_error(store: ResultStore, exc: OSError) -> StoreError:
+    """The one-line error for a store that cannot be written."""
+    where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+    return StoreError(f"cannot write to store {store.root}: {exc.strerror or exc}{where}; make the store writable "
+                      "(or free disk space) and rerun: done cells are kept and unfinished ones resume")
 
 
 def _run_locked(store: ResultStore, key: str, *, progress: bool, device: str | None) -> str:
-    spec = store.read_spec(key)
-    attempts = int(store.read_status(key).get("attempts", 0)) + 1
-    started = time.time()
-    store.write_status(key, state=STATUS_RUNNING, attempts=attempts, host=socket.gethostname(),
-                       pid=os.getpid(), started=started, error=None)
+    cell_dir = store.cell_dir(key)
+    with _store_writes(store):
+        clean_temp_files(cell_dir, ours_dead=True)  # litter of writers killed in this cell
+        spec = {**store.read_spec(key), "key": key}
+        store.repair(key)  # a damaged status or result file is set aside; the cell is then recomputed
+        if store.state(key) == STATUS_DONE:
+            return STATUS_DONE  # another worker finished it while this one waited: never compute a cell twice
+        attempts = int(store.read_status(key).get("attempts", 0)) + 1
+        started = time.time()
+        store.write_status(key, state=STATUS_RUNNING, attempts=attempts, host=socket.gethostname(),
+                           pid=os.getpid(), started=started, error=None, damaged=None)
     try:
         frame, extra = execute_cell(spec, store, progress=progress, device=device)
         store.write_episodes(key, frame)
         store.write_status(key, state=STATUS_DONE, finished=time.time(), seconds=time.time() - started,
-                           versions=_versions(), **extra)
+                           versions=_versions(), policy_bytes=store.policy_path(key).stat().st_size, **extra)
         # Done: the final policy.pt supersedes the resumable training state.
         from ..training.train_state import STATE_FILE, remove_train_state
 
-        remove_train_state(store.cell_dir(key) / STATE_FILE)
+        remove_train_state(cell_dir / STATE_FILE)
+        clean_temp_files(cell_dir, ours_dead=True)
         return STATUS_DONE
     except Exception as exc:  # the grid goes on; the reason is kept
-        store.write_status(key, state=STATUS_FAILED, finished=time.time(), seconds=time.time() - started,
-                           error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
+        try:
+            store.write_status(key, state=STATUS_FAILED, finished=time.time(), seconds=time.time() - started,
+                               error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
+        except OSError as write_exc:  # the store itself is the problem (read-only, disk full): stop, one line
+            raise store_write_error(store, write_exc) from None
         return STATUS_FAILED
 
 
@@ -131,7 +181,7 @@ def execute_cell(spec: dict[str, Any], store: ResultStore, *, progress: bool = T
     from ..method import Artefacts
     from ..training.budgets import optim_for
     from ..training.data import build_training_data
-    from ..training.engine import default_device, policy_fn, train_method
+    from ..training.engine import check_finite_weights, default_device, policy_fn, train_method
     from ..training.train_state import STATE_FILE
     from ..training.validation import finite_or_none
 
@@ -164,6 +214,10 @@ def execute_cell(spec: dict[str, Any], store: ResultStore, *, progress: bool = T
                           seed=int(spec["seed"]), device=dev, progress=progress,
                           log_path=cell_dir / "train_log.csv", state_path=cell_dir / STATE_FILE,
                           state_tag=spec["key"], precision=budget.precision)
+    check_finite_weights(method)
+    # Human gaze is for training only: poison it before the policy plays, so a method that kept a reference to
+    # its training data fails loudly here instead of reading gaze at test time.
+    data.poison_gaze()
     save_checkpoint(cell_dir / "policy.pt", method, spec)
     policy = policy_fn(method, dev)
     policy.checkpoint_path = str(cell_dir / "policy.pt")  # for evaluators that run the policy out of process
@@ -212,8 +266,6 @@ def save_checkpoint(path: Path, method, spec: dict) -> None:
     import io
 
     import torch
-
-    from .store import atomic_write_bytes
 
     buf = io.BytesIO()
     torch.save({"state_dict": method.state_dict(), "spec": spec}, buf)

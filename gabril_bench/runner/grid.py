@@ -19,6 +19,7 @@ import json
 import re
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from typing import Any
 
 from .. import registry
@@ -144,11 +145,12 @@ def budget_identity(budget: str, train: Mapping[str, Any] | None, domain: str | 
 
 
 def stale_reason(spec: Mapping[str, Any]) -> str | None:
-    """Why a stored cell spec no longer matches what this code resolves for its budget (None: it matches).
+    """Why a stored cell spec no longer matches this code (None: it matches): its budget or its method version.
 
     A spec is stale when its recorded ``budget_resolved``/``optim`` differ from the current resolution of its
     budget name and overrides, when it records none (stores made before budgets were part of the identity),
-    or when its budget no longer exists. Specs without a ``budget`` (hand-made ones) are not judged.
+    or when its budget no longer exists; or when it was made with another version of its method (see
+    :func:`version_stale_reason`). Specs without a ``budget`` (hand-made ones) are not judged.
     """
     name = spec.get("budget")
     if name is None:
@@ -165,6 +167,40 @@ def stale_reason(spec: Mapping[str, Any]) -> str | None:
     recorded = {"budget_resolved": spec.get("budget_resolved"), "optim": spec.get("optim")}
     if canonical_json(recorded) != canonical_json(current):  # canonical: JSON round trips turn tuples into lists
         return f"made under an older definition of budget {name!r}"
+    return version_stale_reason(spec)
+
+
+@lru_cache(maxsize=64)
+def installed_version(distribution: str) -> str | None:
+    """The installed version of a distribution (None when it is not installed as one)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version(distribution)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def version_stale_reason(spec: Mapping[str, Any]) -> str | None:
+    """Why a spec was made with another version of its method than the one installed here, or None.
+
+    Judged from what the spec records: the method's registered ``method_version`` and the installed version
+    of the distribution that provides it (``method_distribution`` / ``method_distribution_version``, recorded
+    since spec version 2). Methods not registered here, and older specs without a recorded distribution
+    version, are not judged on it.
+    """
+    method = spec.get("method")
+    if not method or method not in registry.methods:
+        return None
+    mspec = registry.methods.get(method)
+    recorded = spec.get("method_version")
+    if recorded is not None and str(recorded) != str(mspec.version):
+        return f"made with method {method} version {recorded} (version {mspec.version} is installed)"
+    dist, made_with = spec.get("method_distribution"), spec.get("method_distribution_version")
+    if dist and made_with is not None:
+        now = installed_version(dist)
+        if now is not None and now != made_with:
+            return f"made with {dist} {made_with} ({dist} {now} is installed)"
     return None
 
 
@@ -225,9 +261,12 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
     ``epochs`` overrides the budget's training epochs and ``precision`` its training precision (``fp32`` or
     ``bf16``; each budget has its own default); the resolved budget is part of each cell's identity.
     """
+    for name, value in (("eval_episodes", eval_episodes), ("eval_max_steps", eval_max_steps)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+            raise ConfigError(f"{name} must be a positive integer, got {value!r}; leave it out for the budget's value")
     train: dict[str, Any] = {}
     if epochs is not None:
-        if int(epochs) < 1:
+        if isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1:
             raise ConfigError(f"epochs must be a positive integer, got {epochs!r}")
         train["epochs"] = int(epochs)
     if precision is not None:
@@ -244,7 +283,7 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
         tspec = registry.tasks.get(task_name)
         data_identity: dict[str, Any] = {}
         if with_data_identity:
-            from .cell import data_request_for
+            from .data_request import data_request_for
 
             task = tspec.load()
             data_identity = task.data_identity(data_request_for(tspec, b, data_root))
@@ -257,8 +296,8 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
                 cells.append(Cell(
                     task=tspec.name, task_version=tspec.version, method=mspec.name,
                     method_version=mspec.version, params=params, seed=seed, budget=b.name,
-                    eval={"episodes": eval_episodes or b.eval_episodes,
-                          "max_steps": eval_max_steps or b.eval_max_steps},
+                    eval={"episodes": b.eval_episodes if eval_episodes is None else int(eval_episodes),
+                          "max_steps": b.eval_max_steps if eval_max_steps is None else int(eval_max_steps)},
                     data=data_identity, train=train,
                 ))
     return cells

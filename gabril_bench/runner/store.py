@@ -11,66 +11,64 @@ Layout::
     <store>/cells/<key>/lock              present while a worker owns the cell
     <store>/artefacts/<kind>/<key>/       shared pretrained components (gaze predictor, VQ-VAE)
 
-A cell counts as done only if its status says ``done`` *and* its episodes file has the number of rows
-the spec asks for. A cell whose spec records a different resolved budget than this code resolves for the
-same budget name and overrides (or none, from before budgets were part of the identity) is ``stale``,
-whatever its status: it is never reused, counted as done or collected.
+A cell counts as done only if its status says ``done``, its episodes file has the number of rows the spec
+asks for, and its ``policy.pt`` is there and whole (the size its status recorded). A cell whose spec records
+a different resolved budget than this code resolves (or none, from before budgets were part of the identity),
+or that was made with another version of its method than the one installed, is ``stale``, whatever its
+status: it is never reused, counted as done or collected. A cell with an unreadable or inconsistent file
+(not JSON, a spec naming another key, a done status without its results) is ``damaged``: the rest of the
+store is unaffected, ``status`` names the file, and ``run`` sets the file aside and recomputes the cell.
 
-Writes go to a temporary file in the same folder, then ``os.replace``, so a
-``kill -9`` leaves either the old file or the new one, never half of one. Merging stores from
-several machines is copying their ``cells/`` folders together (keys are content hashes).
+Keys are checked everywhere (letters, digits, ``-`` and ``_``; a spec's ``key`` must be its folder's name),
+so that nothing is ever written outside the store. Writes go through :mod:`gabril_bench.atomic` (a
+temporary file in the same folder, then ``os.replace``): a ``kill -9`` leaves either the old file or the
+new one. Merging stores from several machines is copying their ``cells/`` folders together (keys are
+content hashes).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import socket
-import tempfile
 import time
+import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+
+from ..atomic import atomic_write_bytes, atomic_write_json, read_json  # noqa: F401 - re-exported for callers
+from ..atomic import pid_alive as _pid_alive
+from ..errors import ConfigError, DamagedCellError, StoreError
 
 STATUS_DONE = "done"
 STATUS_FAILED = "failed"
 STATUS_RUNNING = "running"
 STATUS_PENDING = "pending"
-STATUS_STALE = "stale"  # made under an older definition of its budget: never reused or reported
+STATUS_STALE = "stale"  # made under an older definition of its budget or method: never reused or reported
+STATUS_DAMAGED = "damaged"  # a file of the cell is unreadable or inconsistent: `run` recomputes it
+
+#: What a cell key may look like: real keys are 16 hex digits; hand-made ones must still be one plain name.
+KEY_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+#: Files whose damage ``repair`` sets aside (spec.json is set aside only when a fresh spec replaces it).
+RESULT_FILES = ("episodes.parquet", "policy.pt")
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+def validate_key(key: str) -> str:
+    """``key`` if it is a well-formed cell key, else a :class:`ConfigError` (no path can escape the store)."""
+    if not isinstance(key, str) or not KEY_RE.fullmatch(key):
+        raise ConfigError(f"invalid cell key {key!r}: a key is one name of letters, digits, '-' and '_' (such as "
+                          "3f2a9c0d1e4b5a67); list a store's keys with `gabril-bench status STORE --json`")
+    return key
 
 
-def atomic_write_json(path: Path, obj: Any) -> None:
-    atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n").encode())
-
-
-def read_json(path: Path) -> Any:
-    with open(path) as fh:
-        return json.load(fh)
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+def _json_problem(exc: Exception) -> str:
+    if isinstance(exc, json.JSONDecodeError):
+        return f"is not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})"
+    if isinstance(exc, UnicodeDecodeError):
+        return "is not text"
+    return f"cannot be read ({exc})"
 
 
 class ResultStore:
@@ -80,30 +78,58 @@ class ResultStore:
         self.root = Path(root)
         self.cells_dir = self.root / "cells"
         self.artefacts_dir = self.root / "artefacts"
+        for folder in (self.root, self.cells_dir):
+            if folder.exists() and not folder.is_dir():
+                raise StoreError(f"store {self.root}: {folder} is a file, not a folder; pass the folder of a "
+                                 "result store (it is created when missing)")
 
     # ---------------------------------------------------------------- cells
     def cell_dir(self, key: str) -> Path:
-        return self.cells_dir / key
+        """The cell's folder; the key is validated first, so the folder is always inside ``cells/``."""
+        return self.cells_dir / validate_key(key)
 
     def keys(self) -> list[str]:
+        """Keys of the cell folders that hold a ``spec.json`` (folders with other names are not cells)."""
         if not self.cells_dir.is_dir():
             return []
-        return sorted(p.name for p in self.cells_dir.iterdir() if (p / "spec.json").is_file())
+        return sorted(p.name for p in self.cells_dir.iterdir()
+                      if KEY_RE.fullmatch(p.name) and (p / "spec.json").is_file())
 
     def write_spec(self, key: str, spec: dict, *, replace: bool = False) -> None:
-        """Write the cell's spec once (or again with ``replace``, for a stale spec under a current key)."""
+        """Write the cell's spec once (or again with ``replace``, for a stale or damaged spec under a current key)."""
+        if spec.get("key", key) != key:
+            raise ConfigError(f"spec for cell {key!r} names key {spec.get('key')!r}; a spec's key is its folder's name")
         path = self.cell_dir(key) / "spec.json"
         if replace or not path.exists():
             atomic_write_json(path, spec)
 
     def read_spec(self, key: str) -> dict:
-        return read_json(self.cell_dir(key) / "spec.json")
+        """The cell's spec; :class:`DamagedCellError` when it is unreadable, not an object, or names another key."""
+        path = self.cell_dir(key) / "spec.json"
+        try:
+            spec = read_json(path)
+        except FileNotFoundError:
+            raise
+        except (OSError, ValueError) as exc:
+            raise DamagedCellError(key, "spec.json", _json_problem(exc)) from None
+        if not isinstance(spec, dict):
+            raise DamagedCellError(key, "spec.json", f"holds a {type(spec).__name__}, not an object")
+        if spec.get("key", key) != key:  # a copied or edited folder: never let it write elsewhere
+            raise DamagedCellError(key, "spec.json", f"names key {spec.get('key')!r}, not its folder's name")
+        return spec
 
     def read_status(self, key: str) -> dict:
+        """The cell's status (``pending`` when it has none); :class:`DamagedCellError` when it is unreadable."""
         path = self.cell_dir(key) / "status.json"
-        if not path.exists():
+        try:
+            status = read_json(path)
+        except FileNotFoundError:
             return {"state": STATUS_PENDING, "attempts": 0}
-        return read_json(path)
+        except (OSError, ValueError) as exc:
+            raise DamagedCellError(key, "status.json", _json_problem(exc)) from None
+        if not isinstance(status, dict):
+            raise DamagedCellError(key, "status.json", f"holds a {type(status).__name__}, not an object")
+        return status
 
     def write_status(self, key: str, **fields: Any) -> dict:
         status = {**self.read_status(key), **fields, "updated": time.time()}
@@ -112,6 +138,9 @@ class ResultStore:
 
     def episodes_path(self, key: str) -> Path:
         return self.cell_dir(key) / "episodes.parquet"
+
+    def policy_path(self, key: str) -> Path:
+        return self.cell_dir(key) / "policy.pt"
 
     def write_episodes(self, key: str, frame) -> None:
         """Write the per-episode table atomically (parquet)."""
@@ -127,40 +156,109 @@ class ResultStore:
         return pd.read_parquet(self.episodes_path(key))
 
     def state(self, key: str) -> str:
-        """pending | running | done | failed | stale, checking that a done cell's results are complete."""
-        spec = self.read_spec(key)
+        """pending | running | done | failed | stale | damaged, checking that a done cell's results are whole."""
+        try:
+            spec = self.read_spec(key)
+        except DamagedCellError:
+            return STATUS_DAMAGED
         if self._stale_reason(spec):
             return STATUS_STALE
-        status = self.read_status(key)
+        try:
+            status = self.read_status(key)
+        except DamagedCellError:
+            return STATUS_DAMAGED
         state = status.get("state", STATUS_PENDING)
         if state == STATUS_DONE:
-            return STATUS_DONE if self._results_complete(key, spec) else STATUS_PENDING
+            return STATUS_DAMAGED if self._results_problem(key, spec, status) else STATUS_DONE
         if state == STATUS_RUNNING and not self.lock_held(key):
             return STATUS_PENDING  # the worker died (kill -9): the cell in flight is simply redone
         return state
 
+    def damage(self, key: str) -> tuple[str, str] | None:
+        """``(file, problem)`` of a damaged cell (the first found), or None."""
+        try:
+            spec = self.read_spec(key)
+            status = self.read_status(key)
+        except DamagedCellError as exc:
+            return exc.file, exc.problem
+        if status.get("state") == STATUS_DONE:
+            return self._results_problem(key, spec, status)
+        return None
+
+    def damaged_reason(self, key: str) -> str | None:
+        """``"status.json is not valid JSON (...)"``: what makes the cell damaged, or None."""
+        found = self.damage(key)
+        return f"{found[0]} {found[1]}" if found else None
+
     def stale_reason(self, key: str) -> str | None:
-        """Why the cell is stale (its budget was resolved differently when it was made), or None."""
+        """Why the cell is stale (budget resolved differently, or another method version), or None."""
         return self._stale_reason(self.read_spec(key))
 
     @staticmethod
     def _stale_reason(spec: dict) -> str | None:
-        from .grid import stale_reason  # the grid knows how budgets resolve; the store only stores
+        from .grid import stale_reason  # the grid knows how budgets and versions resolve; the store only stores
 
         return stale_reason(spec)
 
-    def _results_complete(self, key: str, spec: dict) -> bool:
+    def _results_problem(self, key: str, spec: dict, status: dict) -> tuple[str, str] | None:
+        """What is wrong with a done cell's results (``(file, problem)``), or None when they are whole."""
         path = self.episodes_path(key)
         if not path.exists():
-            return False
+            return "episodes.parquet", "is missing (the status says done)"
         try:
             import pyarrow.parquet as pq
 
             rows = pq.ParquetFile(path).metadata.num_rows
-        except Exception:
-            return False
-        expected = spec.get("eval", {}).get("episodes")
-        return expected is None or rows == expected
+        except Exception:  # noqa: BLE001 - any unreadable parquet file is damage, whatever the reader says
+            return "episodes.parquet", "is not a readable parquet file"
+        expected = (spec.get("eval") or {}).get("episodes")
+        if expected is not None and rows != expected:
+            return "episodes.parquet", f"has {rows} rows, the spec asks for {expected}"
+        policy = self.policy_path(key)
+        if not policy.is_file():
+            return "policy.pt", "is missing (the status says done)"
+        size = policy.stat().st_size
+        recorded = status.get("policy_bytes")
+        if (recorded is not None and size != recorded) or not zipfile.is_zipfile(policy):
+            return "policy.pt", "is truncated or overwritten (not the checkpoint the cell saved)"
+        return None
+
+    def set_aside(self, key: str, name: str) -> Path | None:
+        """Rename a damaged file of the cell to ``<name>.damaged-<time>`` (kept, never deleted); its new path."""
+        path = self.cell_dir(key) / name
+        if not path.exists():
+            return None
+        target = path.with_name(f"{name}.damaged-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}")
+        os.replace(path, target)
+        return target
+
+    def repair(self, key: str, spec: dict | None = None) -> list[Path]:
+        """Set aside the damaged files of a cell so that it can be recomputed; returns the kept-aside paths.
+
+        ``spec`` (the cell's current spec) replaces a damaged ``spec.json``; without it a damaged spec stays.
+        A done status whose results are not whole becomes ``pending`` (attempts kept). Call it holding the
+        cell's lock (or where no worker can own it).
+        """
+        kept: list[Path] = []
+        try:
+            self.read_spec(key)
+        except DamagedCellError:
+            if spec is None:
+                return kept
+            kept += [p for p in [self.set_aside(key, "spec.json")] if p]
+            self.write_spec(key, spec)
+        try:
+            status = self.read_status(key)
+        except DamagedCellError:
+            kept += [p for p in [self.set_aside(key, "status.json")] if p]
+            status = self.read_status(key)
+        if status.get("state") == STATUS_DONE:
+            problem = self._results_problem(key, self.read_spec(key), status)
+            if problem:
+                if (self.cell_dir(key) / problem[0]).exists():
+                    kept += [p for p in [self.set_aside(key, problem[0])] if p]
+                self.write_status(key, state=STATUS_PENDING, damaged=f"{problem[0]} {problem[1]}")
+        return kept
 
     # ---------------------------------------------------------------- locks
     def lock_path(self, key: str) -> Path:
@@ -193,14 +291,19 @@ class ResultStore:
             owner = read_json(path)
         except FileNotFoundError:
             return False
-        except (json.JSONDecodeError, OSError):
+        except (ValueError, OSError):
             # Being written right now, or torn by a crash: trust it only if it is fresh.
             try:
                 return time.time() - path.stat().st_mtime < 30
             except FileNotFoundError:
                 return False
+        if not isinstance(owner, dict):
+            return False
         if owner.get("host") == socket.gethostname():
-            return _pid_alive(int(owner.get("pid", -1)))
+            try:
+                return _pid_alive(int(owner.get("pid", -1)))
+            except (TypeError, ValueError):
+                return False
         return True  # another machine's worker: we cannot check it, so respect it
 
     def unlock(self, key: str) -> None:
@@ -211,7 +314,7 @@ class ResultStore:
 
     # ------------------------------------------------------------- collect
     def iter_done(self) -> Iterator[str]:
-        """Keys of the done cells (stale cells are not done)."""
+        """Keys of the done cells (stale and damaged cells are not done)."""
         for key in self.keys():
             if self.state(key) == STATUS_DONE:
                 yield key
@@ -220,9 +323,20 @@ class ResultStore:
         """``{key: reason}`` of every stale cell (see :func:`gabril_bench.runner.grid.stale_reason`)."""
         out = {}
         for key in self.keys():
-            reason = self.stale_reason(key)
+            try:
+                reason = self.stale_reason(key)
+            except DamagedCellError:
+                continue
             if reason:
                 out[key] = reason
+        return out
+
+    def damaged_cells(self) -> dict[str, str]:
+        """``{key: what is damaged}`` of every damaged cell."""
+        out = {}
+        for key in self.keys():
+            if self.state(key) == STATUS_DAMAGED:
+                out[key] = self.damaged_reason(key) or "damaged"
         return out
 
     def collect(self):

@@ -11,7 +11,12 @@ with a readable message on the first failure:
 * ``validation_outputs`` has the right shapes (its argmax is ``act``'s action) and the held-out
   validation metrics compute;
 * human gaze is read from the batch only if the method declares ``train_gaze``;
-* the gaze predictor runs inside ``act`` only if the method declares ``test_gaze_predictor``.
+* the gaze predictor runs inside ``act`` only if the method declares ``test_gaze_predictor``;
+* ``act`` is batch independent: a batch gives the same actions as each sample alone (an episode's actions
+  may not depend on which other episodes share its evaluation batch);
+* human gaze cannot reach ``act``: after training the data's gaze is poisoned, as the engine does before
+  every evaluation, and ``act`` must still work (a method that kept a reference to its training data and
+  reads gaze at test time fails here).
 """
 
 from __future__ import annotations
@@ -135,6 +140,48 @@ def _check_validation(method, data, obs, name: str) -> None:
         assert math.isnan(values["val_action_mse"]) or values["val_action_mse"] >= 0.0, f"{name}: bad val_action_mse"
 
 
+def check_batch_independence(method, obs, name: str) -> None:
+    """``act`` on a batch equals ``act`` on each sample alone (discrete: identical; continuous: to 1e-5)."""
+    import torch
+
+    method.eval()
+    with torch.inference_mode():
+        batched = method.act(obs)
+        alone = torch.cat([method.act(obs[i:i + 1]) for i in range(obs.shape[0])])
+        try:  # the policy output too: coupling shows there long before it flips an argmax
+            out_b = method.validation_outputs(obs)[0]
+            out_1 = torch.cat([method.validation_outputs(obs[i:i + 1])[0] for i in range(obs.shape[0])])
+        except NotImplementedError:
+            out_b = out_1 = None
+    if out_b is not None:
+        assert torch.allclose(out_b, out_1, rtol=1e-4, atol=1e-5), (
+            f"{name}: the policy output for a sample differs between a batch of {obs.shape[0]} and the sample alone "
+            f"(max difference {float((out_b - out_1).abs().max()):.3g}): a sample's action may not depend on the "
+            "other samples of its batch (normalise per sample, and use no batch statistics at test time)")
+    if batched.dtype.is_floating_point:
+        same = torch.allclose(batched, alone, rtol=1e-4, atol=1e-5)
+    else:
+        same = torch.equal(batched, alone)
+    assert same, (f"{name}: act() on a batch of {obs.shape[0]} gives {batched.tolist()}, but on each sample alone "
+                  f"{alone.tolist()}: a sample's action may not depend on the other samples of its batch (normalise "
+                  "per sample, and use no batch statistics at test time)")
+
+
+def check_no_test_time_gaze(method, data, obs, name: str) -> None:
+    """``act`` works once the training data's human gaze is poisoned (as the engine does before evaluating)."""
+    import torch
+
+    from ..training.data import GazeAtTestTimeError
+
+    data.poison_gaze()
+    method.eval()
+    try:
+        with torch.inference_mode():
+            method.act(obs)
+    except GazeAtTestTimeError as exc:
+        raise AssertionError(f"{name}: act() read human gaze of its training data at test time ({exc})") from None
+
+
 class _PredictorSpy:
     """Counts calls to the gaze predictor (to check test-time use against the declaration)."""
 
@@ -222,4 +269,9 @@ def check_method(method: str | Any, *, domain: str = "atari", params: dict[str, 
     with torch.inference_mode():
         assert torch.equal(m3.act(obs), a1), f"{spec.name}: actions differ after a state_dict round trip"
     report.checks.append("save/load round trip")
+
+    check_batch_independence(m1, obs, spec.name)
+    report.checks.append("act is batch independent")
+    check_no_test_time_gaze(m1, data, obs, spec.name)  # last: it releases the training data's gaze
+    report.checks.append("no human gaze at test time")
     return report

@@ -27,6 +27,50 @@ from ..data.demos import DemoSet
 from ..task import TaskInfo
 
 
+class GazeAtTestTimeError(RuntimeError):
+    """Human gaze of the training data was read after training (at evaluation): a test-time gaze leak."""
+
+
+#: The per-sample and per-frame gaze fields :meth:`TrainingData.poison_gaze` releases.
+GAZE_FIELDS = ("gaze_xy", "gaze_valid", "frame_gaze_xy", "frame_gaze_valid", "_mask_frames")
+
+
+class PoisonedGaze:
+    """Stands in for a released gaze array: indexing it, reading it or passing it to torch raises.
+
+    Left in :class:`TrainingData` by :meth:`~TrainingData.poison_gaze`, so that a method that kept a reference
+    to its training data and reads human gaze at test time fails loudly with :class:`GazeAtTestTimeError`.
+    """
+
+    def __init__(self, name: str):
+        object.__setattr__(self, "_name", name)
+
+    def _fail(self, *_args, **_kwargs):
+        raise GazeAtTestTimeError(
+            f"human gaze ({object.__getattribute__(self, '_name')}) of the training data was read after training: "
+            "a policy may not see human gaze at test time; predict gaze from the observation instead (declare "
+            "test_gaze_predictor, see docs/methods.md)")
+
+    __getitem__ = __len__ = __iter__ = __array__ = __bool__ = __float__ = __int__ = __index__ = _fail
+    __mul__ = __add__ = __sub__ = __truediv__ = __rmul__ = __radd__ = _fail
+    __hash__ = object.__hash__
+
+    def __getattr__(self, attr: str):
+        if attr.startswith("__") and attr.endswith("__"):  # protocol probes (copy, pickle) see a plain object
+            raise AttributeError(attr)
+        self._fail()
+
+    @classmethod
+    def __torch_function__(cls, func, types, args=(), kwargs=None):
+        for arg in (*args, *(kwargs or {}).values()):
+            if isinstance(arg, PoisonedGaze):
+                arg._fail()
+        raise GazeAtTestTimeError("human gaze of the training data was read after training")
+
+    def __repr__(self) -> str:
+        return f"<human gaze {object.__getattribute__(self, '_name')}: released after training>"
+
+
 def _grayscale(frames: np.ndarray) -> np.ndarray:
     if frames.ndim == 4:  # RGB -> plain channel mean, truncated (the official CARLA loader)
         return (frames.astype(np.uint16).sum(axis=-1) // 3).astype(np.uint8)
@@ -135,6 +179,24 @@ class TrainingData:
         """Human gaze masks float32 ``(B, k, H, W)`` (or ``(B, 1, H, W)`` for the current frame)."""
         frames = self.stack_index[idx][:, -1:] if current_only else self.stack_index[idx]
         return self.mask_frames()[frames].float()
+
+    @property
+    def gaze_poisoned(self) -> bool:
+        """Whether :meth:`poison_gaze` has run (the gaze fields are released)."""
+        return isinstance(self.gaze_xy, PoisonedGaze)
+
+    def poison_gaze(self) -> None:
+        """Release the human gaze before the policy is evaluated (the engine calls it after training).
+
+        The gaze tensors are emptied in place (so a reference kept to one of them holds nothing) and the
+        fields are replaced by :class:`PoisonedGaze`: any later read, through these fields, ``gaze_masks``,
+        ``frame_masks`` or a :class:`~gabril_bench.method.Batch`, raises :class:`GazeAtTestTimeError`.
+        """
+        for name in GAZE_FIELDS:
+            value = getattr(self, name)
+            if isinstance(value, torch.Tensor) and not value.requires_grad:
+                value.set_()  # empty the tensor object itself: a stashed reference to it holds no gaze either
+            setattr(self, name, PoisonedGaze(name.lstrip("_")))
 
     def to(self, device: torch.device | str) -> TrainingData:
         """Move tensors to ``device`` (the whole uint8 dataset fits on a GPU)."""

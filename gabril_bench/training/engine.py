@@ -8,6 +8,7 @@ Python ``random`` shuffle). On a GPU the official code also forces deterministic
 from __future__ import annotations
 
 import contextlib
+import copy
 import csv
 import math
 import time
@@ -25,6 +26,20 @@ from .data import TrainingData
 
 class NonFiniteLossError(RuntimeError):
     """The loss became NaN or infinite; the cell is marked failed with this message."""
+
+
+class NonFiniteWeightsError(NonFiniteLossError):
+    """Training ended with NaN or infinite weights (with finite losses); the cell fails like a NaN loss."""
+
+
+def check_finite_weights(method: torch.nn.Module) -> None:
+    """Raise :class:`NonFiniteWeightsError` naming the first parameter or buffer that is not finite."""
+    for kind, items in (("parameter", method.named_parameters()), ("buffer", method.named_buffers())):
+        for name, value in items:
+            if value.dtype.is_floating_point and not bool(torch.isfinite(value.detach()).all()):
+                bad = int((~torch.isfinite(value.detach())).sum())
+                raise NonFiniteWeightsError(f"training ended with {bad} non-finite values in {kind} {name!r}; "
+                                            "lower the learning rate or check the method's update")
 
 
 @dataclass
@@ -112,12 +127,20 @@ def use_channels_last(device: torch.device) -> bool:
     return True
 
 
-def _truncate_log(log_path: Path, epochs: int) -> list[dict[str, str]]:
-    """Rows of an existing per-epoch log up to ``epochs`` (a resumed run rewrites the rest)."""
-    if not log_path.exists():
-        return []
-    with open(log_path, newline="") as fh:
-        return [row for row in csv.DictReader(fh) if int(row.get("epoch", 0)) <= epochs]
+def _truncate_log(log_path: Path, epochs: int) -> list[dict[str, str]] | None:
+    """Rows of an existing per-epoch log up to ``epochs`` (a resumed run rewrites the rest).
+
+    ``None`` when the log cannot give exactly epochs 1..``epochs`` (missing, damaged or cut short): the
+    caller then trains from scratch, so that the log and the weights still match an uninterrupted run.
+    """
+    try:
+        with open(log_path, newline="") as fh:
+            rows = [row for row in csv.DictReader(fh) if int(row.get("epoch") or 0) <= epochs]
+    except (OSError, ValueError, UnicodeDecodeError, csv.Error):
+        return None
+    if [int(row["epoch"]) for row in rows] != list(range(1, epochs + 1)):
+        return None
+    return rows
 
 
 class _EpochLog:
@@ -172,7 +195,7 @@ def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budg
     """
     from tqdm.auto import tqdm
 
-    from .train_state import load_train_state, save_train_state
+    from .train_state import load_train_state, rng_states, save_train_state, set_rng_states
     from .validation import prepare_validation, validate
 
     device = device or default_device()
@@ -190,8 +213,23 @@ def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budg
     generator = torch.Generator().manual_seed(seed)
     resume = None
     if state_path is not None:
+        # Saved before a resume changes anything: a damaged log means the state cannot be resumed after all.
+        fresh = {"method": copy.deepcopy(method.state_dict()), "optimizer": copy.deepcopy(optimizer.state_dict()),
+                 "scheduler": copy.deepcopy(scheduler.state_dict()), "generator": generator.get_state(),
+                 "rng": rng_states()}
         resume = load_train_state(state_path, tag=state_tag, method=method, optimizer=optimizer,
                                   scheduler=scheduler, generator=generator)
+        if resume and log_path is not None and _truncate_log(log_path, resume.epoch) is None:
+            import warnings
+
+            warnings.warn(f"{log_path} does not hold the {resume.epoch} epochs of the saved training state "
+                          "(damaged or missing): training from scratch", stacklevel=2)
+            method.load_state_dict(fresh["method"])
+            optimizer.load_state_dict(fresh["optimizer"])
+            scheduler.load_state_dict(fresh["scheduler"])
+            generator.set_state(fresh["generator"])
+            set_rng_states(fresh["rng"])
+            resume = None
     start_epoch = resume.epoch if resume else 0
 
     n_train = len(data.train_idx)
@@ -201,7 +239,7 @@ def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budg
     total = per_epoch * budget.epochs
     bar = tqdm(total=total, initial=min(total, per_epoch * start_epoch), desc="train", unit="upd",
                disable=not progress, leave=False)
-    kept_rows = _truncate_log(log_path, start_epoch) if (log_path and resume) else []
+    kept_rows = (_truncate_log(log_path, start_epoch) or []) if (log_path and resume) else []
     log = _EpochLog(log_path, kept_rows)
     updates, samples = (resume.updates, resume.samples) if resume else (0, 0)
     spent_before = resume.seconds if resume else 0.0

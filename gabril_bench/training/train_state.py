@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..atomic import atomic_write_bytes, atomic_write_json, read_json
+
 STATE_FILE = "train_state.pt"
 SUMMARY_FILE = "train_state.json"
 
@@ -41,7 +43,8 @@ def summary_path(state_path: Path) -> Path:
     return state_path.with_name(SUMMARY_FILE)
 
 
-def _rng_states() -> dict[str, Any]:
+def rng_states() -> dict[str, Any]:
+    """The global RNG states (torch, Python, numpy, CUDA), as tensors and plain values."""
     np_state = np.random.get_state()
     states: dict[str, Any] = {
         "torch": torch.get_rng_state(),
@@ -55,7 +58,8 @@ def _rng_states() -> dict[str, Any]:
     return states
 
 
-def _set_rng_states(states: dict[str, Any]) -> None:
+def set_rng_states(states: dict[str, Any]) -> None:
+    """Restore states taken by :func:`rng_states`."""
     torch.set_rng_state(states["torch"])
     version, internal, gauss = states["python"]
     random.setstate((version, tuple(internal), gauss))
@@ -70,12 +74,10 @@ def save_train_state(path: Path, *, tag: str, epoch: int, total_epochs: int, upd
                      seconds: float, logs: dict[str, float], method: torch.nn.Module,
                      optimizer: torch.optim.Optimizer, scheduler, generator: torch.Generator) -> None:
     """Write the state after ``epoch`` completed epochs (atomically: the previous state survives a crash)."""
-    from ..runner.store import atomic_write_bytes, atomic_write_json
-
     blob = {"tag": tag, "epoch": epoch, "total_epochs": total_epochs, "updates": updates, "samples": samples,
             "seconds": seconds, "logs": dict(logs), "method": method.state_dict(),
             "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
-            "generator": generator.get_state(), "rng": _rng_states()}
+            "generator": generator.get_state(), "rng": rng_states()}
     buf = io.BytesIO()
     torch.save(blob, buf)
     atomic_write_bytes(path, buf.getvalue())
@@ -86,8 +88,6 @@ def save_train_state(path: Path, *, tag: str, epoch: int, total_epochs: int, upd
 
 def read_summary(state_path: Path) -> dict[str, Any] | None:
     """The summary of the state at ``state_path`` (``None`` when absent or unreadable)."""
-    from ..runner.store import read_json
-
     try:
         return read_json(summary_path(state_path))
     except (OSError, ValueError):
@@ -118,7 +118,7 @@ def load_train_state(path: Path, *, tag: str, method: torch.nn.Module, optimizer
     optimizer.load_state_dict(blob["optimizer"])
     scheduler.load_state_dict(blob["scheduler"])
     generator.set_state(blob["generator"])
-    _set_rng_states(blob["rng"])
+    set_rng_states(blob["rng"])
     return ResumePoint(epoch=int(blob["epoch"]), updates=int(blob["updates"]), samples=int(blob["samples"]),
                        seconds=float(blob["seconds"]), logs=dict(blob["logs"]))
 
