@@ -18,6 +18,7 @@ from typing import Any
 
 from ..errors import ConfigError, DataFormatError, DataNotFoundError
 from ..synthetic.cli import register_synthesize
+from .argtypes import positive_int
 
 FORMATS = ("auto", "gabril-atari", "gabril-carla", "atari-head")
 _ATARI_FILE = re.compile(r"num_episodes_\d+_fs4_human\.pt$")
@@ -53,7 +54,7 @@ def _register_inspect(actions: argparse._SubParsersAction) -> None:
     p.add_argument("--format", choices=FORMATS, default="auto", help="data format (default: detect)")
     p.add_argument("--game", help="game: picks <path>/<Game>/ under a data root; needed for atari-head when the "
                                   "folder name is not the game")
-    p.add_argument("--num-episodes", type=int, metavar="N", help="only the first N episodes")
+    p.add_argument("--num-episodes", type=positive_int, metavar="N", help="only the first N episodes")
     p.add_argument("--clip-gaze", action="store_true",
                    help="gabril-atari: clip out-of-range gaze to [0, 1] like the official loader instead of failing")
     p.add_argument("--data-root", help="data root (default: $GABRIL_BENCH_DATA or ~/.cache/gabril-bench/data)")

@@ -4,19 +4,21 @@ from __future__ import annotations
 
 import argparse
 
+from .argtypes import nonnegative_float, positive_int
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("explain", help="render a policy's attention maps beside human gaze and BC's (Fig. 7)")
     p.add_argument("cell", metavar="CELL_OR_CHECKPOINT",
                    help="a cell key (or unique prefix; needs --store), a cell folder, or a policy.pt file")
     p.add_argument("--store", default=None, help="result store holding the cell (and BC cells, artefacts)")
-    p.add_argument("--frames", type=int, default=8, help="number of frames (default 8)")
+    p.add_argument("--frames", type=positive_int, default=8, help="number of frames (default 8)")
     p.add_argument("--out", required=True, help="output folder for frame_*.png, summary.json, summary.md")
     p.add_argument("--compare", default=None, metavar="BC_CELL",
                    help="cell key or checkpoint to compare with (default: the store's BC cell, same task and seed)")
     p.add_argument("--source", choices=["demo", "rollout"], default="demo",
                    help="frames of the demonstrations (with human gaze; default) or of a greedy rollout")
-    p.add_argument("--sigma", type=float, default=2.0, help="Gaussian smoothing of the maps, pixels (default 2)")
+    p.add_argument("--sigma", type=nonnegative_float, default=2.0, help="Gaussian smoothing of the maps, pixels (default 2)")
     p.add_argument("--device", default="cpu")
     p.set_defaults(func=run)
 

@@ -16,7 +16,7 @@ from .. import __version__
 from ..errors import GabrilBenchError
 
 # Order = order in --help.
-SUBCOMMAND_MODULES = ["list_cmd", "data", "run", "run_cell", "status", "report", "explain", "check"]
+SUBCOMMAND_MODULES = ["list_cmd", "data", "run", "run_cell", "status", "report", "explain", "check", "store"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -54,6 +54,12 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `gabril-bench list | head`
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as exc:  # a path that cannot be read or written (permissions, a file for a folder, full disk)
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"gabril-bench: error: {exc.strerror or exc}{where}; check that the path exists, is the kind of path "
+              "the command expects (a folder for a store) and is writable, and that the disk has space",
+              file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -7,6 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from .argtypes import nonnegative_int, positive_int
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("report", help="the paper's tables (scores, ABC) from a result store")
@@ -23,8 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stats", action="store_true",
                    help="also print aggregate statistics: mean, median, IQM, optimality gap (BC- and "
                         "human-normalised) with stratified bootstrap intervals, and P(improvement over BC)")
-    p.add_argument("--bootstrap-reps", type=int, default=2000, help="bootstrap resamples for --stats (2000)")
-    p.add_argument("--bootstrap-seed", type=int, default=0, help="bootstrap generator seed for --stats (0)")
+    p.add_argument("--bootstrap-reps", type=positive_int, default=2000, help="bootstrap resamples for --stats (2000)")
+    p.add_argument("--bootstrap-seed", type=nonnegative_int, default=0, help="bootstrap generator seed for --stats (0)")
     p.add_argument("--metrics", choices=["scores", "validation"], default="scores",
                    help="scores: the paper's score/ABC tables (default); validation: per task x method, the "
                         "final held-out accuracy, cross-entropy, majority baseline and gaze alignment")
@@ -181,6 +183,11 @@ def _report_rows(store, keys: set[str] | None):
     from ..errors import ConfigError
 
     count, note = stale_note(store, keys)
+    damaged = {k: r for k, r in store.damaged_cells().items() if keys is None or k in keys}
+    if damaged:  # never reported, and said so: `status` names each file, `run` recomputes them
+        note = "; ".join(filter(None, [note, f"left out {len(damaged)} damaged cell{'s' if len(damaged) != 1 else ''}"
+                                            " (`gabril-bench status` names the files; `gabril-bench run` recomputes "
+                                            "them)"]))
     df = store.collect()
     if keys is not None and not df.empty:
         df = df[df["cell"].isin(keys)]

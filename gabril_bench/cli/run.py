@@ -7,6 +7,7 @@ import json
 import sys
 
 from ..training.budgets import BUDGETS
+from .argtypes import nonnegative_int, positive_float, positive_int
 
 
 def add_grid_arguments(p: argparse.ArgumentParser) -> None:
@@ -15,14 +16,14 @@ def add_grid_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--methods", default=None, help="'all', a comma list, or grids like gabril[lam=1,10]")
     p.add_argument("--seeds", default=None, help="e.g. 0-7, 0,3,5 (default: the suite's seeds, else 0)")
     p.add_argument("--budget", default=None, choices=list(BUDGETS), help="compute budget")
-    p.add_argument("--epochs", type=int, default=None,
+    p.add_argument("--epochs", type=positive_int, default=None,
                    help="override the budget's training epochs (recorded in each cell's identity)")
     p.add_argument("--precision", default=None, choices=["fp32", "bf16"],
                    help="training precision: fp32 (the official arithmetic; the paper budget's) or bf16 autocast "
                         "(the quick budget's default: measured about 2x faster on these CPUs with the same learning, "
                         "docs/budgets.md); part of the cell identity")
-    p.add_argument("--eval-episodes", type=int, default=None, help="override the budget's evaluation episodes")
-    p.add_argument("--eval-max-steps", type=int, default=None, help="override the budget's evaluation step cap")
+    p.add_argument("--eval-episodes", type=positive_int, default=None, help="override the budget's evaluation episodes")
+    p.add_argument("--eval-max-steps", type=positive_int, default=None, help="override the budget's evaluation step cap")
     p.add_argument("--data-root", default=None, help="demonstration data root (else $GABRIL_BENCH_DATA)")
     p.add_argument("--store", default="results/default", help="result store folder (default results/default)")
 
@@ -31,8 +32,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="train and evaluate methods on tasks (tasks x methods x seeds)")
     add_grid_arguments(p)
     p.add_argument("--config", default=None, help="YAML experiment file with the same keys as these flags")
-    p.add_argument("--dry-run", action="store_true", help="print the expanded grid with each cell's state")
-    p.add_argument("--force", action="store_true", help="recompute cells even if done")
+    p.add_argument("--dry-run", action="store_true",
+                   help="print the expanded grid with each cell's state; writes nothing (use --emit-commands to "
+                        "write the specs without running)")
+    p.add_argument("--force", action="store_true",
+                   help="recompute cells even if done (stale and damaged cells are recomputed without it)")
     p.add_argument("--retry-failed", action="store_true", help="rerun failed cells")
     p.add_argument("--require-available", action="store_true",
                    help="run (and fail) cells whose task needs something missing here, instead of skipping them")
@@ -47,7 +51,7 @@ def add_executor_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("execution (see docs/scale-out.md)")
     g.add_argument("--executor", default=None, choices=["inprocess", "pool", "ray", "slurm"],
                    help="inprocess (default; -j N > 1 implies pool), pool, ray or slurm")
-    g.add_argument("-j", "--jobs", type=int, default=None,
+    g.add_argument("-j", "--jobs", type=positive_int, default=None,
                    help="parallel cells: pool workers, or the CPUs of a local Ray instance")
     g.add_argument("--address", default=None, help="Ray cluster address (default: start a local one; 'auto' joins)")
     g.add_argument("--resources", action="append", default=None, metavar="METHOD:KEY=V[,KEY=V]",
@@ -60,11 +64,11 @@ def add_executor_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--slurm-cluster", default=None, choices=["auto", "slurm", "local", "debug"],
                    help="submitit backend (default auto: Slurm where sbatch exists)")
     g.add_argument("--slurm-partition", default=None)
-    g.add_argument("--slurm-time", type=int, default=60, metavar="MIN", help="time limit per cell (minutes)")
-    g.add_argument("--slurm-cpus", type=int, default=2, help="CPUs per array task")
-    g.add_argument("--slurm-gpus", type=int, default=0, help="GPUs per array task")
-    g.add_argument("--slurm-mem-gb", type=float, default=None, help="memory per array task (GB)")
-    g.add_argument("--slurm-array-parallelism", type=int, default=64,
+    g.add_argument("--slurm-time", type=positive_int, default=60, metavar="MIN", help="time limit per cell (minutes)")
+    g.add_argument("--slurm-cpus", type=positive_int, default=2, help="CPUs per array task")
+    g.add_argument("--slurm-gpus", type=nonnegative_int, default=0, help="GPUs per array task")
+    g.add_argument("--slurm-mem-gb", type=positive_float, default=None, help="memory per array task (GB)")
+    g.add_argument("--slurm-array-parallelism", type=positive_int, default=64,
                    help="at most this many array tasks run at once")
     g.add_argument("--slurm-folder", default=None, help="submitit log folder (default STORE/slurm/logs)")
     g.add_argument("--slurm-wait", action="store_true", help="block until the array has finished")
@@ -179,16 +183,18 @@ def run(args: argparse.Namespace) -> int:
     from ..runner.store import ResultStore
 
     grid = resolve_grid_args(args)
+    store = ResultStore(grid["store"])  # a file where the store belongs fails here, before anything else
+    # Every option is checked before the first write: a bad flag must leave the store as it was.
+    executor = None if args.dry_run or getattr(args, "emit_commands", False) else executor_from_args(args)
     cells = expand_grid(grid["tasks"], grid["methods"], grid["seeds"], grid["budget"],
                         eval_episodes=grid["eval_episodes"], eval_max_steps=grid["eval_max_steps"],
                         data_root=grid["data_root"], epochs=grid["epochs"],
                         precision=grid["precision"])
     if grid["pairs"]:
         cells = keep_pairs(cells, grid["pairs"])
-    store = ResultStore(grid["store"])
     planned = plan(cells, store, force=args.force, retry_failed=args.retry_failed, data_root=grid["data_root"],
-                   require_available=args.require_available)
-    if args.dry_run:
+                   require_available=args.require_available, write=not args.dry_run)
+    if args.dry_run:  # nothing written: the store is byte-identical afterwards
         print_plan(planned)
         return 0
     to_run = [p.cell.key for p in planned if p.action == "run"]
@@ -200,12 +206,15 @@ def run(args: argparse.Namespace) -> int:
         print(f"grid: {len(cells)} cells, {len(to_run)} to run -> store {store.root}", file=sys.stderr)
         emit_commands(store.root.resolve(), to_run, device=getattr(args, "device", None))
         return 0
-    executor = executor_from_args(args)
     skipped = [p for p in planned if p.action != "run"]
     print(f"grid: {len(cells)} cells ({len(to_run)} to run, {len(skipped)} skipped) -> store {store.root}")
     for p in skipped:
         if p.action in ("skip-unavailable", "skip-failed"):
             print(f"  skip {p.cell.label()}: {p.action[5:]} ({p.reason})")
+    for p in planned:
+        if p.action == "run" and p.state in ("damaged", "stale"):
+            print(f"  recompute {p.cell.label()}: {p.reason}"
+                  + (" (the damaged file is kept aside as <file>.damaged-<time>)" if p.state == "damaged" else ""))
     if args.force:
         reset_for_force(store, to_run)
     if executor.name in ("inprocess", "pool") and to_run:
@@ -220,7 +229,7 @@ def run(args: argparse.Namespace) -> int:
     failed = [k for k, state in results.items() if state == "failed"]
     for key in failed:
         status = store.read_status(key)
-        print(f"  FAILED {store.read_spec(key)['label']}: {status.get('error')}", file=sys.stderr)
+        print(f"  FAILED {store.read_spec(key).get('label', key)}: {status.get('error')}", file=sys.stderr)
     if not args.no_report:
         from .report import print_default_report
 

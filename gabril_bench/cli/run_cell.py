@@ -19,9 +19,12 @@ def run(args: argparse.Namespace) -> int:
     from ..runner.cell import run_cell
     from ..runner.store import ResultStore
 
-    store = ResultStore(args.store)
-    if not (store.cell_dir(args.key) / "spec.json").exists():
-        raise ConfigError(f"no cell {args.key!r} in store {args.store} (write it with `gabril-bench run --dry-run`)")
+    store = ResultStore(args.store)  # a file where the store belongs: one line
+    cell_dir = store.cell_dir(args.key)  # a malformed key (a path, '..'): one line, nothing written
+    if not (cell_dir / "spec.json").exists():
+        raise ConfigError(f"no cell {args.key!r} in store {args.store} (write the specs with "
+                          "`gabril-bench run ... --emit-commands`)")
+    store.read_spec(args.key)  # a damaged spec (unreadable, or naming another key): one line, nothing written
     state = run_cell(store.root, args.key, progress=not args.quiet, device=args.device)
     print(f"{args.key}: {state}")
     return 0 if state in ("done", "running") else 1

@@ -1,5 +1,8 @@
-"""``gabril-bench status [STORE]``: done / failed / running / pending / stale per task x method, and degenerate
-results (constant action or score, see gabril_bench/report/degenerate.py)."""
+"""``gabril-bench status [STORE]``: done / failed / running / pending / stale / damaged per task x method, and
+degenerate results (constant action or score, see gabril_bench/report/degenerate.py).
+
+A damaged cell (an unreadable or inconsistent file) is listed with the file and what is wrong with it; the
+rest of the store is reported as usual."""
 
 from __future__ import annotations
 
@@ -8,7 +11,7 @@ import json
 from collections import defaultdict
 from typing import Any
 
-STATES = ["done", "failed", "running", "pending", "stale"]
+STATES = ["done", "failed", "running", "pending", "stale", "damaged"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -22,15 +25,22 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def collect_status(store) -> dict[str, Any]:
     """The status of every cell in ``store`` as plain data (what ``--json`` prints)."""
+    from ..errors import DamagedCellError
     from ..report.degenerate import GROUP_COLUMNS, flag_cells, group_flags
 
     keys = store.keys()
     cells: list[dict[str, Any]] = []
     sources: set[str] = set()
     for key in keys:
-        spec = store.read_spec(key)
         state = store.state(key)
-        status = store.read_status(key)
+        try:
+            spec = store.read_spec(key)
+        except DamagedCellError:
+            spec = {}
+        try:
+            status = store.read_status(key)
+        except DamagedCellError:
+            status = {}
         if status.get("data_source"):
             sources.add(status["data_source"])
         cell = {"key": key, "label": spec.get("label", key), "task": spec.get("task"), "method": spec.get("method"),
@@ -40,6 +50,8 @@ def collect_status(store) -> dict[str, Any]:
             cell["error"] = status.get("error")
         if state == "stale":
             cell["stale_reason"] = store.stale_reason(key)
+        if state == "damaged":
+            cell["damaged"] = store.damaged_reason(key)
         cells.append(cell)
     # Flags are computed from the episode rows (the source of truth), for done cells only.
     df = store.collect() if any(c["state"] == "done" for c in cells) else None
@@ -108,6 +120,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"{r['task']:<{w_task}}  {r['method']:<{w_m}}  " + "  ".join(f"{r[s]:>10}" for s in cols))
     for line in stale_lines(data["stale"]):
         print(line)
+    damaged = [c for c in data["cells"] if c["state"] == "damaged"]
+    if damaged:
+        print("damaged cells (`gabril-bench run` with their grid sets the file aside as <file>.damaged-<time> and "
+              "recomputes them):")
+        for c in damaged:
+            print(f"  DAMAGED {c['label']} ({c['key']}): {c['damaged']}")
     flagged = sorted((c for c in data["cells"] if c["degenerate"]), key=lambda c: c["label"])
     flagged_groups = [g for g in data["groups"] if g["degenerate"]]
     if flagged or flagged_groups:

@@ -22,7 +22,6 @@ artefacts (nothing is trained here: a missing artefact is an error saying which 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -30,21 +29,17 @@ import numpy as np
 
 from ..errors import ConfigError
 
+# The attention-vs-gaze measures live in gaze.alignment (the validation metrics use them without this module).
+from ..gaze.alignment import DEFAULT_SIGMA, EPS, alignment, smooth_attention  # noqa: F401
+
+# Rebuilding a cell's method from its policy.pt (with its artefacts) lives in training.checkpoint, which never
+# imports this module back; the names stay importable from here.
+from ..training.checkpoint import LoadedPolicy, load_demo_for_spec  # noqa: F401
+from ..training.checkpoint import restore_policy as load_policy
+
 if TYPE_CHECKING:
-    import torch
+    pass
 
-EPS = 1e-8
-#: Gaussian smoothing of the attention maps, in pixels (``gabril-bench explain --sigma``; the validation metric)
-DEFAULT_SIGMA = 2.0
-
-
-@dataclass
-class LoadedPolicy:
-    method: Any
-    spec: dict[str, Any]
-    path: Path
-    label: str
-    notes: list[str] = field(default_factory=list)
 
 
 # ------------------------------------------------------------------------------------------ loading
@@ -70,82 +65,6 @@ def resolve_checkpoint(ref: str, store_root: str | Path | None) -> Path:
                               f"finish it with `gabril-bench run-cell {store_root} {candidates[0]}`")
     raise ConfigError(f"{ref!r} is neither a checkpoint file, a cell folder, nor a cell key"
                       + (f" of store {store_root}" if store_root else " (pass --store STORE to look up keys)"))
-
-
-def _load_artefacts(needs, spec: dict, tspec, task, info, demo, request, store_root: Path | None, device):
-    """The pretrained artefacts the method declares, from the store; never trains."""
-    from ..method import Artefacts
-
-    out = Artefacts()
-    if not (needs.gaze_predictor or needs.vqvae):
-        return out
-    try:
-        from ..pretrain.artefacts import GAZE_PREDICTOR, VQVAE, artefact_identity, artefact_key, load_model
-    except ImportError:
-        raise ConfigError(f"method {spec['method']} needs a pretrained gaze predictor/VQ-VAE, and this build has "
-                          "no gabril_bench.pretrain to load it with") from None
-    from ..runner.cell import cell_budget
-    from ..runner.store import ResultStore
-
-    if store_root is None:
-        raise ConfigError(f"method {spec['method']} needs its pretrained artefacts: pass --store STORE (the store "
-                          "the cell ran in, whose artefacts/ folder holds them)")
-    store = ResultStore(store_root)
-    budget = cell_budget(spec)  # with the cell's overrides, as it was trained
-    for kind, wanted in ((GAZE_PREDICTOR, needs.gaze_predictor), (VQVAE, needs.vqvae)):
-        if not wanted:
-            continue
-        fields = artefact_identity(kind, task=task, tspec=tspec, demo=demo, info=info, budget=budget, request=request)
-        path = Path(store.artefacts_dir) / kind / artefact_key(fields) / "model.pt"
-        if not path.is_file():
-            raise ConfigError(f"method {spec['method']} needs the {kind} artefact {path.parent.name}, which is not in "
-                              f"{store.artefacts_dir}/{kind}/. Rerun the cell in this store "
-                              f"(`gabril-bench run-cell {store_root} {spec['key']}`) to build it, or copy the "
-                              "artefacts/ folder from the machine that trained it.")
-        model = load_model(path, device)
-        if kind == GAZE_PREDICTOR:
-            out.gaze_predictor = model
-        else:
-            out.vqvae = model
-    return out
-
-
-def load_demo_for_spec(spec: dict, progress: bool = False):
-    """(task spec, task, info, request, demo) of a cell spec, as the runner built them."""
-    from .. import registry
-    from ..runner.cell import cell_budget, data_request_for
-
-    tspec = registry.tasks.get(spec["task"])
-    task = tspec.load()
-    info = task.info()
-    request = data_request_for(tspec, cell_budget(spec), spec.get("data_root"))
-    demo = task.load_demos(request, progress=progress)
-    return tspec, task, info, request, demo
-
-
-def load_policy(path: Path, store_root: str | Path | None = None, device: str = "cpu", demo_bundle=None
-                ) -> LoadedPolicy:
-    """Rebuild the method of a ``policy.pt`` from its spec and load its weights."""
-    from ..training.checkpoint import read_checkpoint
-
-    path = Path(path)
-    ckpt = read_checkpoint(path)
-    spec, cls, params = ckpt.spec, ckpt.method_cls, ckpt.params
-    bundle = demo_bundle or load_demo_for_spec(spec)
-    tspec, task, info, request, demo = bundle
-    needs = cls.requirements_for(params)
-    if store_root is None and path.parent.parent.name == "cells":
-        store_root = path.parent.parent.parent  # <store>/cells/<key>/policy.pt
-    artefacts = _load_artefacts(needs, spec, tspec, task, info, demo, request,
-                                Path(store_root) if store_root else None, device)
-    method = cls(params, info, artefacts)
-    notes = []
-    missing, unexpected = method.load_state_dict(ckpt.state_dict, strict=False)
-    if missing or unexpected:
-        notes.append(f"state dict mismatch: missing {list(missing)[:5]}, unexpected {list(unexpected)[:5]}")
-    method.to(device).eval()
-    label = spec.get("label", spec["method"]).split(" / ")[1] if " / " in spec.get("label", "") else spec["method"]
-    return LoadedPolicy(method, spec, path, label, notes)
 
 
 def find_bc_cell(store_root: str | Path, spec: dict) -> Path | None:
@@ -237,35 +156,6 @@ def attention_maps(policy: LoadedPolicy, obs: np.ndarray, sigma: float = 2.0, de
     if att is None:
         return None
     return smooth_attention(att, tuple(obs.shape[-2:]), sigma)
-
-
-def smooth_attention(att: torch.Tensor, size: tuple[int, int], sigma: float = DEFAULT_SIGMA) -> np.ndarray:
-    """``Method.attention`` output ``(N, h, w)`` -> maps ``(N, H, W)`` in [0, 1]: bicubic to ``size``,
-    negative overshoot clipped, Gaussian-smoothed (``sigma`` px), min-max normalised per map.
-
-    The one definition of the attention map that explanations and the validation metrics compare with gaze."""
-    import torch.nn.functional as F
-    from scipy.ndimage import gaussian_filter
-
-    att = att.float().reshape(att.shape[0], 1, att.shape[-2], att.shape[-1])
-    h, w = size
-    up = F.interpolate(att, size=(h, w), mode="bicubic", align_corners=False)[:, 0].clamp_(min=0).cpu().numpy()
-    out = np.empty_like(up)
-    for i, m in enumerate(up):
-        m = gaussian_filter(m, sigma=sigma) if sigma > 0 else m
-        m = m - m.min()
-        out[i] = m / m.max() if m.max() > 0 else m
-    return out
-
-
-def alignment(att: np.ndarray, gaze: np.ndarray) -> dict[str, float]:
-    """Pearson correlation and KL(gaze || attention) of one map pair."""
-    a, g = att.ravel().astype(np.float64), gaze.ravel().astype(np.float64)
-    pearson = float(np.corrcoef(a, g)[0, 1]) if a.std() > 0 and g.std() > 0 else float("nan")
-    p = g / (g.sum() + EPS) + EPS
-    q = a / (a.sum() + EPS) + EPS
-    p, q = p / p.sum(), q / q.sum()
-    return {"pearson": pearson, "kl_gaze_attention": float(np.sum(p * np.log(p / q)))}
 
 
 # ------------------------------------------------------------------------------------------ output

@@ -22,13 +22,11 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__, registry
-from ..training.budgets import Budget, resolve_budget
-from .data_request import data_request_for  # noqa: F401 - re-exported: callers import it from here
-from .grid import Cell, installed_version
 from ..atomic import atomic_write_bytes, clean_temp_files
 from ..errors import DamagedCellError, StoreError
-from .store import STATUS_DAMAGED, STATUS_DONE, STATUS_FAILED, STATUS_RUNNING, ResultStore
-
+from .data_request import cell_budget, data_request_for  # noqa: F401 - re-exported: callers import them here
+from .grid import Cell, installed_version
+from .store import STATUS_DAMAGED, STATUS_DONE, STATUS_FAILED, STATUS_PENDING, STATUS_RUNNING, ResultStore
 
 #: Version of the spec.json layout: 2 records the method's distribution version.
 SPEC_VERSION = 2
@@ -99,6 +97,8 @@ def run_cell(store_root: str | Path, key: str, *, progress: bool = True, device:
         store.read_spec(key)
     except DamagedCellError:
         return STATUS_DAMAGED
+    except FileNotFoundError:
+        return STATUS_PENDING  # pruned (or never written): nothing to run, and nothing is written
     with _store_writes(store):
         locked = store.try_lock(key)
     if not locked:
@@ -164,11 +164,6 @@ def _run_locked(store: ResultStore, key: str, *, progress: bool, device: str | N
         except OSError as write_exc:  # the store itself is the problem (read-only, disk full): stop, one line
             raise store_write_error(store, write_exc) from None
         return STATUS_FAILED
-
-
-def cell_budget(spec: dict[str, Any]) -> Budget:
-    """The spec's budget with its overrides (``train``) applied: the same resolution as the cell's identity."""
-    return resolve_budget(spec["budget"], spec.get("train"))
 
 
 def execute_cell(spec: dict[str, Any], store: ResultStore, *, progress: bool = True,

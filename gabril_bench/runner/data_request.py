@@ -1,11 +1,12 @@
-"""The data request of a cell: which demonstrations a task loads for a budget (shared by the grid and cells)."""
+"""A cell spec's budget and data request: what the grid, the cells and the checkpoint loader share (few imports)."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from ..task import DataRequest
-from ..training.budgets import Budget
+from ..training.budgets import Budget, resolve_budget
 
 
 def data_request_for(task_spec, budget: Budget, data_root: str | None) -> DataRequest:
@@ -17,3 +18,8 @@ def data_request_for(task_spec, budget: Budget, data_root: str | None) -> DataRe
         gaze_fraction=float(opts.get("gaze_fraction", 1.0)),
         budget=budget.name,
     )
+
+
+def cell_budget(spec: dict[str, Any]) -> Budget:
+    """The spec's budget with its overrides (``train``) applied: the same resolution as the cell's identity."""
+    return resolve_budget(spec["budget"], spec.get("train"))

@@ -196,7 +196,8 @@ class ResultStore:
 
     @staticmethod
     def _stale_reason(spec: dict) -> str | None:
-        from .grid import stale_reason  # the grid knows how budgets and versions resolve; the store only stores
+        # the grid knows how budgets and versions resolve; the store only stores
+        from .grid import stale_reason
 
         return stale_reason(spec)
 

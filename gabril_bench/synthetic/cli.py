@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..cli.argtypes import nonnegative_int, positive_int
 from ..errors import ConfigError
 
 __all__ = ["register_synthesize", "run_synthesize", "parse_games"]
@@ -28,13 +29,13 @@ def register_synthesize(actions: argparse._SubParsersAction) -> None:
                     "<file>.meta.json sidecar marking it synthetic. See docs/synthetic-data.md.",
     )
     p.add_argument("--games", required=True, help="comma-separated game names (e.g. Alien,Breakout) or 'all'")
-    p.add_argument("--episodes", type=int, required=True, metavar="N", help="episodes per game")
-    p.add_argument("--seed", type=int, default=0, help="base seed (default 0); same seed, same bytes")
-    p.add_argument("--max-steps", type=int, default=DEFAULT_MAX_STEPS, metavar="M",
+    p.add_argument("--episodes", type=positive_int, required=True, metavar="N", help="episodes per game")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="base seed (default 0); same seed, same bytes")
+    p.add_argument("--max-steps", type=positive_int, default=DEFAULT_MAX_STEPS, metavar="M",
                    help=f"agent steps per episode at most; capped episodes are marked truncated (default "
                         f"{DEFAULT_MAX_STEPS})")
     p.add_argument("--out", required=True, metavar="DIR", help="output data root (files go to DIR/<Game>/)")
-    p.add_argument("--jobs", type=int, default=1, metavar="J", help="games generated in parallel (default 1)")
+    p.add_argument("--jobs", type=positive_int, default=1, metavar="J", help="games generated in parallel (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_synthesize)
 

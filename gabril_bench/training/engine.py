@@ -7,7 +7,6 @@ Python ``random`` shuffle). On a GPU the official code also forces deterministic
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import csv
 import math
@@ -22,6 +21,7 @@ import torch
 from ..method import Batch, Method
 from .budgets import Budget, OptimConfig
 from .data import TrainingData
+from .precision import PRECISIONS, autocast_for, use_channels_last  # noqa: F401 - re-exported
 
 
 class NonFiniteLossError(RuntimeError):
@@ -88,21 +88,6 @@ def iterate_batches(train_idx: torch.Tensor, batch_size: int, generator: torch.G
         yield perm[b * batch_size:(b + 1) * batch_size]
 
 
-#: Training precisions. ``fp32`` is the official arithmetic (the paper budget's); ``bf16`` runs the forward
-#: pass and the loss under bfloat16 autocast (weights, gradients and Adam stay fp32). bf16 changes the
-#: numerics, so it is a budget field (the ``quick`` budget's default) and part of a cell's identity.
-PRECISIONS = ("fp32", "bf16")
-
-
-def autocast_for(device: torch.device, precision: str):
-    """The autocast context of ``precision`` on ``device`` (a no-op for fp32)."""
-    if precision not in PRECISIONS:
-        raise ValueError(f"unknown precision {precision!r}; choose one of {PRECISIONS}")
-    if precision == "fp32":
-        return contextlib.nullcontext()
-    return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
-
-
 def optimisation_step(method: Method, optimizer: torch.optim.Optimizer, batch: Batch, *,
                       precision: str = "fp32", device: torch.device | None = None):
     """One update: the method's loss on ``batch`` (checked finite), backward, optimiser step.
@@ -120,11 +105,6 @@ def optimisation_step(method: Method, optimizer: torch.optim.Optimizer, batch: B
     out.loss.backward()
     optimizer.step()
     return out
-
-
-def use_channels_last(device: torch.device) -> bool:
-    # Measured on the project CPUs: the OREO encoder runs ~1.5x faster in channels_last (machine notes).
-    return True
 
 
 def _truncate_log(log_path: Path, epochs: int) -> list[dict[str, str]] | None:

@@ -12,12 +12,12 @@ training precision, batches of :data:`VAL_BATCH`, the global RNGs untouched) and
   prediction of the training split's mean action);
 * both: ``val_gaze_alignment``, the mean Pearson correlation of the policy's attention map with the human
   gaze mask over held-out samples whose current frame has gaze, and ``val_gaze_kl``, KL(gaze || attention):
-  exactly the measures of ``gabril-bench explain`` (:func:`~gabril_bench.report.explain.smooth_attention`,
-  :func:`~gabril_bench.report.explain.alignment`), on every such frame instead of a few.
+  exactly the measures of ``gabril-bench explain`` (:func:`~gabril_bench.gaze.alignment.smooth_attention`,
+  :func:`~gabril_bench.gaze.alignment.alignment`), on every such frame instead of a few.
 
 A metric that cannot be computed is NaN (no held-out sample, no held-out frame with gaze, a method without
-an attention map, or without a ``forward`` for the cross-entropy). :func:`heldout_metrics` recomputes the
-same numbers from a saved ``policy.pt``.
+an attention map, or without a ``forward`` for the cross-entropy).
+:func:`~gabril_bench.training.heldout.heldout_metrics` recomputes the same numbers from a saved ``policy.pt``.
 
 The policy runs as in training, in eval mode: methods whose features take the per-sample tensors their
 ``prepare`` computed (AGIL, GMD, ViSaRL, GMD + GABRIL: the frozen gaze predictor's masks, stored float16)
@@ -30,7 +30,6 @@ from __future__ import annotations
 import contextlib
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -121,8 +120,8 @@ def validate(method: Method, data: TrainingData, *, device: torch.device | None 
     ``precision`` is the training precision (the same autocast); ``sigma`` the attention smoothing
     (default: explain's).
     """
-    from ..report.explain import DEFAULT_SIGMA, alignment, smooth_attention
-    from .engine import autocast_for
+    from ..gaze.alignment import DEFAULT_SIGMA, alignment, smooth_attention
+    from .precision import autocast_for
 
     if batch_size < 1:
         raise ValueError(f"validation batch_size must be >= 1, got {batch_size}")
@@ -190,41 +189,3 @@ def _nanmean(values: list[float]) -> float:
 def finite_or_none(values: dict[str, float]) -> dict[str, float | None]:
     """``values`` with NaN/inf as None (for JSON: status.json stays standard JSON)."""
     return {k: (float(v) if v is not None and math.isfinite(v) else None) for k, v in values.items()}
-
-
-def heldout_metrics(checkpoint: str | Path, *, store_root: str | Path | None = None, device: str = "cpu",
-                    batch_size: int = VAL_BATCH) -> dict[str, float]:
-    """Recompute the validation metrics of a saved ``policy.pt`` on the held-out samples of its cell.
-
-    The cell's data, split (its training seed) and gaze fraction are rebuilt from the checkpoint's spec,
-    the method (with its pretrained artefacts from ``store_root``, found from the path when it lies in a
-    store) is loaded, and :func:`validate` runs as after the last epoch; ``val_acc`` equals the logged
-    final ``val_acc`` of the cell.
-    """
-    from .. import registry
-    from ..errors import ConfigError
-    from ..report.explain import load_policy
-    from ..runner.cell import cell_budget, data_request_for
-    from .checkpoint import read_checkpoint
-    from .data import build_training_data
-    from .engine import use_channels_last
-
-    path = Path(checkpoint)
-    spec = read_checkpoint(path).spec
-    budget = cell_budget(spec)  # with the cell's overrides, as execute_cell resolves it
-    tspec = registry.tasks.get(spec["task"])
-    task = tspec.load()
-    info = task.info()
-    request = data_request_for(tspec, budget, spec.get("data_root"))
-    demo = task.load_demos(request, progress=False)
-    data = build_training_data(demo, info, seed=int(spec["seed"]), gaze_fraction=request.gaze_fraction)
-    loaded = load_policy(path, store_root, device, demo_bundle=(tspec, task, info, request, demo))
-    if loaded.notes:
-        raise ConfigError(f"{path}: the weights do not fit method {spec['method']} ({'; '.join(loaded.notes)}); "
-                          "was the method changed since the cell ran? Rerun the cell with --force")
-    method, dev = loaded.method, torch.device(device)
-    if use_channels_last(dev):  # the memory layout training used, so the arithmetic is the same
-        method.to(memory_format=torch.channels_last)
-    data.to(dev)
-    extras = {k: v.to(dev) for k, v in method.prepare(data).items()}  # as training: e.g. predicted masks
-    return validate(method, data, device=dev, precision=budget.precision, batch_size=batch_size, extras=extras)
