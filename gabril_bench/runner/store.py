@@ -236,24 +236,30 @@ class ResultStore:
     def repair(self, key: str, spec: dict | None = None) -> list[Path]:
         """Set aside the damaged files of a cell so that it can be recomputed; returns the kept-aside paths.
 
-        ``spec`` (the cell's current spec) replaces a damaged ``spec.json``; without it a damaged spec stays.
-        A done status whose results are not whole becomes ``pending`` (attempts kept). Call it holding the
+        ``spec`` (the cell's current spec) replaces a damaged ``spec.json`` (and the cell is recomputed: results
+        made under an unreadable spec are not trusted); without it a damaged spec stays. A done status whose
+        results are not whole becomes ``pending`` (attempts kept). Call it holding the
         cell's lock (or where no worker can own it).
         """
         kept: list[Path] = []
+        spec_replaced = None
         try:
             self.read_spec(key)
-        except DamagedCellError:
+        except DamagedCellError as exc:
             if spec is None:
                 return kept
             kept += [p for p in [self.set_aside(key, "spec.json")] if p]
             self.write_spec(key, spec)
+            spec_replaced = f"{exc.file} {exc.problem}"
         try:
             status = self.read_status(key)
         except DamagedCellError:
             kept += [p for p in [self.set_aside(key, "status.json")] if p]
             status = self.read_status(key)
-        if status.get("state") == STATUS_DONE:
+        if spec_replaced and status.get("state") == STATUS_DONE:
+            # Results made under a spec nobody can read are not trusted: the cell is computed again.
+            self.write_status(key, state=STATUS_PENDING, damaged=spec_replaced)
+        elif status.get("state") == STATUS_DONE:
             problem = self._results_problem(key, self.read_spec(key), status)
             if problem:
                 if (self.cell_dir(key) / problem[0]).exists():

@@ -34,8 +34,17 @@ def add_cell(store: ResultStore, task: str, method: str, seed: int, scores: list
              "eval_seed": seed + 1000 * e, "score": float(s), "length": 30, "data_source": "test",
              "extra": json.dumps(extra or {})} for e, s in enumerate(scores)]
     store.write_episodes(key, pd.DataFrame(rows))
+    fake_policy(store, key)
     store.write_status(key, state="done", attempts=1, finished=0.0)
     return key
+
+
+def fake_policy(store: ResultStore, key: str) -> None:
+    """A stand-in ``policy.pt`` (a zip file, as ``torch.save`` writes): a done cell needs its policy."""
+    import zipfile
+
+    with zipfile.ZipFile(store.policy_path(key), "w") as zf:
+        zf.writestr("fake/data.pkl", b"")
 
 
 def fake_store(root: Path, spec: dict[tuple[str, str], list[list[float]]], **kw) -> ResultStore:

@@ -6,6 +6,7 @@ import json
 import multiprocessing as mp
 import os
 import shlex
+import zipfile
 
 import pandas as pd
 import pytest
@@ -129,6 +130,8 @@ def test_stores_from_several_machines_merge_by_copying_cell_folders(tmp_path):
     def done_cell(store: ResultStore, key: str) -> None:
         store.write_spec(key, {"key": key, "eval": {"episodes": 1}})
         store.write_episodes(key, pd.DataFrame([{"cell": key, "episode": 0, "score": 1.0}]))
+        with zipfile.ZipFile(store.policy_path(key), "w") as zf:  # a done cell has its policy
+            zf.writestr("fake/data.pkl", b"")
         store.write_status(key, state="done")
 
     a, b, merged = ResultStore(tmp_path / "a"), ResultStore(tmp_path / "b"), ResultStore(tmp_path / "merged")

@@ -127,8 +127,8 @@ def test_old_store_is_stale_excluded_and_recomputed(tmp_path, smoke_data, capsys
     out = capsys.readouterr().out
     header = next(line for line in out.splitlines() if line.startswith("task"))
     row = next(line for line in out.splitlines() if line.startswith(TASK))
-    assert header.split()[2:] == ["done", "failed", "running", "pending", "stale", "degenerate"]
-    assert row.split()[2:8] == ["0", "0", "0", "0", "1", "0"]
+    assert header.split()[2:] == ["done", "failed", "running", "pending", "stale", "damaged", "degenerate"]
+    assert row.split()[2:9] == ["0", "0", "0", "0", "1", "0", "0"]
     assert ("1 cell was made under an older definition of budget 'smoke'; they are not reused or reported; "
             "rerun to recompute") in out
     assert main(["status", str(root), "--json"]) == 0
@@ -162,7 +162,7 @@ def test_old_store_is_stale_excluded_and_recomputed(tmp_path, smoke_data, capsys
 def test_changing_a_budget_makes_existing_cells_stale(tmp_path, smoke_data, monkeypatch, capsys):
     root = tmp_path / "store"
     args = grid_args(root, smoke_data, TASK, "bc", "0", "--no-report", "--dry-run")
-    assert main(args) == 0  # writes the spec
+    assert main([*args[:-1], "--emit-commands"]) == 0  # writes the spec (a --dry-run writes nothing)
     store = ResultStore(root)
     (key,) = store.keys()
     assert store.state(key) == "pending"
