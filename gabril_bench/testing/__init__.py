@@ -168,12 +168,17 @@ def check_batch_independence(method, obs, name: str) -> None:
 
 
 def check_no_test_time_gaze(method, data, obs, name: str) -> None:
-    """``act`` works once the training data's human gaze is poisoned (as the engine does before evaluating)."""
+    """``act`` works once the training data's human gaze is poisoned (as the engine does before evaluating).
+
+    ``data``: the :class:`~gabril_bench.training.data.TrainingData` (or a list of them) the method was built
+    and trained with; all are poisoned, as a method may keep a reference to any of them.
+    """
     import torch
 
     from ..training.data import GazeAtTestTimeError
 
-    data.poison_gaze()
+    for item in data if isinstance(data, (list, tuple)) else [data]:
+        item.poison_gaze()
     method.eval()
     try:
         with torch.inference_mode():
@@ -257,7 +262,8 @@ def check_method(method: str | Any, *, domain: str = "atari", params: dict[str, 
     report.checks.append("validation outputs and metrics")
 
     m2 = _build(method_cls, p, info, artefacts, seed)
-    losses2, _ = _train_steps(m2, build_training_data(demo, info, seed=seed), steps, seed, batch_size)
+    data2 = build_training_data(demo, info, seed=seed)
+    losses2, _ = _train_steps(m2, data2, steps, seed, batch_size)
     assert losses1 == losses2, f"{spec.name}: same seed gave different losses {losses1} vs {losses2}"
     with torch.inference_mode():
         assert torch.equal(m2.act(obs), a1), f"{spec.name}: same seed gave different actions"
@@ -272,6 +278,6 @@ def check_method(method: str | Any, *, domain: str = "atari", params: dict[str, 
 
     check_batch_independence(m1, obs, spec.name)
     report.checks.append("act is batch independent")
-    check_no_test_time_gaze(m1, data, obs, spec.name)  # last: it releases the training data's gaze
+    check_no_test_time_gaze(m1, [data, data2], obs, spec.name)  # last: it releases the training data's gaze
     report.checks.append("no human gaze at test time")
     return report
