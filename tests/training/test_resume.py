@@ -113,3 +113,35 @@ def test_a_finished_state_resumes_straight_past_training(tmp_path):
     assert second.resumed_from_epoch == EPOCHS and second.updates == first.updates
     for key, value in trained.state_dict().items():
         assert torch.equal(value, again.state_dict()[key])
+
+
+@pytest.mark.parametrize("damage", ["garbage", "missing", "cut-short", "summary-garbage"])
+def test_a_damaged_log_or_summary_beside_a_saved_state_still_gives_the_uninterrupted_result(tmp_path, damage):
+    """Corruption of an unfinished cell's files (issue 12): the log must hold the saved epochs, else the run
+    starts over (it used to die on a garbage log, or resume with rows missing); the result equals an
+    uninterrupted run's, weights and log alike."""
+    ref_dir, run_dir = tmp_path / "ref", tmp_path / "run"
+    ref_dir.mkdir()
+    run_dir.mkdir()
+    reference, _ = _train("bc", ref_dir)
+    with pytest.raises(Interrupted):
+        _train("bc", run_dir, stop_after=2)
+    log = run_dir / "log.csv"
+    if damage == "garbage":
+        log.write_bytes(b"\x00\xff epoch,lr\nnot,a,number\n")
+    elif damage == "missing":
+        log.unlink()
+    elif damage == "cut-short":
+        log.write_text("".join(log.read_text().splitlines(keepends=True)[:2]))  # header + epoch 1 only
+    else:
+        (run_dir / "train_state.json").write_bytes(b"{torn")
+    if damage == "summary-garbage":  # the summary is for status lines only: the resume is unaffected
+        resumed, result = _train("bc", run_dir)
+        assert result.resumed_from_epoch == 2
+    else:
+        with pytest.warns(UserWarning, match="training from scratch"):
+            resumed, result = _train("bc", run_dir)
+        assert result.resumed_from_epoch == 0
+    for key, value in reference.state_dict().items():
+        assert torch.equal(value, resumed.state_dict()[key]), key
+    assert _rows(log) == _rows(ref_dir / "log.csv")
