@@ -133,7 +133,7 @@ def _model_from_config(kind: str, config: dict[str, Any]) -> nn.Module:
 
 
 def save_model(path: Path, kind: str, model: nn.Module) -> None:
-    from ..runner.store import atomic_write_bytes
+    from ..atomic import atomic_write_bytes
 
     buf = io.BytesIO()
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
@@ -205,7 +205,7 @@ def _break_lock(directory: Path) -> None:
 
 
 def _write_status(directory: Path, **fields: Any) -> dict[str, Any]:
-    from ..runner.store import atomic_write_json
+    from ..atomic import atomic_write_json
 
     status = {**_read_json(directory / "status.json"), **fields, "updated": time.time()}
     atomic_write_json(directory / "status.json", status)
@@ -221,7 +221,7 @@ def get_or_build(directory: Path, kind: str, fields: dict[str, Any],
     ``build(heartbeat)`` trains the model, calling ``heartbeat(epoch, loss)`` per epoch; it returns the
     model and its logs. Returns ``(model, status)``.
     """
-    from ..runner.store import atomic_write_json
+    from ..atomic import atomic_write_json, clean_temp_files
 
     directory = Path(directory)
     model_path = directory / "model.pt"
@@ -234,6 +234,7 @@ def get_or_build(directory: Path, kind: str, fields: dict[str, Any],
                 status = _read_json(directory / "status.json")
                 if status.get("state") == STATE_DONE and model_path.exists():  # finished while we looked
                     return load_model(model_path, device), status
+                clean_temp_files(directory, ours_dead=True)  # litter of a builder killed mid-write
                 started = time.time()
                 atomic_write_json(directory / "spec.json", {**fields, "key": directory.name,
                                                             "provenance": provenance or {}})
@@ -253,6 +254,7 @@ def get_or_build(directory: Path, kind: str, fields: dict[str, Any],
                     raise
                 status = _write_status(directory, state=STATE_DONE, finished=time.time(),
                                        seconds=time.time() - started, **logs)
+                clean_temp_files(directory, ours_dead=True)
                 return model, status
             finally:
                 try:

@@ -74,7 +74,10 @@ def find_bc_cell(store_root: str | Path, spec: dict) -> Path | None:
     store = ResultStore(store_root)
     best = None
     for key in store.keys():
-        s = store.read_spec(key)
+        try:
+            s = store.read_spec(key)
+        except ValueError:  # a damaged cell (DamagedCellError): not a candidate
+            continue
         if s.get("method") != "bc" or s.get("task") != spec.get("task"):
             continue
         path = store.cell_dir(key) / "policy.pt"

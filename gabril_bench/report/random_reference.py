@@ -46,7 +46,8 @@ def random_scores(store_root: Path, block: pd.DataFrame) -> dict[str, tuple[floa
     Per game, one evaluation per (training seed, episodes, step cap) found among its cells; the cap comes
     from each cell's spec (``eval.max_steps``), read through the ``cell`` column.
     """
-    from ..runner.store import ResultStore, atomic_write_json
+    from ..atomic import atomic_write_json
+    from ..runner.store import ResultStore
 
     store = ResultStore(store_root)
     path = _cache_path(store_root)

@@ -122,7 +122,7 @@ class SlurmExecutor(Executor):
         return executor
 
     def run(self, store_root: Path, keys: Sequence[str], *, progress: bool = True) -> dict[str, str]:
-        from .store import atomic_write_json
+        from ..atomic import atomic_write_json
 
         keys = list(keys)
         if not keys:
