@@ -141,7 +141,12 @@ def _run_locked(store: ResultStore, key: str, *, progress: bool, device: str | N
         spec = {**store.read_spec(key), "key": key}
         store.repair(key)  # a damaged status or result file is set aside; the cell is then recomputed
         if store.state(key) == STATUS_DONE:
-            return STATUS_DONE  # another worker finished it while this one waited: never compute a cell twice
+            # Another worker finished it while this one waited: never compute a cell twice. (A worker killed
+            # right after writing done may have left its training state: the policy supersedes it.)
+            from ..training.train_state import STATE_FILE, remove_train_state
+
+            remove_train_state(cell_dir / STATE_FILE)
+            return STATUS_DONE
         attempts = int(store.read_status(key).get("attempts", 0)) + 1
         started = time.time()
         store.write_status(key, state=STATUS_RUNNING, attempts=attempts, host=socket.gethostname(),

@@ -68,6 +68,8 @@ def plan(cells: list[Cell], store: ResultStore, *, force: bool = False, retry_fa
         elif force:
             out.append(PlannedCell(cell, state, "run"))
         elif state == STATUS_DONE:
+            if write:
+                _drop_leftover_train_state(store, key)
             out.append(PlannedCell(cell, state, "skip-done"))
         elif state == STATUS_FAILED and not retry_failed:
             out.append(PlannedCell(cell, state, "skip-failed", "use --retry-failed to rerun"))
@@ -77,6 +79,17 @@ def plan(cells: list[Cell], store: ResultStore, *, force: bool = False, retry_fa
                 reason = stale or "stale"
             out.append(PlannedCell(cell, state, "run", reason))
     return out
+
+
+def _drop_leftover_train_state(store: ResultStore, key: str) -> None:
+    """A worker killed between writing ``done`` and removing its training state (or its lock) leaves them
+    behind: the final policy.pt supersedes the state, and a dead process's lock guards nothing."""
+    from ..training.train_state import STATE_FILE, remove_train_state
+
+    if (store.cell_dir(key) / STATE_FILE).exists():
+        remove_train_state(store.cell_dir(key) / STATE_FILE)
+    if store.lock_path(key).exists() and not store.lock_held(key):  # killed between done and unlock
+        store.unlock(key)
 
 
 def reset_for_force(store: ResultStore, keys: list[str]) -> None:

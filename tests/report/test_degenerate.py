@@ -67,7 +67,7 @@ def test_status_lists_degenerate_cells_and_groups(tmp_path, capsys):
     assert main(["status", str(store.root)]) == 0
     out = capsys.readouterr().out
     rows = {tuple(line.split()[:2]): line.split()[2:] for line in out.splitlines() if line.startswith(("Breakout", "Freeway"))}
-    assert rows[("Breakout-normal-v0", "bc")] == ["2", "0", "0", "0", "0", "2"]
+    assert rows[("Breakout-normal-v0", "bc")] == ["2", "0", "0", "0", "0", "0", "2"]  # ... stale, damaged, degenerate
     assert rows[("Breakout-normal-v0", "gabril")][-1] == "0" and rows[("Freeway-normal-v0", "bc")][-1] == "0"
     assert "DEGENERATE Breakout-normal-v0 / bc / seed 0: constant-action, constant-score" in out
     assert "DEGENERATE Freeway-normal-v0 / bc (all 2 seeds, 2 episodes): constant-score" in out
