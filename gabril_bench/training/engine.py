@@ -7,7 +7,7 @@ Python ``random`` shuffle). On a GPU the official code also forces deterministic
 
 from __future__ import annotations
 
-import contextlib
+import copy
 import csv
 import math
 import time
@@ -21,10 +21,25 @@ import torch
 from ..method import Batch, Method
 from .budgets import Budget, OptimConfig
 from .data import TrainingData
+from .precision import PRECISIONS, autocast_for, use_channels_last  # noqa: F401 - re-exported
 
 
 class NonFiniteLossError(RuntimeError):
     """The loss became NaN or infinite; the cell is marked failed with this message."""
+
+
+class NonFiniteWeightsError(NonFiniteLossError):
+    """Training ended with NaN or infinite weights (with finite losses); the cell fails like a NaN loss."""
+
+
+def check_finite_weights(method: torch.nn.Module) -> None:
+    """Raise :class:`NonFiniteWeightsError` naming the first parameter or buffer that is not finite."""
+    for kind, items in (("parameter", method.named_parameters()), ("buffer", method.named_buffers())):
+        for name, value in items:
+            if value.dtype.is_floating_point and not bool(torch.isfinite(value.detach()).all()):
+                bad = int((~torch.isfinite(value.detach())).sum())
+                raise NonFiniteWeightsError(f"training ended with {bad} non-finite values in {kind} {name!r}; "
+                                            "lower the learning rate or check the method's update")
 
 
 @dataclass
@@ -92,21 +107,6 @@ def iterate_batches(train_idx: torch.Tensor, batch_size: int, generator: torch.G
         yield perm[b * batch_size:(b + 1) * batch_size]
 
 
-#: Training precisions. ``fp32`` is the official arithmetic (the paper budget's); ``bf16`` runs the forward
-#: pass and the loss under bfloat16 autocast (weights, gradients and Adam stay fp32). bf16 changes the
-#: numerics, so it is a budget field (the ``quick`` budget's default) and part of a cell's identity.
-PRECISIONS = ("fp32", "bf16")
-
-
-def autocast_for(device: torch.device, precision: str):
-    """The autocast context of ``precision`` on ``device`` (a no-op for fp32)."""
-    if precision not in PRECISIONS:
-        raise ValueError(f"unknown precision {precision!r}; choose one of {PRECISIONS}")
-    if precision == "fp32":
-        return contextlib.nullcontext()
-    return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
-
-
 def optimisation_step(method: Method, optimizer: torch.optim.Optimizer, batch: Batch, *,
                       precision: str = "fp32", device: torch.device | None = None):
     """One update: the method's loss on ``batch`` (checked finite), backward, optimiser step.
@@ -126,17 +126,20 @@ def optimisation_step(method: Method, optimizer: torch.optim.Optimizer, batch: B
     return out
 
 
-def use_channels_last(device: torch.device) -> bool:
-    # Measured on the project CPUs: the OREO encoder runs ~1.5x faster in channels_last (machine notes).
-    return True
+def _truncate_log(log_path: Path, epochs: int) -> list[dict[str, str]] | None:
+    """Rows of an existing per-epoch log up to ``epochs`` (a resumed run rewrites the rest).
 
-
-def _truncate_log(log_path: Path, epochs: int) -> list[dict[str, str]]:
-    """Rows of an existing per-epoch log up to ``epochs`` (a resumed run rewrites the rest)."""
-    if not log_path.exists():
-        return []
-    with open(log_path, newline="") as fh:
-        return [row for row in csv.DictReader(fh) if int(row.get("epoch", 0)) <= epochs]
+    ``None`` when the log cannot give exactly epochs 1..``epochs`` (missing, damaged or cut short): the
+    caller then trains from scratch, so that the log and the weights still match an uninterrupted run.
+    """
+    try:
+        with open(log_path, newline="") as fh:
+            rows = [row for row in csv.DictReader(fh) if int(row.get("epoch") or 0) <= epochs]
+    except (OSError, ValueError, UnicodeDecodeError, csv.Error):
+        return None
+    if [int(row["epoch"]) for row in rows] != list(range(1, epochs + 1)):
+        return None
+    return rows
 
 
 class _EpochLog:
@@ -191,7 +194,7 @@ def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budg
     """
     from tqdm.auto import tqdm
 
-    from .train_state import load_train_state, save_train_state
+    from .train_state import load_train_state, rng_states, save_train_state, set_rng_states
     from .validation import prepare_validation, validate
 
     device = device or default_device()
@@ -209,8 +212,23 @@ def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budg
     generator = torch.Generator().manual_seed(seed)
     resume = None
     if state_path is not None:
+        # Saved before a resume changes anything: a damaged log means the state cannot be resumed after all.
+        fresh = {"method": copy.deepcopy(method.state_dict()), "optimizer": copy.deepcopy(optimizer.state_dict()),
+                 "scheduler": copy.deepcopy(scheduler.state_dict()), "generator": generator.get_state(),
+                 "rng": rng_states()}
         resume = load_train_state(state_path, tag=state_tag, method=method, optimizer=optimizer,
                                   scheduler=scheduler, generator=generator)
+        if resume and log_path is not None and _truncate_log(log_path, resume.epoch) is None:
+            import warnings
+
+            warnings.warn(f"{log_path} does not hold the {resume.epoch} epochs of the saved training state "
+                          "(damaged or missing): training from scratch", stacklevel=2)
+            method.load_state_dict(fresh["method"])
+            optimizer.load_state_dict(fresh["optimizer"])
+            scheduler.load_state_dict(fresh["scheduler"])
+            generator.set_state(fresh["generator"])
+            set_rng_states(fresh["rng"])
+            resume = None
     start_epoch = resume.epoch if resume else 0
 
     n_train = len(data.train_idx)
@@ -220,7 +238,7 @@ def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budg
     total = per_epoch * budget.epochs
     bar = tqdm(total=total, initial=min(total, per_epoch * start_epoch), desc="train", unit="upd",
                disable=not progress, leave=False)
-    kept_rows = _truncate_log(log_path, start_epoch) if (log_path and resume) else []
+    kept_rows = (_truncate_log(log_path, start_epoch) or []) if (log_path and resume) else []
     log = _EpochLog(log_path, kept_rows)
     updates, samples = (resume.updates, resume.samples) if resume else (0, 0)
     spent_before = resume.seconds if resume else 0.0

@@ -1,0 +1,25 @@
+"""A cell spec's budget and data request: what the grid, the cells and the checkpoint loader share (few imports)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from ..task import DataRequest
+from ..training.budgets import Budget, resolve_budget
+
+
+def data_request_for(task_spec, budget: Budget, data_root: str | None) -> DataRequest:
+    """The demonstrations a task loads for ``budget`` (its options may override the episode count)."""
+    opts = task_spec.options
+    return DataRequest(
+        data_root=Path(data_root) if data_root else None,
+        num_episodes=opts.get("num_episodes", budget.num_episodes),
+        gaze_fraction=float(opts.get("gaze_fraction", 1.0)),
+        budget=budget.name,
+    )
+
+
+def cell_budget(spec: dict[str, Any]) -> Budget:
+    """The spec's budget with its overrides (``train``) applied: the same resolution as the cell's identity."""
+    return resolve_budget(spec["budget"], spec.get("train"))
