@@ -9,6 +9,9 @@ import sys
 from ..training.budgets import BUDGETS
 from .argtypes import nonnegative_int, positive_float, positive_int
 
+#: The budget of every run without --budget (suite or task id alike).
+DEFAULT_BUDGET = "quick"
+
 
 def add_grid_arguments(p: argparse.ArgumentParser) -> None:
     """Options shared by run, status and report for selecting a grid."""
@@ -43,6 +46,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_executor_arguments(p)
     p.add_argument("--no-report", action="store_true", help="do not print the report at the end")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--yes", "-y", action="store_true",
+                   help="run a plan that needs confirmation (synthetic data at the paper budget, or more than a few "
+                        "compute-hours here) without asking")
     p.set_defaults(func=run)
 
 
@@ -169,10 +175,13 @@ def resolve_grid_args(args: argparse.Namespace) -> dict:
     seeds = get("seeds")
     if seeds is None:
         seeds = list(suite.seeds) if suite and suite.seeds else [0]
-    budget = get("budget") or (suite.budget if suite and suite.budget else "quick")
+    # One rule for suites and task ids alike: the default budget is quick; the paper's takes --budget paper.
+    budget = get("budget") or DEFAULT_BUDGET
     store = args.store if args.store != "results/default" or "store" not in cfg else cfg["store"]
     pairs = tuple(suite.pairs) if suite and suite.pairs and not get("methods") else ()
     return {"tasks": tasks, "methods": methods, "seeds": seeds, "budget": budget, "pairs": pairs,
+            "budget_given": get("budget") is not None, "suite": suite.name if suite else None,
+            "suite_budget": suite.budget if suite else None,
             "eval_episodes": get("eval_episodes"), "eval_max_steps": get("eval_max_steps"),
             "epochs": get("epochs"), "precision": get("precision"), "data_root": get("data_root"), "store": store}
 
@@ -192,11 +201,26 @@ def run(args: argparse.Namespace) -> int:
                         precision=grid["precision"])
     if grid["pairs"]:
         cells = keep_pairs(cells, grid["pairs"])
+    from .plan_summary import confirm, summarise_plan
+
+    emit = getattr(args, "emit_commands", False)
+    # First without writing: the dry run ends here, and a plan that needs confirmation is asked before any
+    # spec is written.
     planned = plan(cells, store, force=args.force, retry_failed=args.retry_failed, data_root=grid["data_root"],
-                   require_available=args.require_available, write=not args.dry_run)
+                   require_available=args.require_available, write=False)
+    local = not emit and (executor is None or executor.name in ("inprocess", "pool"))
+    workers = getattr(executor, "jobs", None) or max(1, int(getattr(args, "jobs", None) or 1))
+    header, reasons = summarise_plan([p.cell for p in planned if p.action == "run"], cells, grid=grid, args=args,
+                                     workers=workers, local=local)
     if args.dry_run:  # nothing written: the store is byte-identical afterwards
         print_plan(planned)
+        print("\n".join(header))
         return 0
+    if not emit:
+        print("\n".join(header))
+        confirm(reasons, yes=args.yes, local=local)
+    planned = plan(cells, store, force=args.force, retry_failed=args.retry_failed, data_root=grid["data_root"],
+                   require_available=args.require_available, write=True)
     to_run = [p.cell.key for p in planned if p.action == "run"]
     if getattr(args, "emit_commands", False):
         from ..runner.executors import emit_commands

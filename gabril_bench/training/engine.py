@@ -7,6 +7,7 @@ Python ``random`` shuffle). On a GPU the official code also forces deterministic
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import math
