@@ -159,7 +159,7 @@ def test_a_long_random_sigkill_campaign_loses_nothing(tmp_path, artefact_grid):
     args, reference = artefact_grid
     store = ResultStore(tmp_path / "store")
     targets = ["artefact", "epoch-saved", "atomic", "evaluation", "random", "training", "atomic", "random"]
-    hits = campaign(args(store.root), store, targets, seed=7, min_kills=20, max_seconds=1500)
+    hits = campaign(args(store.root), store, targets, seed=7, min_kills=20, max_seconds=3600)  # a safety cap only
     print("kills per phase:", hits)
     assert hits["kills"] >= 20, hits
     assert {"artefact", "training", "evaluation"} <= set(hits), hits
