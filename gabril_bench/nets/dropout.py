@@ -6,7 +6,9 @@ GMD (notes 5.8, 8.4), given a gaze mask ``g`` ``(B, 1, Hi, Wi)`` (the current fr
 1. ``K`` = bicubic resize of ``g`` to ``(H, W)`` (align_corners False, no antialias: at 84 -> 8 this is
    close to point sampling);
 2. ``K = (K - min K) / (max K - min K)``: ``normalize="batch"`` takes min and max over the **whole batch
-   tensor** (the official code; evaluation with batch 1 is then per sample), ``"per-sample"`` per sample;
+   tensor** (the official training rule), ``"per-sample"`` per sample. The official evaluation runs one
+   episode at a time (batch 1), i.e. per sample, so the methods call this with ``"per-sample"`` at
+   evaluation (``gabril_bench_methods.gmd.model.gmd``): a batched evaluator must not couple episodes;
 3. ``K = dropout_prob * K + (1 - dropout_prob)`` with ``dropout_prob = 0.7``: keep probability 1 at the
    gaze peak, 0.3 far from it;
 4. training: ``z * [U < K]`` with one uniform map ``U`` ``(B, 1, H, W)`` per sample shared by all

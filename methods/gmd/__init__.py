@@ -7,8 +7,9 @@ pretrained predictor's current-frame channel: precomputed for training, run onli
 Parameters:
 
 * ``dropout_prob`` (0.7): the official name of the 0.7 scale (keep probability ranges over [0.3, 1]).
-* ``normalize``: ``"batch"`` (faithful: min/max over the whole batch tensor, so training normalises per
-  batch and batch-1 evaluation per sample, notes 8.4) or ``"per-sample"`` (corrected).
+* ``normalize``: ``"batch"`` (faithful: min/max over the whole batch tensor in training; evaluation is per
+  sample, as the official batch-1 evaluation is, notes 8.4) or ``"per-sample"`` (corrected: per sample in
+  training too).
 * ``placement``: ``"final"`` (the paper's GMD: on the final encoder map, before ``pre_actor``) or
   ``"encoder"`` (IGMD, the "original GMD": after the conv1 and conv2 ReLUs, K resized to each map).
 """
@@ -44,7 +45,7 @@ class GmdParams(MethodParams):
 SPEC = MethodSpec(
     name="gmd",
     display_name="GMD",
-    version="1.0",
+    version="1.1",
     summary="Gaze-modulated dropout on the final activation map (predicted gaze at train and test time)",
     factory="gabril_bench_methods.gmd.model:GMD",
     params=GmdParams,

@@ -16,8 +16,14 @@ from . import SPEC
 
 
 def gmd(z: torch.Tensor, mask: torch.Tensor, params, training: bool) -> torch.Tensor:
-    """GMD of ``z`` with the current-frame gaze mask ``(B, 1, H, W)`` under ``params`` (dropout_prob, normalize)."""
-    keep = gmd_keep_map(mask, tuple(z.shape[-2:]), dropout_prob=params.dropout_prob, normalize=params.normalize)
+    """GMD of ``z`` with the current-frame gaze mask ``(B, 1, H, W)`` under ``params`` (dropout_prob, normalize).
+
+    ``normalize="batch"`` is the official rule: min-max over the whole batch **in training**; at evaluation
+    the official code runs one episode at a time (batch 1), so the min-max is per sample there, and so it is
+    here whatever the batch holds: an episode's actions never depend on the episodes evaluated beside it.
+    """
+    normalize = params.normalize if training else "per-sample"
+    keep = gmd_keep_map(mask, tuple(z.shape[-2:]), dropout_prob=params.dropout_prob, normalize=normalize)
     return apply_gmd(z, keep, training)
 
 

@@ -50,7 +50,7 @@ class GmdGabrilParams(GabrilParams):
 SPEC = MethodSpec(
     name="gmd+gabril",
     display_name="GMD + GABRIL",
-    version="1.0",
+    version="1.1",
     summary="GABRIL's regulariser on the map before gaze-modulated dropout",
     factory="gabril_bench_methods.gmd_gabril.model:GmdGabril",
     params=GmdGabrilParams,

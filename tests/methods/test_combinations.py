@@ -33,7 +33,8 @@ def test_gmd_gabril_loss(tiny_atari):
     with torch.no_grad():
         feats = m.features(batch.obs)
     assert pred.calls > calls
-    torch.testing.assert_close(feats, m.encoder(batch.obs) * gmd_keep_map(pred(batch.obs)[:, -1:], (8, 8)))
+    keep = gmd_keep_map(pred(batch.obs)[:, -1:], (8, 8), normalize="per-sample")  # per sample at evaluation
+    torch.testing.assert_close(feats, m.encoder(batch.obs) * keep)
 
 
 def test_gmd_gabril_human_source_reads_human_masks(tiny_atari):

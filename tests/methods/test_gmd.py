@@ -75,7 +75,8 @@ def test_gmd_method_uses_precomputed_masks_in_training_and_the_predictor_at_test
     with torch.no_grad():
         feats = m.features(obs)
         z = m.encoder(obs)
-        keep = gmd_keep_map(pred(obs)[:, -1:], (8, 8))
+        # evaluation normalises per sample, as the official batch-1 evaluator does
+        keep = gmd_keep_map(pred(obs)[:, -1:], (8, 8), normalize="per-sample")
     assert pred.calls > calls
     torch.testing.assert_close(feats, z * keep)
 
@@ -94,7 +95,8 @@ def test_igmd_applies_after_conv1_and_conv2(tiny_atari):
 
     with torch.no_grad():
         mask = pred(obs)[:, -1:]
-        ref_hooked = m.encoder(obs, hook=lambda x, _l: x * gmd_keep_map(mask, tuple(x.shape[-2:])))
+        ref_hooked = m.encoder(obs, hook=lambda x, _l: x * gmd_keep_map(mask, tuple(x.shape[-2:]),
+                                                                               normalize="per-sample"))
         m.encoder(obs, hook=spy)
         torch.testing.assert_close(m.features(obs), ref_hooked)
     assert shapes == [(1, (42, 42)), (2, (21, 21))]
