@@ -150,7 +150,9 @@ class EncoderPolicy(Method):
                  in_channels: int | None = None):
         super().__init__(params, info, artefacts)
         k = info.obs_shape[0]
-        self.encoder = Encoder(in_channels or k, domain=info.domain)
+        # init=False, then weight_init after the head exists: the policy's draw order is unchanged by the
+        # encoder's own constructor init (a fixed seed gives the same policy as before).
+        self.encoder = Encoder(in_channels or k, domain=info.domain, init=False)
         c, h, w = latent_shape(info.domain)
         self.head = PolicyHead(c * h * w, info.num_actions)
         self.encoder.apply(weight_init)

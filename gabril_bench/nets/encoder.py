@@ -46,10 +46,17 @@ FeatureHook = Callable[[torch.Tensor, int], torch.Tensor]
 
 
 class Encoder(nn.Module):
-    """OREO/VQ-VAE encoder. ``domain`` selects the Atari (8x8 map) or driving (20x38 map) tail."""
+    """OREO/VQ-VAE encoder. ``domain`` selects the Atari (8x8 map) or driving (20x38 map) tail.
+
+    As the official constructor, it applies :func:`weight_init` to itself, so every network built from
+    it (policy, gaze predictor, VQ-VAE, AGIL's second encoder) is orthogonally initialised. ``init=False``
+    leaves PyTorch's layer defaults for a caller that applies the init itself, later (the policy does, to
+    keep its random-draw order: encoder and head defaults first, then both inits).
+    """
 
     def __init__(self, in_channels: int, domain: str = "atari", num_hiddens: int = 128,
-                 num_residual_hiddens: int = 32, num_residual_layers: int = 2, embedding_dim: int = 64):
+                 num_residual_hiddens: int = 32, num_residual_layers: int = 2, embedding_dim: int = 64,
+                 *, init: bool = True):
         super().__init__()
         self.domain = domain
         self.conv1 = nn.Conv2d(in_channels, num_hiddens // 4, 4, stride=2, padding=1)
@@ -65,6 +72,8 @@ class Encoder(nn.Module):
         else:
             raise ValueError(f"unknown domain {domain!r}")
         self.embedding_dim = embedding_dim
+        if init:
+            self.apply(weight_init)
 
     def forward(self, x: torch.Tensor, hook: FeatureHook | None = None) -> torch.Tensor:
         x = torch.relu(self.conv1(x))
@@ -83,7 +92,9 @@ def latent_shape(domain: str) -> tuple[int, int, int]:
 
 
 class Decoder(nn.Module):
-    """Mirror of the encoder (gaze predictor and VQ-VAE): z -> (out_channels, H, W), linear output."""
+    """Mirror of the encoder (gaze predictor and VQ-VAE): z -> (out_channels, H, W), linear output.
+
+    Orthogonally initialised by its constructor (:func:`weight_init`), as the official Decoder is."""
 
     def __init__(self, out_channels: int, domain: str = "atari", embedding_dim: int = 64,
                  num_hiddens: int = 128, num_residual_hiddens: int = 32, num_residual_layers: int = 2):
@@ -98,6 +109,7 @@ class Decoder(nn.Module):
             nn.ConvTranspose2d(num_hiddens // 2, num_hiddens // 4, 4, stride=2, padding=1), nn.ReLU(),
             nn.ConvTranspose2d(num_hiddens // 4, out_channels, 4, stride=2, padding=1),
         )
+        self.apply(weight_init)
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         return self.up(self.residual(self.conv(z)))

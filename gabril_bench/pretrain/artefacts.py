@@ -50,7 +50,8 @@ from ..registry import MethodRequirements
 from ..training.budgets import PREDICTOR_OPTIM, VQVAE_OPTIM, Budget
 from .fit import FitConfig
 
-ARTEFACT_VERSION = 1
+#: 2: orthogonal init of the predictor and VQ-VAE (the official Encoder/Decoder constructors apply it)
+ARTEFACT_VERSION = 2
 PRETRAIN_SEED = 1  # notes 8.16: always seed 1, shared by all policy seeds
 GAZE_PREDICTOR = "gaze_predictor"
 VQVAE = "vqvae"

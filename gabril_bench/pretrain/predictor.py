@@ -13,8 +13,8 @@ Use: frozen; run once over every training sample (batch 32) and clamped to [0, 1
 online on each observation and clamped the same way. ``GazePredictor.forward`` returns the clamped
 masks (what methods consume); ``raw`` gives the unclamped output it is trained on.
 
-Initialisation: PyTorch's default layer init (the notes state the orthogonal ``weight_init`` only for
-the policy's encoder/pre_actor/actor).
+Initialisation: the official orthogonal ``weight_init`` (Linear gain 1, Conv/ConvT gain sqrt 2, zero
+biases), which the Encoder and Decoder constructors apply, as the official ones do.
 """
 
 from __future__ import annotations

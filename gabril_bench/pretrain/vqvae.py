@@ -8,7 +8,9 @@
 * Atari: Adam lr 3e-4, batch 1024, 1000 epochs, train fraction 0.95, seed 1; driving: lr 5e-4,
   StepLR(50, 0.5), batch 128, 500 epochs, train fraction 0.9. Trained on the policy's variant.
 
-Initialisation of the conv layers: PyTorch defaults (only the codebook init is stated by the notes).
+Initialisation: the conv layers get the official orthogonal ``weight_init`` from the Encoder and Decoder
+constructors (as officially); the codebook U(-1/512, 1/512). Built in the official order: encoder, decoder,
+quantiser.
 """
 
 from __future__ import annotations
@@ -67,8 +69,8 @@ class VQVAE(nn.Module):
         self.in_channels = in_channels
         self.domain = domain
         self.encoder = Encoder(in_channels, domain=domain)
-        self.quantizer = VectorQuantizer(num_embeddings, self.encoder.embedding_dim)
         self.decoder = Decoder(in_channels, domain=domain)
+        self.quantizer = VectorQuantizer(num_embeddings, self.encoder.embedding_dim)
 
     def config(self) -> dict[str, Any]:
         return {"in_channels": self.in_channels, "domain": self.domain,

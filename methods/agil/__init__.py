@@ -21,7 +21,7 @@ class AgilParams(MethodParams):
 SPEC = MethodSpec(
     name="agil",
     display_name="AGIL",
-    version="1.0",
+    version="1.1",
     summary="Two encoders (image, image x predicted gaze) averaged before the policy head",
     factory="gabril_bench_methods.agil.model:AGIL",
     params=AgilParams,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 
 from gabril_bench.method import Batch, EncoderPolicy, LossOutput
-from gabril_bench.nets.encoder import Encoder, weight_init
+from gabril_bench.nets.encoder import Encoder
 from gabril_bench.pretrain.predictor import PredictedMasks
 
 from . import SPEC
@@ -17,8 +17,7 @@ class AGIL(PredictedMasks, EncoderPolicy):
 
     def __init__(self, params, info, artefacts=None):
         super().__init__(params, info, artefacts)
-        self.encoder_agil = Encoder(info.obs_shape[0], domain=info.domain)
-        self.encoder_agil.apply(weight_init)
+        self.encoder_agil = Encoder(info.obs_shape[0], domain=info.domain)  # orthogonal init in its constructor
         self.attach_gaze_predictor()
 
     def prepare(self, data) -> dict[str, torch.Tensor]:

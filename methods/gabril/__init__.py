@@ -45,7 +45,7 @@ class GabrilParams(MethodParams):
 SPEC = MethodSpec(
     name="gabril",
     display_name="GABRIL",
-    version="1.0",
+    version="1.1",
     summary="Gaze-based regularisation of the final activation map (the paper's method)",
     factory="gabril_bench_methods.gabril.model:Gabril",
     params=GabrilParams,

@@ -22,7 +22,7 @@ class GrilParams(MethodParams):
 SPEC = MethodSpec(
     name="gril",
     display_name="GRIL",
-    version="1.0",
+    version="1.1",
     summary="Auxiliary regression of the human gaze coordinates from the policy's latent",
     factory="gabril_bench_methods.gril.model:GRIL",
     params=GrilParams,

@@ -7,6 +7,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from gabril_bench.method import Batch, EncoderPolicy, LossOutput
+from gabril_bench.nets.encoder import weight_init
 
 from . import SPEC
 
@@ -17,8 +18,9 @@ class GRIL(EncoderPolicy):
     def __init__(self, params, info, artefacts=None):
         super().__init__(params, info, artefacts)
         z_dim = self.head.actor[0].in_features
-        # PyTorch default init: the notes state the orthogonal init for encoder, pre_actor and actor only.
+        # The official script applies the orthogonal init to the coordinate head too.
         self.gaze_head = nn.Sequential(nn.Linear(z_dim, 256), nn.ReLU(), nn.Linear(256, 2))
+        self.gaze_head.apply(weight_init)
 
     def loss(self, batch: Batch) -> LossOutput:
         h = self.head.pre_actor(self.features(batch.obs))

@@ -34,7 +34,7 @@ class OreoParams(MethodParams):
 SPEC = MethodSpec(
     name="oreo",
     display_name="OREO",
-    version="1.0",
+    version="1.1",
     summary="Object-aware dropout of VQ-VAE codes on the final activation map (VQ-VAE-initialised encoder)",
     factory="gabril_bench_methods.oreo.model:OREO",
     params=OreoParams,

@@ -32,7 +32,7 @@ class OreoGabrilParams(GabrilParams):
 SPEC = MethodSpec(
     name="oreo+gabril",
     display_name="OREO + GABRIL",
-    version="1.0",
+    version="1.1",
     summary="GABRIL's regulariser on the unmasked map plus OREO's code-masked action loss",
     factory="gabril_bench_methods.oreo_gabril.model:OreoGabril",
     params=OreoGabrilParams,

@@ -21,7 +21,7 @@ class VisarlParams(MethodParams):
 SPEC = MethodSpec(
     name="visarl",
     display_name="ViSaRL",
-    version="1.0",
+    version="1.1",
     summary="Predicted gaze masks concatenated to the input channels (predictor at train and test time)",
     factory="gabril_bench_methods.visarl.model:ViSaRL",
     params=VisarlParams,
