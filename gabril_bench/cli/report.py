@@ -95,6 +95,7 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
 
     from ..errors import ConfigError
     from ..report.degenerate import entry_flags, footnote
+    from ..report.settings import gaze_settings_line
     from ..report.tables import abc_table, completeness_problems, render_variant, score_table
     from ..stats.scaling import split_scaling
 
@@ -115,6 +116,9 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
             except ImportError:
                 sections.append("(driving report not available in this build)\n")
                 continue
+            settings = gaze_settings_line(block)
+            if settings and fmt in ("markdown", "latex"):
+                sections.append(("> " if fmt == "markdown" else "% ") + f"driving {settings}\n")
             sections.append(render_driving_report(block, fmt=fmt, marked={(v, c) for v, _, c in flagged})
                             + footnote(flagged, fmt))
             if stats:  # BC-normalised driving scores per split (no human reference for driving)
@@ -136,6 +140,9 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
                 f"{episodes}; checkpoint: final epoch; score = mean over seeds of per-seed episode means",
                 "ABC = (Score(M) - Score(BC)) / Score(BC) per game; Mean/Median across games"
                 + ("; paper values in parentheses" if compare_paper else "")]
+        settings = gaze_settings_line(block)
+        if settings:
+            head.append(settings)
         if problems:
             head.append("INCOMPLETE: " + "; ".join(problems))
         for variant in scores.mean.index.get_level_values("variant").unique():

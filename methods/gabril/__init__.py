@@ -1,13 +1,16 @@
-"""GABRIL: BC plus a regulariser pulling the final activation map towards the human gaze mask.
+"""GABRIL: BC plus a regulariser pulling the final activation map towards a gaze mask.
 
-Parameters (notes section 4):
+Defaults follow the command the official README gives for GABRIL in each domain (the paper's numbers
+came from the official code); the paper-described variants are presets. Parameters (notes section 4):
 
-* ``lam``: weight of L_GP. Atari 10. Driving: the paper states 1e-4, the official CARLA code uses 10
-  (notes 8.5); the driving default follows the paper, preset ``official-carla`` gives 10.
-* ``beta``: softmax temperature on the channel-summed |z| (50).
-* ``target``: ``"reg"`` (human masks; default, as the paper describes) or ``"teacher"`` (a pretrained
-  gaze predictor's masks on every frame; the official Atari script's default, notes 4/8.6).
-* ``distance``: ``mse`` (default), ``kl``, ``tv`` or ``js`` (sum-normalised with detached normalisers).
+* ``lam``: weight of L_GP: 10 in both domains (``--gaze_lambda`` default of both official scripts; the
+  CARLA README does not override it). The paper states 1e-4 for CARLA: preset ``paper-carla``.
+* ``beta``: softmax temperature on the channel-summed |z| (50, ``--gaze_beta``).
+* ``target``: the gaze mask regularised towards (``--gaze_method``). ``"teacher"``: a pretrained gaze
+  predictor's mask on every frame, the official Atari default (``python train_bc.py``); ``"reg"``: the
+  human masks, the official CARLA default and what the paper describes (preset ``reg``).
+* ``distance``: ``mse`` (default, ``--prob_dist_type MSE``), ``kl``, ``tv`` or ``js`` (sum-normalised
+  with detached normalisers).
 * ``norm``: per-sample normalisation of the predicted map: ``max`` (Atari) or ``minmax`` (driving).
 """
 
@@ -21,14 +24,18 @@ from gabril_bench.registry import MethodRequirements, MethodSpec
 class GabrilParams(MethodParams):
     lam: float = 10.0
     beta: float = 50.0
-    target: str = "reg"
+    target: str = "teacher"
     distance: str = "mse"
     norm: str = "max"
 
-    DOMAIN_DEFAULTS = {"atari": {"norm": "max"}, "driving": {"lam": 1e-4, "norm": "minmax"}}
+    # The official README command per domain: Atari Teacher (the script's default), CARLA Reg.
+    DOMAIN_DEFAULTS = {"atari": {"norm": "max", "target": "teacher"},
+                       "driving": {"lam": 10.0, "norm": "minmax", "target": "reg"}}
     PRESETS = {
-        "official-atari": {"target": "teacher"},
-        "official-carla": {"lam": 10.0, "norm": "minmax"},
+        "reg": {"target": "reg"},  # the paper's description: human masks
+        "paper-carla": {"lam": 1e-4, "norm": "minmax", "target": "reg"},  # the lambda the paper states
+        "official-atari": {"norm": "max", "target": "teacher"},
+        "official-carla": {"lam": 10.0, "norm": "minmax", "target": "reg"},
     }
 
     def __post_init__(self) -> None:

@@ -17,8 +17,8 @@ class Gabril(EncoderPolicy):
 
     @classmethod
     def requirements_for(cls, params) -> MethodRequirements:
-        if params.target == "teacher":
-            return dataclasses.replace(cls.requirements, gaze_predictor=True)
+        if params.target == "teacher":  # the predictor's masks replace the human ones (human gaze trains it)
+            return dataclasses.replace(cls.requirements, train_gaze=False, gaze_predictor=True)
         return cls.requirements
 
     def prepare(self, data) -> dict[str, torch.Tensor]:

@@ -2,16 +2,17 @@
 
 The GABRIL regulariser is computed on the unmasked final map ``z``; GMD (final placement) then drops
 ``z`` for the policy head. GABRIL parameters as for ``gabril`` (``lam``, ``beta``, ``target``,
-``distance``, ``norm``; ``target="reg"``, human masks, by default; ``"teacher"``, the official Atari
-default, regularises every frame towards the predictor's mask). GMD parameters as for ``gmd``
-(``dropout_prob``, ``normalize``), plus ``gmd_source``, the mask GMD uses during training:
+``distance``, ``norm``), GMD parameters as for ``gmd`` (``dropout_prob``, ``normalize``), plus
+``gmd_source``, the mask GMD uses during training:
 
-* ``"predicted"`` (default): the pretrained predictor's mask at training and at test time, as GMD alone
-  and as the official Atari run (Teacher) does;
-* ``"human"``: the human mask during training and the predictor's at test time: what the official
-  CARLA run (``--gaze_method Reg --dp_method GMD``) does, because Reg keeps the human masks (notes 5.8).
+* ``"predicted"``: the pretrained predictor's mask at training and at test time (as GMD alone);
+* ``"human"``: the human mask during training and the predictor's at test time.
 
-Presets: ``official-atari`` (target teacher, predicted), ``official-carla`` (lam 10, target reg, human).
+Defaults follow the official README's ``--dp_method=GMD`` run of each domain: Atari ``target="teacher"``
+with ``gmd_source="predicted"`` (Teacher replaces the masks by the predictor's, notes 5.8); CARLA
+``target="reg"`` with ``gmd_source="human"`` (Reg keeps the human masks, which GMD then also uses),
+lam 10. Presets: ``reg`` (human GABRIL target, predicted GMD masks: this project's earlier default, matching
+neither official run), ``paper-carla`` (lam 1e-4), ``official-atari``, ``official-carla``.
 """
 
 from dataclasses import dataclass
@@ -29,9 +30,12 @@ class GmdGabrilParams(GabrilParams):
     normalize: str = "batch"
     gmd_source: str = "predicted"
 
-    DOMAIN_DEFAULTS = {"atari": {"norm": "max"}, "driving": {"lam": 1e-4, "norm": "minmax"}}
+    DOMAIN_DEFAULTS = {"atari": {"norm": "max", "target": "teacher", "gmd_source": "predicted"},
+                       "driving": {"lam": 10.0, "norm": "minmax", "target": "reg", "gmd_source": "human"}}
     PRESETS = {
-        "official-atari": {"target": "teacher", "gmd_source": "predicted"},
+        "reg": {"target": "reg", "gmd_source": "predicted"},
+        "paper-carla": {"lam": 1e-4, "norm": "minmax", "target": "reg", "gmd_source": "human"},
+        "official-atari": {"norm": "max", "target": "teacher", "gmd_source": "predicted"},
         "official-carla": {"lam": 10.0, "norm": "minmax", "target": "reg", "gmd_source": "human"},
     }
 

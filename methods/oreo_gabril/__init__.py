@@ -1,8 +1,9 @@
 """OREO + GABRIL (notes 5.10): OREO's masked action loss + lam * L_GP on the unmasked map (B samples).
 
 The encoder is initialised from the VQ-VAE encoder and fine-tuned, as in OREO. GABRIL parameters as for
-``gabril`` (``target="reg"`` default; ``"teacher"``, the official Atari default, adds the gaze
-predictor), OREO parameters as for ``oreo`` (``num_masks`` 5, ``prob`` 0.5). Atari only.
+``gabril`` (``target="teacher"`` by default, the official Atari script's default, so it needs the gaze
+predictor; preset ``reg``: the human masks, as the paper describes), OREO parameters as for ``oreo``
+(``num_masks`` 5, ``prob`` 0.5; ``--oreo_num_mask``, ``--oreo_prob``). Atari only.
 """
 
 from dataclasses import dataclass
@@ -17,7 +18,7 @@ class OreoGabrilParams(GabrilParams):
     num_masks: int = 5
     prob: float = 0.5
 
-    PRESETS = {"official-atari": {"target": "teacher"}}
+    PRESETS = {"reg": {"target": "reg"}, "official-atari": {"norm": "max", "target": "teacher"}}
 
     def __post_init__(self) -> None:
         from gabril_bench.errors import ConfigError

@@ -68,9 +68,11 @@ def test_params_reject_unknown_keys_and_coerce_types():
 
 def test_domain_defaults_and_presets():
     params = registry.methods.get("gabril").params
-    assert params.resolve({}, domain="driving").lam == 1e-4  # the paper's CARLA value
-    assert params.resolve({}, domain="driving", preset="official-carla").lam == 10.0  # the official code's
-    assert params.resolve({"preset": "official-atari"}, domain="atari").target == "teacher"
+    # defaults: the official README runs (CARLA --gaze_lambda default 10, Atari --gaze_method default Teacher)
+    assert params.resolve({}, domain="driving").lam == 10.0
+    assert params.resolve({}, domain="driving", preset="paper-carla").lam == 1e-4  # the paper's CARLA value
+    assert params.resolve({}, domain="atari").target == "teacher"
+    assert params.resolve({"preset": "reg"}, domain="atari").target == "reg"
 
 
 def test_cell_keys_stable_and_identity_only():

@@ -15,6 +15,9 @@ from gabril_bench.cli.main import main
 from gabril_bench.runner.store import ResultStore
 from gabril_bench.testing.datasets import write_random_play_dataset
 
+sys.path.insert(0, str(Path(__file__).parents[1] / "report"))
+from _abc_check import expected_table, parse_csv_report  # noqa: E402
+
 TASKS = "Breakout-confounded-v0,Freeway-normal-v0"
 FIXTURES = Path(__file__).parents[1] / "fixtures"
 
@@ -44,14 +47,12 @@ def test_run_report_and_recompute_by_hand(tmp_path, data_root, capsys):
     assert sorted(df["eval_seed"].unique()) == [0, 1, 1000, 1001]  # seed + 1000*e
     capsys.readouterr()
     assert main(["report", str(store), "--format", "csv"]) == 0
-    csv_text = capsys.readouterr().out
-    # Recompute Breakout's GABRIL ABC by hand from the per-episode rows.
-    per_seed = df.groupby(["game", "method", "train_seed"])["score"].mean()
-    score = per_seed.groupby(["game", "method"]).mean()
-    assert f"{score[('Breakout', 'bc')]:.1f}" in csv_text
-    if score[("Breakout", "bc")] != 0:
-        abc = (score[("Breakout", "gabril")] - score[("Breakout", "bc")]) / score[("Breakout", "bc")]
-        assert abc == pytest.approx(abc)  # shown in the markdown report below
+    # Parse the report and recompute every score and the Mean/Median ABC from the per-episode rows.
+    tables = parse_csv_report(capsys.readouterr().out)
+    assert [t[0] for t in tables] == [["Environment", "BC", "GABRIL"]] * 2
+    variants = sorted(df["variant"].unique())  # one table per variant, in order
+    for variant, table in zip(variants, tables):
+        assert table[1:] == expected_table(df, variant, {"BC": "bc", "GABRIL": "gabril"})
     assert main(["report", str(store)]) == 0
     md = capsys.readouterr().out
     assert "Mean ABC" in md and "Median ABC" in md and "seeds per cell: [2]" in md

@@ -13,7 +13,7 @@ from gabril_bench.pretrain.vqvae import VQVAE
 def test_gmd_gabril_loss(tiny_atari):
     info, _, data = tiny_atari
     pred = StubPredictor()
-    m = build("gmd+gabril", info, Artefacts(gaze_predictor=pred))
+    m = build("gmd+gabril", info, Artefacts(gaze_predictor=pred), preset="reg")
     assert m.params.target == "reg" and m.params.gmd_source == "predicted"
     extras = m.prepare(data)
     idx = torch.arange(8)
@@ -57,7 +57,7 @@ def test_oreo_gabril_loss(tiny_atari):
     info, _, data = tiny_atari
     torch.manual_seed(0)
     vq = VQVAE(1).eval()
-    m = build("oreo+gabril", info, Artefacts(vqvae=vq))
+    m = build("oreo+gabril", info, Artefacts(vqvae=vq), preset="reg")
     extras = m.prepare(data)
     idx = torch.arange(8)
     batch = make_batch(data, idx, extras)
@@ -66,6 +66,45 @@ def test_oreo_gabril_loss(tiny_atari):
     torch.manual_seed(9)
     z = m.encoder(batch.obs)
     reg = gaze_regularizer(z, data.gaze_masks(idx, current_only=True), data.gaze_valid[idx])  # unmasked, B rows
+    mask = oreo_position_mask(extras["codes"][idx], (8, 8), num_masks=5, prob=0.5)
+    bc = F.cross_entropy(m.head(apply_oreo(z, mask, 5, 0.5)), batch.actions.repeat(5))
+    torch.testing.assert_close(loss, bc + 10.0 * reg)
+
+
+def test_gmd_gabril_atari_default_is_teacher_with_predicted_masks(tiny_atari):
+    """The official Atari ``--dp_method=GMD`` run: Teacher target and GMD on the predictor's masks."""
+    info, _, data = tiny_atari
+    m = build("gmd+gabril", info, Artefacts(gaze_predictor=StubPredictor()))
+    assert (m.params.target, m.params.gmd_source) == ("teacher", "predicted")
+    extras = m.prepare(data)
+    idx = torch.arange(8)
+    batch = make_batch(data, idx, extras)
+    torch.manual_seed(4)
+    loss = m.loss(batch).loss
+    assert not batch.gaze_reads  # no human gaze at all
+    torch.manual_seed(4)
+    z = m.encoder(batch.obs)
+    pred = extras["pred_masks"][idx].float()
+    reg = gaze_regularizer(z, pred, None)
+    bc = F.cross_entropy(m.head(apply_gmd(z, gmd_keep_map(pred, (8, 8)), True)), batch.actions)
+    torch.testing.assert_close(loss, bc + 10.0 * reg)
+
+
+def test_oreo_gabril_default_is_teacher(tiny_atari):
+    info, _, data = tiny_atari
+    torch.manual_seed(0)
+    vq = VQVAE(1).eval()
+    m = build("oreo+gabril", info, Artefacts(vqvae=vq, gaze_predictor=StubPredictor()))
+    assert m.params.target == "teacher"
+    extras = m.prepare(data)
+    idx = torch.arange(8)
+    batch = make_batch(data, idx, extras)
+    torch.manual_seed(9)
+    loss = m.loss(batch).loss
+    assert not batch.gaze_reads
+    torch.manual_seed(9)
+    z = m.encoder(batch.obs)
+    reg = gaze_regularizer(z, extras["teacher_masks"][idx].float(), None)
     mask = oreo_position_mask(extras["codes"][idx], (8, 8), num_masks=5, prob=0.5)
     bc = F.cross_entropy(m.head(apply_oreo(z, mask, 5, 0.5)), batch.actions.repeat(5))
     torch.testing.assert_close(loss, bc + 10.0 * reg)

@@ -19,7 +19,7 @@ TASK = "Breakout-confounded-v0"
 
 @pytest.fixture(scope="module")
 def store_with_checkpoints(tmp_path_factory):
-    """Cells of bc, gabril and gabril[target=teacher] with (untrained) saved policies: no training needed."""
+    """Cells of bc, gabril[target=reg] and gabril (teacher, the Atari default) with (untrained) saved policies."""
     import torch
 
     from gabril_bench.method import Artefacts
@@ -30,7 +30,7 @@ def store_with_checkpoints(tmp_path_factory):
     data = root / "data"
     write_random_play_dataset(data, "Breakout", episodes=2, max_steps=40, seed=1)
     store = ResultStore(root / "store")
-    cells = expand_grid(TASK, "bc,gabril,gabril[target=teacher]", "0", "smoke", data_root=str(data))
+    cells = expand_grid(TASK, "bc,gabril[target=reg],gabril", "0", "smoke", data_root=str(data))
     plan(cells, store, data_root=str(data))
     info = registry.tasks.get(TASK).load().info()
     keys = {}
@@ -50,12 +50,12 @@ def test_explain_renders_frames_and_alignment_with_bc_picked_from_the_store(stor
     assert main(["explain", keys["gabril"][:8], "--store", str(store.root), "--frames", "3", "--out", str(out)]) == 0
     assert sorted(p.name for p in out.glob("frame_*.png")) == ["frame_000.png", "frame_001.png", "frame_002.png"]
     summary = json.loads((out / "summary.json").read_text())
-    assert set(summary["methods"]) == {"gabril", "BC"} and summary["frames"] == 3
+    assert set(summary["methods"]) == {"gabril[target=reg]", "BC"} and summary["frames"] == 3
     for row in summary["methods"].values():
         assert -1 <= row["pearson"] <= 1 and row["kl_gaze_attention"] >= 0
     assert len(summary["per_frame"]) == 3 and "BC" in summary["per_frame"][0]
-    assert "| gabril |" in (out / "summary.md").read_text()
-    assert "gabril: pearson" in capsys.readouterr().out
+    assert "| gabril[target=reg] |" in (out / "summary.md").read_text()
+    assert "gabril[target=reg]: pearson" in capsys.readouterr().out
 
 
 def test_explain_a_checkpoint_file_with_an_explicit_comparison(store_with_checkpoints, tmp_path):
@@ -64,7 +64,7 @@ def test_explain_a_checkpoint_file_with_an_explicit_comparison(store_with_checkp
     out = tmp_path / "out"
     assert main(["explain", str(ckpt), "--compare", keys["gabril"], "--frames", "2", "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert set(summary["methods"]) == {"bc", "gabril"}  # the store was found from the checkpoint's path
+    assert set(summary["methods"]) == {"bc", "gabril[target=reg]"}  # the store was found from the checkpoint's path
 
 
 def test_explain_names_a_missing_artefact(store_with_checkpoints, tmp_path, capsys):
