@@ -55,7 +55,11 @@ def _register_inspect(actions: argparse._SubParsersAction) -> None:
                                   "folder name is not the game")
     p.add_argument("--num-episodes", type=int, metavar="N", help="only the first N episodes")
     p.add_argument("--clip-gaze", action="store_true",
-                   help="gabril-atari: clip out-of-range gaze to [0, 1] like the official loader instead of failing")
+                   help="gabril-atari with --missing-gaze invalid: clip out-of-range gaze to [0, 1] instead of failing")
+    p.add_argument("--missing-gaze", choices=["clip", "invalid"], default=None,
+                   help="gabril-atari: 'clip' every gaze value into [0, 1] like the official loader (default for "
+                        "official files), or 'invalid': a value <= -1 marks a missing sample (default for files "
+                        "whose sidecar says so, as this project's writer does)")
     p.add_argument("--data-root", help="data root (default: $GABRIL_BENCH_DATA or ~/.cache/gabril-bench/data)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=run_inspect)
@@ -64,7 +68,8 @@ def _register_inspect(actions: argparse._SubParsersAction) -> None:
 def run_inspect(args: argparse.Namespace) -> int:
     path = _resolve(Path(args.path), args.data_root)
     fmt = args.format if args.format != "auto" else detect_format(path, args.game)
-    demo = load_demos(path, fmt, game=args.game, num_episodes=args.num_episodes, clip_gaze=args.clip_gaze)
+    demo = load_demos(path, fmt, game=args.game, num_episodes=args.num_episodes, clip_gaze=args.clip_gaze,
+                      missing_gaze=args.missing_gaze)
     info = dict(demo.summary(), path=str(demo.meta.get("path", path)), notes=_notes(demo.meta))
     if args.json:
         print(json.dumps(info, indent=2))
@@ -116,14 +121,14 @@ def detect_format(path: Path, game: str | None = None) -> str:
 
 
 def load_demos(path: Path, fmt: str, *, game: str | None = None, num_episodes: int | None = None,
-               clip_gaze: bool = False) -> Any:
+               clip_gaze: bool = False, missing_gaze: str | None = None) -> Any:
     """Read ``path`` in format ``fmt`` into a DemoSet (imports the reader only now)."""
     if fmt == "gabril-atari":
         from ..data.gabril_atari import read_gabril_atari, require_gabril_atari
 
         if path.is_dir() and game and not any(_ATARI_FILE.match(c.name) for c in path.iterdir()):
             path = require_gabril_atari(path, game)
-        return read_gabril_atari(path, num_episodes=num_episodes, clip_gaze=clip_gaze)
+        return read_gabril_atari(path, num_episodes=num_episodes, clip_gaze=clip_gaze, missing_gaze=missing_gaze)
     if fmt == "gabril-carla":
         from ..data.gabril_carla import read_gabril_carla
 
@@ -164,12 +169,23 @@ def _read_atari_head(path: Path, game: str | None) -> Any:
 
 
 # ------------------------------------------------------------------------------------ output
-_NOTE_KEYS = ("domain", "frame_skip", "episodes_in_file", "unmapped_actions", "null_actions", "dropped_frames",
-              "dropped_episodes", "grayscale", "action_names")
+_NOTE_KEYS = ("domain", "frame_skip", "episodes_in_file", "missing_gaze", "gaze_clipped", "unmapped_actions",
+              "null_actions", "dropped_frames", "dropped_episodes", "grayscale", "action_names")
+
+#: How ``data inspect`` states the missing-gaze rule the GABRIL Atari reader used.
+_MISSING_GAZE_TEXT = {
+    "clip": "clip (as the official loader: every value clipped into [0, 1], no sample missing)",
+    "invalid": "invalid (a value <= -1 marks a missing sample; other values must lie in [0, 1])",
+}
 
 
 def _notes(meta: dict[str, Any]) -> dict[str, Any]:
-    return {k: meta[k] for k in _NOTE_KEYS if k in meta}
+    notes = {k: meta[k] for k in _NOTE_KEYS if k in meta}
+    if "missing_gaze" in notes:
+        notes["missing_gaze"] = _MISSING_GAZE_TEXT.get(notes["missing_gaze"], notes["missing_gaze"])
+    if "gaze_clipped" in notes:
+        notes["gaze_clipped"] = f"{notes['gaze_clipped']} sample(s) moved into [0, 1]"
+    return notes
 
 
 def format_summary(info: dict[str, Any]) -> str:

@@ -23,13 +23,16 @@ index, as in :class:`~gabril_bench.data.demos.DemoSet`.
 
 Choices of ours (the official format does not say):
 
-- **Missing gaze.** A value <= -1 in column 0 or 1 marks a step without a gaze sample: the reader sets
-  ``gaze_valid`` False and ``gaze_xy`` to the placeholder (0.5, 0.5). The writer writes (-1, -1) for
-  every step whose ``gaze_valid`` is False. (The official loader would clip such a value to the
-  corner; files we write are still loadable by it.)
-- **Out-of-range gaze.** Other values must lie in [0, 1] (a 1e-6 rounding slack is clipped silently).
-  Values outside raise :class:`DataFormatError` unless ``clip_gaze=True``, which clips them to
-  [0, 1] as the official loader does (off-screen glances land on the border). NaN/inf always raise.
+- **Missing gaze** (``missing_gaze``). ``"clip"``, the default for the official format: as the official
+  loader, every value is clipped into [0, 1] and every step has gaze (a negative value lands on the
+  border: 0). ``"invalid"``: a value <= -1 in column 0 or 1 marks a step without a gaze sample
+  (``gaze_valid`` False, ``gaze_xy`` the placeholder (0.5, 0.5)); other values must lie in [0, 1] (a 1e-6
+  rounding slack is clipped silently) and values outside raise :class:`DataFormatError` unless
+  ``clip_gaze=True``. ``None`` (default) takes the ``missing_gaze`` entry of the sidecar if there is one,
+  else ``"clip"``. The writer writes (-1, -1) for every step whose ``gaze_valid`` is False and records
+  ``"missing_gaze": "invalid"`` in the sidecar, so the files we write read back as written (and stay
+  loadable by the official loader). ``DemoSet.meta`` says which rule was used (``missing_gaze``) and how
+  many values were clipped (``gaze_clipped``). NaN/inf always raise.
 - **Sidecar.** ``<file>.meta.json`` (for example ``num_episodes_20_fs4_human.pt.meta.json``), if
   present, is a JSON object merged into ``DemoSet.meta``; it is how a synthetic data set says
   ``"source": "synthetic"``. Without it the source is ``"human"``. The writer always writes one.
@@ -55,7 +58,7 @@ from .safe_load import atomic_save, atomic_write_text, load_array_dict
 
 __all__ = [
     "GAMES", "MISSING_GAZE", "gabril_atari_path", "find_gabril_atari", "require_gabril_atari", "read_gabril_atari",
-    "write_gabril_atari", "decode_gaze",
+    "write_gabril_atari", "decode_gaze", "missing_gaze_rule", "MISSING_GAZE_RULES",
 ]
 
 #: Games of the GABRIL Atari data set and the episode count of the official file (``MAX_EPISODES``).
@@ -66,7 +69,9 @@ GAMES: dict[str, int] = {
 
 FRAME_SHAPE = (84, 84)
 FRAME_SKIP = 4
-MISSING_GAZE = -1.0  # written for a missing sample; anything <= this reads as missing
+MISSING_GAZE = -1.0  # written for a missing sample; anything <= this reads as missing ("invalid" rule)
+#: How missing gaze is read: "clip" (official loader: clip into [0, 1], nothing missing) or "invalid".
+MISSING_GAZE_RULES = ("clip", "invalid")
 _GAZE_SLACK = 1e-6
 REQUIRED_KEYS = ("observations", "actions", "steps", "terminateds", "truncateds", "gaze_information")
 _FILE_RE = re.compile(r"num_episodes_(\d+)_fs4_human\.pt$")
@@ -127,13 +132,16 @@ def sidecar_path(path: str | os.PathLike) -> Path:
 
 # ------------------------------------------------------------------------------------ reading
 def read_gabril_atari(path: str | os.PathLike, *, num_episodes: int | None = None,
-                      clip_gaze: bool = False) -> DemoSet:
+                      clip_gaze: bool = False, missing_gaze: str | None = None) -> DemoSet:
     """Read a GABRIL Atari file (or a game folder holding one) into a :class:`DemoSet`.
 
     Args:
         path: the ``.pt`` file, or the ``<Game>`` folder (then :func:`find_gabril_atari` picks the file).
         num_episodes: keep only the first N episodes in file order, as the official ``num_episodes``.
-        clip_gaze: clip out-of-range gaze to [0, 1] (official behaviour) instead of refusing the file.
+        clip_gaze: under ``missing_gaze="invalid"``, clip out-of-range gaze to [0, 1] instead of refusing
+            the file (under ``"clip"`` everything is clipped anyway).
+        missing_gaze: ``"clip"`` (official), ``"invalid"`` (<= -1 marks a missing sample) or None: the
+            sidecar's ``missing_gaze`` entry, else ``"clip"``.
 
     Raises:
         DataFormatError: the file is unsafe, corrupt or inconsistent (the message names the file).
@@ -141,7 +149,8 @@ def read_gabril_atari(path: str | os.PathLike, *, num_episodes: int | None = Non
     p = Path(path)
     if p.is_dir():
         p = require_gabril_atari(p.parent, p.name)
-    arrays = _checked(load_array_dict(p), p, clip_gaze=clip_gaze)
+    rule = missing_gaze_rule(p, missing_gaze)
+    arrays = _checked(load_array_dict(p), p, clip_gaze=clip_gaze, missing_rule=rule)
     steps = arrays["steps"]
     n_ep = len(steps) if num_episodes is None else int(num_episodes)
     if not 1 <= n_ep <= len(steps):
@@ -151,12 +160,29 @@ def read_gabril_atari(path: str | os.PathLike, *, num_episodes: int | None = Non
     # Step i of episode e sits at frame i + e (one extra reset frame per earlier episode).
     frame_index = np.arange(n) + np.repeat(np.arange(n_ep), lengths)
     meta = _meta(p, len(steps), n_ep)
+    meta.update(missing_gaze=rule, gaze_clipped=int(arrays["gaze_clipped"][:n].sum()))
     return DemoSet(
         frames=arrays["observations"][frame_index], actions=arrays["actions"][:n],
         gaze_xy=arrays["gaze_xy"][:n], gaze_valid=arrays["gaze_valid"][:n], lengths=lengths,
         returns=arrays["returns"][:n_ep], terminated=arrays["terminateds"][:n],
         truncated=arrays["truncateds"][:n], meta=meta,
     )
+
+
+def missing_gaze_rule(path: str | os.PathLike, missing_gaze: str | None = None) -> str:
+    """The missing-gaze rule for a file: ``missing_gaze`` if given, else its sidecar's, else ``"clip"``."""
+    rule = missing_gaze
+    if rule is None:
+        side = sidecar_path(path)
+        if side.is_file():
+            try:
+                rule = json.loads(side.read_text(encoding="utf-8")).get("missing_gaze")
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+                rule = None  # _meta reports an unreadable sidecar
+    rule = rule or "clip"
+    if rule not in MISSING_GAZE_RULES:
+        raise DataFormatError(f"{path}: missing_gaze must be one of {MISSING_GAZE_RULES}, got {rule!r}")
+    return rule
 
 
 def _meta(path: Path, in_file: int, used: int) -> dict[str, Any]:
@@ -175,7 +201,8 @@ def _meta(path: Path, in_file: int, used: int) -> dict[str, Any]:
     return meta
 
 
-def _checked(arrays: Mapping[str, Any], where: os.PathLike | str, *, clip_gaze: bool) -> dict[str, np.ndarray]:
+def _checked(arrays: Mapping[str, Any], where: os.PathLike | str, *, clip_gaze: bool,
+             missing_rule: str = "invalid") -> dict[str, np.ndarray]:
     """Validate the official layout; return normalised arrays plus ``gaze_xy``/``gaze_valid``/``returns``."""
     missing = [k for k in REQUIRED_KEYS if k not in arrays]
     if missing:
@@ -205,7 +232,9 @@ def _checked(arrays: Mapping[str, Any], where: os.PathLike | str, *, clip_gaze: 
         raise DataFormatError(
             f"{where}: 'gaze_information' must be a float array (sum(steps)={n}, >=2), got {gaze.shape} {gaze.dtype}"
         )
-    gaze_xy, gaze_valid = decode_gaze(gaze[:, :2], where, clip=clip_gaze)
+    gaze_xy, gaze_valid = decode_gaze(gaze[:, :2], where, clip=clip_gaze, missing=missing_rule)
+    raw = np.asarray(gaze[:, :2], np.float64)
+    gaze_clipped = ((raw < 0) | (raw > 1)).any(axis=1) & gaze_valid  # values the reader moved into [0, 1]
     returns = np.full(n_ep, np.nan)
     if "episode-rewards" in arrays:
         r = np.asarray(arrays["episode-rewards"], dtype=np.float64).reshape(-1)
@@ -213,7 +242,7 @@ def _checked(arrays: Mapping[str, Any], where: os.PathLike | str, *, clip_gaze: 
             raise DataFormatError(f"{where}: 'episode-rewards' has {len(r)} entries for {n_ep} episodes")
         returns = r
     return {"observations": obs, "actions": actions, "steps": steps, "terminateds": term, "truncateds": trunc,
-            "gaze_xy": gaze_xy, "gaze_valid": gaze_valid, "returns": returns}
+            "gaze_xy": gaze_xy, "gaze_valid": gaze_valid, "returns": returns, "gaze_clipped": gaze_clipped}
 
 
 def _frames(obs: Any, where, expected: int, n: int, n_ep: int) -> np.ndarray:
@@ -250,16 +279,22 @@ def _flags(a: Any, name: str, where, length: int) -> np.ndarray:
     return a.astype(bool, copy=False)
 
 
-def decode_gaze(xy: np.ndarray, where: os.PathLike | str, *, clip: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def decode_gaze(xy: np.ndarray, where: os.PathLike | str, *, clip: bool = False,
+                missing: str = "invalid") -> tuple[np.ndarray, np.ndarray]:
     """Columns (x, y) as stored -> (``gaze_xy`` float32 (N, 2), ``gaze_valid`` bool (N,)).
 
-    A value <= :data:`MISSING_GAZE` in either column marks a missing sample (placeholder 0.5, 0.5).
-    Other values must be in [0, 1] (1e-6 slack) unless ``clip``; NaN/inf always raise.
+    ``missing="clip"`` (the official loader): every value is clipped into [0, 1], every sample valid.
+    ``missing="invalid"``: a value <= :data:`MISSING_GAZE` in either column marks a missing sample
+    (placeholder 0.5, 0.5); other values must be in [0, 1] (1e-6 slack) unless ``clip``. NaN/inf always raise.
     """
+    if missing not in MISSING_GAZE_RULES:
+        raise ValueError(f"missing must be one of {MISSING_GAZE_RULES}, got {missing!r}")
     xy = np.asarray(xy, dtype=np.float64)
     if not np.isfinite(xy).all():
         i = int(np.flatnonzero(~np.isfinite(xy).all(axis=1))[0])
         raise DataFormatError(f"{where}: gaze has NaN/inf (first at step {i}); mark missing samples with -1 instead")
+    if missing == "clip":
+        return np.clip(xy, 0.0, 1.0).astype(np.float32), np.ones(len(xy), bool)
     valid = ~(xy <= MISSING_GAZE).any(axis=1)
     vals = xy[valid]
     outside = (vals < -_GAZE_SLACK) | (vals > 1 + _GAZE_SLACK)
@@ -300,7 +335,8 @@ def write_gabril_atari(demo_or_arrays: DemoSet | Mapping[str, Any], path: str | 
         arrays = {k: np.asarray(v) for k, v in demo_or_arrays.items()}
         side = {}
     _checked(arrays, path, clip_gaze=False)  # never write what the reader would refuse
-    side = {"source": "human", **side, **dict(meta or {})}
+    # Missing samples are written as -1: say so, so that the reader marks them invalid again.
+    side = {"source": "human", **side, **dict(meta or {}), "missing_gaze": "invalid"}
     atomic_save(arrays, path)
     atomic_write_text(json.dumps(side, indent=1, sort_keys=True) + "\n", sidecar_path(path))
     return path
@@ -337,7 +373,7 @@ def _json_safe(meta: Mapping[str, Any]) -> dict[str, Any]:
     """The entries of ``meta`` worth keeping in a sidecar (JSON-serialisable, not file-specific)."""
     out = {}
     for k, v in meta.items():
-        if k in ("path", "format", "episodes_in_file", "num_episodes"):
+        if k in ("path", "format", "episodes_in_file", "num_episodes", "missing_gaze", "gaze_clipped"):
             continue
         if isinstance(v, np.generic):
             v = v.item()

@@ -21,6 +21,8 @@ class AtariTask:
         self.game: str = spec.options["game"]
         self.variant: str = spec.options["variant"]
         self.stack: int = int(spec.options.get("stack", FRAME_STACK))
+        # How the reader treats missing gaze in a real file: None = official clipping (or the file's sidecar)
+        self.missing_gaze: str | None = spec.options.get("missing_gaze")
 
     def info(self) -> TaskInfo:
         from gabril_bench.envs.atari import num_actions
@@ -49,9 +51,12 @@ class AtariTask:
     def data_identity(self, request: DataRequest) -> dict[str, Any]:
         path = self._real_file(request)
         if path is not None:
+            from gabril_bench.data.gabril_atari import missing_gaze_rule
+
             st = path.stat()
             return {"source": "real", "file": path.name, "bytes": st.st_size,
-                    "num_episodes": request.num_episodes, "gaze_fraction": request.gaze_fraction}
+                    "num_episodes": request.num_episodes, "gaze_fraction": request.gaze_fraction,
+                    "missing_gaze": missing_gaze_rule(path, self.missing_gaze)}
         try:
             from gabril_bench.synthetic.generate import GENERATOR_VERSION
         except ImportError:
@@ -78,7 +83,8 @@ class AtariTask:
             s = self._synthetic_settings(request)
             path = ensure_synthetic_dataset(self.game, episodes=s["episodes"], seed=s["seed"],
                                             max_steps=s["max_steps"], data_root=request.data_root, progress=progress)
-        demo = read_gabril_atari(path, clip_gaze=True)  # the official loader clips gaze to [0, 1]
+        # the official loader clips gaze to [0, 1]; missing_gaze="invalid" marks values <= -1 missing instead
+        demo = read_gabril_atari(path, clip_gaze=True, missing_gaze=self.missing_gaze)
         if synthetic:  # the cache may hold a larger file; its first episodes are the requested set
             n = s["episodes"]
         else:

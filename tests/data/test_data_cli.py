@@ -41,6 +41,24 @@ def test_inspect_gabril_atari_text_and_json(tmp_path, capsys):
     assert code == 0 and json.loads(out)["episodes"] == 2
 
 
+def test_inspect_says_which_missing_gaze_rule_the_reader_used(tmp_path, capsys):
+    path = gabril_atari_path(tmp_path, "Breakout", 3)
+    path.parent.mkdir(parents=True)
+    data = official_dict()
+    data["gaze_information"][[1, 4], 0] = -1
+    torch.save(data, path)
+    code, out, _ = run(["data", "inspect", str(path)], capsys)
+    assert code == 0
+    lines = {line.split(":", 1)[0]: line.split(":", 1)[1].strip() for line in out.splitlines()}
+    assert lines["missing gaze"].startswith("clip (as the official loader")
+    assert lines["gaze clipped"] == "2 sample(s) moved into [0, 1]"
+    assert "100.0% of frames have a gaze sample" in out
+    code, out, _ = run(["data", "inspect", str(path), "--missing-gaze", "invalid"], capsys)
+    lines = {line.split(":", 1)[0]: line.split(":", 1)[1].strip() for line in out.splitlines()}
+    assert code == 0 and lines["missing gaze"].startswith("invalid (a value <= -1 marks")
+    assert f"{100 * 13 / 15:.1f}% of frames have a gaze sample" in out
+
+
 def test_inspect_relative_to_data_root(tmp_path, capsys, monkeypatch):
     path = gabril_atari_path(tmp_path, "Alien", 3)
     path.parent.mkdir(parents=True)

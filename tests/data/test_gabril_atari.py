@@ -115,14 +115,24 @@ def test_last_step_not_terminated(tmp_path):
         read_gabril_atari(save(tmp_path, data))
 
 
-def test_gaze_out_of_range_refused_unless_clipped(tmp_path):
+def test_gaze_out_of_range_is_clipped_by_default_as_the_official_loader(tmp_path):
+    data = official_dict()
+    data["gaze_information"][2, 0] = 1.3
+    data["gaze_information"][4, 1] = -0.2
+    path = save(tmp_path, data)
+    demo = read_gabril_atari(path)  # official format, no sidecar: clip into [0, 1]
+    assert demo.gaze_xy[2, 0] == 1.0 and demo.gaze_xy[4, 1] == 0.0 and demo.gaze_valid.all()
+    assert demo.meta["missing_gaze"] == "clip" and demo.meta["gaze_clipped"] == 2
+
+
+def test_gaze_out_of_range_refused_under_the_invalid_rule_unless_clipped(tmp_path):
     data = official_dict()
     data["gaze_information"][2, 0] = 1.3
     data["gaze_information"][4, 1] = -0.2
     path = save(tmp_path, data)
     with pytest.raises(DataFormatError, match=r"2 gaze sample\(s\) lie outside \[0, 1\].*step 2.*clip_gaze"):
-        read_gabril_atari(path)
-    demo = read_gabril_atari(path, clip_gaze=True)
+        read_gabril_atari(path, missing_gaze="invalid")
+    demo = read_gabril_atari(path, clip_gaze=True, missing_gaze="invalid")
     assert demo.gaze_xy[2, 0] == 1.0 and demo.gaze_xy[4, 1] == 0.0 and demo.gaze_valid.all()
 
 
@@ -134,13 +144,37 @@ def test_rounding_slack_passes(tmp_path):
     assert demo.gaze_xy[0, 0] == 1.0
 
 
-def test_missing_gaze_encoding(tmp_path):
+def test_missing_gaze_is_clipped_by_default_on_the_official_format(tmp_path):
+    """The official loader clips gaze into [0, 1]: a -1 "missing" value becomes 0, every frame has gaze."""
     data = official_dict()
     data["gaze_information"][[1, 6], 0] = -1
     data["gaze_information"][3, 1] = -5
     demo = read_gabril_atari(save(tmp_path, data))
+    assert demo.gaze_valid.all()
+    assert demo.gaze_xy[1, 0] == 0.0 and demo.gaze_xy[6, 0] == 0.0 and demo.gaze_xy[3, 1] == 0.0
+    for step, col in ((1, 1), (6, 1), (3, 0)):  # the other coordinate is kept
+        assert demo.gaze_xy[step, col] == np.float32(data["gaze_information"][step, col])
+
+
+def test_missing_gaze_invalid_marking_option(tmp_path):
+    data = official_dict()
+    data["gaze_information"][[1, 6], 0] = -1
+    data["gaze_information"][3, 1] = -5
+    demo = read_gabril_atari(save(tmp_path, data), missing_gaze="invalid")
     assert np.flatnonzero(~demo.gaze_valid).tolist() == [1, 3, 6]
     assert (demo.gaze_xy[~demo.gaze_valid] == 0.5).all()
+    assert demo.meta["missing_gaze"] == "invalid"
+
+
+def test_files_we_write_declare_invalid_marking_and_read_back(tmp_path):
+    data = official_dict()
+    data["gaze_information"][[1, 6], 0] = -1
+    path = save(tmp_path, data)
+    demo = read_gabril_atari(path, missing_gaze="invalid")
+    out = write_gabril_atari(demo, tmp_path / "copy" / "Breakout" / path.name)
+    back = read_gabril_atari(out)  # no rule given: the sidecar's
+    assert back.meta["missing_gaze"] == "invalid"
+    np.testing.assert_array_equal(back.gaze_valid, demo.gaze_valid)
 
 
 def test_nan_gaze(tmp_path):
