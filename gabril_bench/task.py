@@ -32,6 +32,9 @@ class TaskInfo:
     drop_first: bool = False
     confounded: bool = False
     val_ratio: float = 0.95  # fraction of shuffled frames used for training (official: 0.95 Atari, 0.9999 CARLA)
+    # Confounded Atari: probability that a sample shows a uniformly random action's digit instead of the
+    # previous action's (the official ``--randomness``, default 0), in training and evaluation.
+    confound_randomness: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
 
 

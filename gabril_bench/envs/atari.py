@@ -242,21 +242,35 @@ class StepCap(gym.Wrapper):
 
 
 class ConfoundDigit(gym.Wrapper):
-    """Draw the previous *chosen* action's digit (0 after reset) on every stacked frame (saturating add)."""
+    """Draw the previous *chosen* action's digit (0 after reset) on every stacked frame (saturating add).
 
-    def __init__(self, env: gym.Env):
+    With ``randomness`` p > 0 (the official ``--randomness``), every shown observation first draws
+    ``u ~ U[0, 1)`` from ``np.random.default_rng(s)``, ``s`` the seed of the last ``reset`` (the official
+    ``seed + 1000*e``), and shows ``rng.integers(n)`` (n = the action-set size) instead when ``u < p``.
+    """
+
+    def __init__(self, env: gym.Env, randomness: float = 0.0):
         super().__init__(env)
         self.prev_action = NOOP
+        self.randomness = float(randomness)
+        self._rng = np.random.default_rng(0)
+
+    def _digit(self) -> int:
+        if self.randomness > 0 and self._rng.random() < self.randomness:
+            return int(self._rng.integers(self.action_space.n))
+        return self.prev_action
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
         self.prev_action = NOOP
-        return draw_action_digits(obs, NOOP), info
+        if kwargs.get("seed") is not None:
+            self._rng = np.random.default_rng(int(kwargs["seed"]))
+        return draw_action_digits(obs, self._digit()), info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.prev_action = int(action)
-        return draw_action_digits(obs, self.prev_action), reward, terminated, truncated, info
+        return draw_action_digits(obs, self._digit()), reward, terminated, truncated, info
 
 
 class _SeedOnFirstReset(gym.Wrapper):
@@ -284,6 +298,7 @@ def make_atari_env(
     sticky_prob: float = STICKY_PROB,
     max_episode_steps: int = MAX_EPISODE_STEPS,
     confounded: bool = False,
+    confound_randomness: float = 0.0,
     fast: bool = True,
 ) -> gym.Env:
     """Build the protocol env for ``game`` (module docstring lists every step).
@@ -292,7 +307,8 @@ def make_atari_env(
     ``reset`` itself). Observations are uint8 ``(frame_stack, 84, 84)``; rewards are unclipped; an episode
     is truncated once the agent-step counter exceeds ``max_episode_steps`` (so at most
     ``max_episode_steps + 1`` steps). ``confounded=True`` adds the previous chosen action's digit to every
-    frame. ``fast=False`` reads the screen on every raw frame via the gym API (same results; for tests).
+    frame (a random action's with probability ``confound_randomness``, see :class:`ConfoundDigit`).
+    ``fast=False`` reads the screen on every raw frame via the gym API (same results; for tests).
     """
     name = canonical_game(game)
     env: gym.Env = make_base_env(name)
@@ -304,5 +320,5 @@ def make_atari_env(
     env = FrameStack(env, frame_stack)
     env = StepCap(env, max_episode_steps)
     if confounded:
-        env = ConfoundDigit(env)
+        env = ConfoundDigit(env, confound_randomness)
     return _SeedOnFirstReset(env, seed)

@@ -167,6 +167,7 @@ def evaluate_atari(
     seed: int,
     frame_stack: int = 1,
     confounded: bool = False,
+    confound_randomness: float = 0.0,
     max_episode_steps: int = MAX_EPISODE_STEPS,
     num_envs: int | None = None,
     sticky_prob: float = STICKY_PROB,
@@ -176,7 +177,8 @@ def evaluate_atari(
     """Evaluate ``policy`` on ``episodes`` protocol episodes, stepping up to ``num_envs`` envs together.
 
     ``policy`` maps uint8 ``(B, frame_stack, 84, 84)`` observations to int actions ``(B,)`` (or ``(B, A)``
-    scores, argmax-ed). With ``confounded=True`` each env draws its own previous chosen action's digit.
+    scores, argmax-ed). With ``confounded=True`` each env draws its own previous chosen action's digit (a
+    random action's with probability ``confound_randomness``, drawn from the episode's own seed).
     Returns one :class:`EpisodeResult` per episode, ordered by episode index.
 
     ``num_workers=0`` (default) steps all envs in this process, one batched policy call per step.
@@ -191,7 +193,7 @@ def evaluate_atari(
     game = canonical_game(game)
     n = max(1, min(int(num_envs or DEFAULT_NUM_ENVS), episodes))
     env_kwargs = dict(frame_stack=frame_stack, sticky_prob=sticky_prob, max_episode_steps=max_episode_steps,
-                      confounded=confounded)
+                      confounded=confounded, confound_randomness=confound_randomness)
     bar = _progress(episodes, progress, f"eval {game}")
     results: list[EpisodeResult] = []
 
@@ -291,6 +293,7 @@ def evaluate_atari_sequential(
     seed: int,
     frame_stack: int = 1,
     confounded: bool = False,
+    confound_randomness: float = 0.0,
     max_episode_steps: int = MAX_EPISODE_STEPS,
     sticky_prob: float = STICKY_PROB,
     progress: bool = True,
@@ -300,7 +303,8 @@ def evaluate_atari_sequential(
         return []
     game = canonical_game(game)
     env = make_atari_env(game, frame_stack=frame_stack, sticky_prob=sticky_prob,
-                         max_episode_steps=max_episode_steps, confounded=confounded)
+                         max_episode_steps=max_episode_steps, confounded=confounded,
+                         confound_randomness=confound_randomness)
     results: list[EpisodeResult] = []
     bar = _progress(episodes, progress, f"eval {game} (sequential)")
     try:

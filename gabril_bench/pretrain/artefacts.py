@@ -273,7 +273,8 @@ def _slice_data(kind: str, demo: Any, info: Any, episodes: int):
     from ..training.data import build_training_data
 
     part = demo.first_episodes(episodes) if episodes < demo.num_episodes else demo
-    pinfo = replace(info, val_ratio=VAL_RATIO[kind][info.domain])
+    # randomness 0: the official predictor and VQ-VAE scripts load their data with --randomness 0.0
+    pinfo = replace(info, val_ratio=VAL_RATIO[kind][info.domain], confound_randomness=0.0)
     # gaze_fraction=1: the predictor's episodes all keep their gaze (the official predictor data).
     return build_training_data(part, pinfo, seed=PRETRAIN_SEED, gaze_fraction=1.0)
 

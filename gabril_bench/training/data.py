@@ -146,6 +146,20 @@ class TrainingData:
         return self
 
 
+def random_digits(prev: np.ndarray, has_prev: np.ndarray, randomness: float, seed: int,
+                  num_actions: int) -> np.ndarray:
+    """The official ``--randomness`` of the confounded data: each sample that shows a digit, in episode
+    order, draws ``u ~ U[0, 1)`` from ``np.random.default_rng(seed)`` (the training seed); when
+    ``u < randomness`` it shows ``rng.integers(num_actions)`` instead of the previous action. The official
+    loader takes ``num_actions`` = the largest action id in the file + 1; here, in the loaded episodes."""
+    rng = np.random.default_rng(seed)
+    out = prev.copy()
+    for i in np.flatnonzero(has_prev):  # one draw per sample, a second only on a hit: a sequential stream
+        if rng.random() < randomness:
+            out[i] = rng.integers(num_actions)
+    return out
+
+
 def build_training_data(demo: DemoSet, info: TaskInfo, *, seed: int, gaze_fraction: float = 1.0,
                         mask_params: dict[str, Any] | None = None) -> TrainingData:
     """Turn a demo set into training tensors for one training seed (see module docstring)."""
@@ -161,6 +175,8 @@ def build_training_data(demo: DemoSet, info: TaskInfo, *, seed: int, gaze_fracti
     if info.confounded:
         has_prev = t_in_ep >= 1
         prev[has_prev] = np.asarray(actions)[np.nonzero(has_prev)[0] - 1]
+        if info.confound_randomness > 0:
+            prev = random_digits(prev, has_prev, info.confound_randomness, seed, int(np.max(actions)) + 1)
     keep = t_in_ep >= 1 if info.drop_first else np.ones(len(t_in_ep), dtype=bool)
     keep_idx = np.nonzero(keep)[0]
     n = len(keep_idx)

@@ -122,3 +122,31 @@ SUITES += [
               tasks=tuple(t.name for g in SCALING_GAMES for t in scaling_tasks(g, "episodes")),
               methods=("bc", "gabril"), seeds=tuple(range(8)), budget="paper"),
 ]
+
+
+# ---------------------------------------------------------------------------------------------------
+# Confounder randomness (the official ``--randomness``, default 0.0): in the confounded variant each
+# sample shows a uniformly random action's digit with probability p instead of the previous action's,
+# in the training data (drawn from the training seed) and at evaluation (from each episode's seed).
+# Option ``randomness`` of a confounded task; ids ``<Game>-confounded-rand<p>-v0``. The 30 default tasks
+# have no such option (p = 0), so their identities are unchanged.
+# ---------------------------------------------------------------------------------------------------
+RANDOMNESS_LEVELS = (0.1, 0.25, 0.5)
+
+
+def randomness_task(game: str, randomness: float) -> TaskSpec:
+    """The confounded ``game`` task whose digit is a random action's with probability ``randomness``."""
+    p = float(randomness)
+    if not 0.0 <= p <= 1.0:
+        raise ValueError(f"randomness must be in [0, 1], got {randomness}")
+    return TaskSpec(
+        name=f"{game}-confounded-rand{p:g}-{VERSION}", version=VERSION,
+        summary=f"Atari {game}, confounded; the digit shows a random action with probability {p:g} "
+                "(official --randomness)",
+        factory="gabril_bench_tasks.atari.task:AtariTask", domain="atari",
+        options={"game": game, "variant": "confounded", "randomness": p},
+        tags=("atari", "confounded", "randomness"),
+    )
+
+
+TASKS += [randomness_task(game, p) for game in GAMES for p in RANDOMNESS_LEVELS]

@@ -23,13 +23,16 @@ class AtariTask:
         self.stack: int = int(spec.options.get("stack", FRAME_STACK))
         # How the reader treats missing gaze in a real file: None = official clipping (or the file's sidecar)
         self.missing_gaze: str | None = spec.options.get("missing_gaze")
+        # The official --randomness: a confounded sample shows a random action's digit with this probability.
+        self.randomness: float = float(spec.options.get("randomness", 0.0))
 
     def info(self) -> TaskInfo:
         from gabril_bench.envs.atari import num_actions
 
         return TaskInfo(domain="atari", obs_shape=(self.stack, 84, 84), discrete=True,
                         num_actions=num_actions(self.game), name=self.spec.name, drop_first=True,
-                        confounded=self.variant == "confounded", val_ratio=0.95)
+                        confounded=self.variant == "confounded", val_ratio=0.95,
+                        confound_randomness=self.randomness)
 
     def availability(self) -> tuple[bool, str]:
         return True, ""
@@ -97,5 +100,6 @@ class AtariTask:
         from gabril_bench.envs.vector_eval import evaluate_atari
 
         return evaluate_atari(policy, self.game, episodes=episodes, seed=seed, frame_stack=self.stack,
-                              confounded=self.variant == "confounded", max_episode_steps=max_steps or 5000,
+                              confounded=self.variant == "confounded", confound_randomness=self.randomness,
+                              max_episode_steps=max_steps or 5000,
                               progress=progress)

@@ -111,3 +111,11 @@ def test_action_statistics_expose_a_copying_policy():
                         for r in rs]
     assert stats(vec) == stats(seq)
     assert all(rate < 1.0 and share < 1.0 and top in range(4) for rate, share, top in stats(vec))
+
+
+def test_vector_equals_sequential_with_confounder_randomness():
+    kw = dict(episodes=3, seed=4, frame_stack=1, confounded=True, max_episode_steps=40, progress=False)
+    rand = {**kw, "confound_randomness": 0.5}
+    vec = evaluate_atari(HashPolicy(18), "Alien", num_envs=2, **rand)
+    assert key(vec) == key(evaluate_atari_sequential(HashPolicy(18), "Alien", **rand))
+    assert key(vec) != key(evaluate_atari(HashPolicy(18), "Alien", num_envs=2, **kw))  # the random digits matter
