@@ -97,6 +97,7 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
     from ..report.degenerate import entry_flags, footnote
     from ..report.settings import gaze_settings_line
     from ..report.tables import abc_table, completeness_problems, render_variant, score_table
+    from ..runner.intermediate import checkpoint_note
     from ..stats.scaling import split_scaling
 
     if fmt == "json":
@@ -137,7 +138,8 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
                 + ("  ** SYNTHETIC demonstrations, not the paper's human data **" if "synthetic" in scores.sources
                    else ""),
                 f"budget: {budget_line(block)}; seeds per cell: {seeds}; evaluation episodes per seed: "
-                f"{episodes}; checkpoint: final epoch; score = mean over seeds of per-seed episode means",
+                f"{episodes}; {checkpoint_note(store, block['cell'].unique())}; score = mean over seeds of "
+                "per-seed episode means",
                 "ABC = (Score(M) - Score(BC)) / Score(BC) per game; Mean/Median across games"
                 + ("; paper values in parentheses" if compare_paper else "")]
         settings = gaze_settings_line(block)

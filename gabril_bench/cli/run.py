@@ -23,6 +23,10 @@ def add_grid_arguments(p: argparse.ArgumentParser) -> None:
                         "docs/budgets.md); part of the cell identity")
     p.add_argument("--eval-episodes", type=int, default=None, help="override the budget's evaluation episodes")
     p.add_argument("--eval-max-steps", type=int, default=None, help="override the budget's evaluation step cap")
+    p.add_argument("--eval-every", type=int, default=None, metavar="N",
+                   help="also evaluate every N epochs (the official script: 100), storing those scores beside the "
+                        "final ones (intermediate_episodes.csv); the report uses the final checkpoint; part of the "
+                        "cell identity only when given")
     p.add_argument("--data-root", default=None, help="demonstration data root (else $GABRIL_BENCH_DATA)")
     p.add_argument("--store", default="results/default", help="result store folder (default results/default)")
 
@@ -145,7 +149,7 @@ def resolve_grid_args(args: argparse.Namespace) -> dict:
 
         with open(args.config) as fh:
             cfg = yaml.safe_load(fh) or {}
-        unknown = set(cfg) - {"tasks", "methods", "seeds", "budget", "eval_episodes", "eval_max_steps",
+        unknown = set(cfg) - {"tasks", "methods", "seeds", "budget", "eval_episodes", "eval_max_steps", "eval_every",
                               "epochs", "precision", "data_root", "store"}
         if unknown:
             raise ConfigError(f"{args.config}: unknown keys {sorted(unknown)}")
@@ -170,7 +174,7 @@ def resolve_grid_args(args: argparse.Namespace) -> dict:
     pairs = tuple(suite.pairs) if suite and suite.pairs and not get("methods") else ()
     return {"tasks": tasks, "methods": methods, "seeds": seeds, "budget": budget, "pairs": pairs,
             "eval_episodes": get("eval_episodes"), "eval_max_steps": get("eval_max_steps"),
-            "epochs": get("epochs"), "precision": get("precision"), "data_root": get("data_root"), "store": store}
+            "eval_every": get("eval_every"), "epochs": get("epochs"), "precision": get("precision"), "data_root": get("data_root"), "store": store}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -182,7 +186,7 @@ def run(args: argparse.Namespace) -> int:
     cells = expand_grid(grid["tasks"], grid["methods"], grid["seeds"], grid["budget"],
                         eval_episodes=grid["eval_episodes"], eval_max_steps=grid["eval_max_steps"],
                         data_root=grid["data_root"], epochs=grid["epochs"],
-                        precision=grid["precision"])
+                        precision=grid["precision"], eval_every=grid["eval_every"])
     if grid["pairs"]:
         cells = keep_pairs(cells, grid["pairs"])
     store = ResultStore(grid["store"])

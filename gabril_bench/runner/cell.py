@@ -159,11 +159,17 @@ def execute_cell(spec: dict[str, Any], store: ResultStore, *, progress: bool = T
     torch.manual_seed(int(spec["seed"]))
     method = method_cls(params, info, artefacts)
     cell_dir = store.cell_dir(spec["key"])
+    from .intermediate import intermediate_evaluator
+
+    # Off unless the cell's eval asks for it ("every": N epochs); its rows go beside the final ones.
+    on_epoch = intermediate_evaluator(spec, task=task, tspec=tspec, demo=demo, method=method, device=dev,
+                                      cell_dir=cell_dir, epochs=budget.epochs,
+                                      fresh=not (cell_dir / STATE_FILE).exists(), progress=progress)
     # Per-epoch training state in the cell folder: a preempted, killed or requeued attempt resumes from it.
     result = train_method(method, data, optim=optim_for(info.domain, budget), budget=budget,
                           seed=int(spec["seed"]), device=dev, progress=progress,
                           log_path=cell_dir / "train_log.csv", state_path=cell_dir / STATE_FILE,
-                          state_tag=spec["key"], precision=budget.precision)
+                          state_tag=spec["key"], precision=budget.precision, on_epoch=on_epoch)
     save_checkpoint(cell_dir / "policy.pt", method, spec)
     policy = policy_fn(method, dev)
     policy.checkpoint_path = str(cell_dir / "policy.pt")  # for evaluators that run the policy out of process

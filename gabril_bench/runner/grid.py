@@ -219,12 +219,18 @@ class Cell:
 def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: str,
                 *, eval_episodes: int | None = None, eval_max_steps: int | None = None,
                 data_root: str | None = None, with_data_identity: bool = True,
-                epochs: int | None = None, precision: str | None = None) -> list[Cell]:
+                epochs: int | None = None, precision: str | None = None,
+                eval_every: int | None = None) -> list[Cell]:
     """All cells of the grid; methods incompatible with a task's domain are skipped.
 
     ``epochs`` overrides the budget's training epochs and ``precision`` its training precision (``fp32`` or
     ``bf16``; each budget has its own default); the resolved budget is part of each cell's identity.
+    ``eval_every`` also evaluates every that many epochs (:mod:`gabril_bench.runner.intermediate`); only
+    then does the cell's ``eval`` identity hold ``"every"``.
     """
+    if eval_every is not None and int(eval_every) < 1:
+        raise ConfigError(f"eval_every must be a positive number of epochs, got {eval_every!r}")
+    evaluation_extra = {"every": int(eval_every)} if eval_every else {}
     train: dict[str, Any] = {}
     if epochs is not None:
         if int(epochs) < 1:
@@ -258,7 +264,7 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
                     task=tspec.name, task_version=tspec.version, method=mspec.name,
                     method_version=mspec.version, params=params, seed=seed, budget=b.name,
                     eval={"episodes": eval_episodes or b.eval_episodes,
-                          "max_steps": eval_max_steps or b.eval_max_steps},
+                          "max_steps": eval_max_steps or b.eval_max_steps, **evaluation_extra},
                     data=data_identity, train=train,
                 ))
     return cells
