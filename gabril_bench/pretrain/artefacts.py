@@ -50,7 +50,8 @@ from ..registry import MethodRequirements
 from ..training.budgets import PREDICTOR_OPTIM, VQVAE_OPTIM, Budget
 from .fit import FitConfig
 
-ARTEFACT_VERSION = 1
+#: 2: orthogonal init of the predictor and VQ-VAE (the official Encoder/Decoder constructors apply it)
+ARTEFACT_VERSION = 2
 PRETRAIN_SEED = 1  # notes 8.16: always seed 1, shared by all policy seeds
 GAZE_PREDICTOR = "gaze_predictor"
 VQVAE = "vqvae"
@@ -274,7 +275,8 @@ def _slice_data(kind: str, demo: Any, info: Any, episodes: int):
     from ..training.data import build_training_data
 
     part = demo.first_episodes(episodes) if episodes < demo.num_episodes else demo
-    pinfo = replace(info, val_ratio=VAL_RATIO[kind][info.domain])
+    # randomness 0: the official predictor and VQ-VAE scripts load their data with --randomness 0.0
+    pinfo = replace(info, val_ratio=VAL_RATIO[kind][info.domain], confound_randomness=0.0)
     # gaze_fraction=1: the predictor's episodes all keep their gaze (the official predictor data).
     return build_training_data(part, pinfo, seed=PRETRAIN_SEED, gaze_fraction=1.0)
 

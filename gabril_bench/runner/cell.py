@@ -19,7 +19,7 @@ import time
 import traceback
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .. import __version__, registry
 from ..atomic import atomic_write_bytes, clean_temp_files
@@ -27,6 +27,9 @@ from ..errors import DamagedCellError, StoreError
 from .data_request import cell_budget, data_request_for  # noqa: F401 - re-exported: callers import them here
 from .grid import Cell, installed_version
 from .store import STATUS_DAMAGED, STATUS_DONE, STATUS_FAILED, STATUS_PENDING, STATUS_RUNNING, ResultStore
+
+if TYPE_CHECKING:
+    from ..training.budgets import Budget
 
 #: Version of the spec.json layout: 2 records the method's distribution version.
 SPEC_VERSION = 2
@@ -217,11 +220,17 @@ def _execute_cell(spec: dict[str, Any], store: ResultStore, budget: Budget, *, p
     torch.manual_seed(int(spec["seed"]))
     method = method_cls(params, info, artefacts)
     cell_dir = store.cell_dir(spec["key"])
+    from .intermediate import intermediate_evaluator
+
+    # Off unless the cell's eval asks for it ("every": N epochs); its rows go beside the final ones.
+    on_epoch = intermediate_evaluator(spec, task=task, tspec=tspec, demo=demo, method=method, device=dev,
+                                      cell_dir=cell_dir, epochs=budget.epochs,
+                                      fresh=not (cell_dir / STATE_FILE).exists(), progress=progress)
     # Per-epoch training state in the cell folder: a preempted, killed or requeued attempt resumes from it.
     result = train_method(method, data, optim=optim_for(info.domain, budget), budget=budget,
                           seed=int(spec["seed"]), device=dev, progress=progress,
                           log_path=cell_dir / "train_log.csv", state_path=cell_dir / STATE_FILE,
-                          state_tag=spec["key"], precision=budget.precision)
+                          state_tag=spec["key"], precision=budget.precision, on_epoch=on_epoch)
     check_finite_weights(method)
     # Human gaze is for training only: poison it before the policy plays, so a method that kept a reference to
     # its training data fails loudly here instead of reading gaze at test time.

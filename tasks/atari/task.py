@@ -21,13 +21,18 @@ class AtariTask:
         self.game: str = spec.options["game"]
         self.variant: str = spec.options["variant"]
         self.stack: int = int(spec.options.get("stack", FRAME_STACK))
+        # How the reader treats missing gaze in a real file: None = official clipping (or the file's sidecar)
+        self.missing_gaze: str | None = spec.options.get("missing_gaze")
+        # The official --randomness: a confounded sample shows a random action's digit with this probability.
+        self.randomness: float = float(spec.options.get("randomness", 0.0))
 
     def info(self) -> TaskInfo:
         from gabril_bench.envs.atari import num_actions
 
         return TaskInfo(domain="atari", obs_shape=(self.stack, 84, 84), discrete=True,
                         num_actions=num_actions(self.game), name=self.spec.name, drop_first=True,
-                        confounded=self.variant == "confounded", val_ratio=0.95)
+                        confounded=self.variant == "confounded", val_ratio=0.95,
+                        confound_randomness=self.randomness)
 
     def availability(self) -> tuple[bool, str]:
         return True, ""
@@ -49,9 +54,12 @@ class AtariTask:
     def data_identity(self, request: DataRequest) -> dict[str, Any]:
         path = self._real_file(request)
         if path is not None:
+            from gabril_bench.data.gabril_atari import missing_gaze_rule
+
             st = path.stat()
             return {"source": "real", "file": path.name, "bytes": st.st_size,
-                    "num_episodes": request.num_episodes, "gaze_fraction": request.gaze_fraction}
+                    "num_episodes": request.num_episodes, "gaze_fraction": request.gaze_fraction,
+                    "missing_gaze": missing_gaze_rule(path, self.missing_gaze)}
         try:
             from gabril_bench.synthetic.generate import GENERATOR_VERSION
         except ImportError:
@@ -78,7 +86,8 @@ class AtariTask:
             s = self._synthetic_settings(request)
             path = ensure_synthetic_dataset(self.game, episodes=s["episodes"], seed=s["seed"],
                                             max_steps=s["max_steps"], data_root=request.data_root, progress=progress)
-        demo = read_gabril_atari(path, clip_gaze=True)  # the official loader clips gaze to [0, 1]
+        # the official loader clips gaze to [0, 1]; missing_gaze="invalid" marks values <= -1 missing instead
+        demo = read_gabril_atari(path, clip_gaze=True, missing_gaze=self.missing_gaze)
         if synthetic:  # the cache may hold a larger file; its first episodes are the requested set
             n = s["episodes"]
         else:
@@ -91,5 +100,6 @@ class AtariTask:
         from gabril_bench.envs.vector_eval import evaluate_atari
 
         return evaluate_atari(policy, self.game, episodes=episodes, seed=seed, frame_stack=self.stack,
-                              confounded=self.variant == "confounded", max_episode_steps=max_steps or 5000,
+                              confounded=self.variant == "confounded", confound_randomness=self.randomness,
+                              max_episode_steps=max_steps or 5000,
                               progress=progress)
