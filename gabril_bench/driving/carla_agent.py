@@ -18,14 +18,16 @@ Per tick, as the official GABRIL-CARLA BC agent does it:
    (``brake_mode="continuous"``, a corrected option); hand_brake = v3 > 0.5; reverse = v4 > 0.5;
    manual_gear_shift = False (forced, as the leaderboard does); gear = int(v6).
 
-Step counting. The official agent meant "brake for the first 9 ticks, give up after 100 s of simulated
-time" (step counter < 10 -> full-brake no-op; counter > fps*100 -> raise), but its counter is
-incremented twice per tick (once in its ``run_step``, once in the base ``__call__``). So in the official
+Step counting. The official agent's checks read "brake while the step counter is < 10, give up once it
+is > fps*100" (official ``my_agents/bc_agent.py``), but its counter is incremented twice per tick (once
+in its ``run_step``, once in the base ``__call__``, ``my_agents/autonomous_agent.py``). So in the official
 runs the first **5** ticks are no-ops and the agent raises "failed to finish" at tick **1001** (about 50 s
 at 20 FPS), which the leaderboard records as "Failed - Agent crashed" and scores on the completion
-reached so far. ``step_counting="single"`` (the default here) counts each tick once: ticks 1-9 are
-no-ops and the agent gives up at tick 2001 (100 s). ``step_counting="official_double"`` reproduces the
-official behaviour exactly. ``give_up_seconds: null`` in the conf file disables giving up.
+reached so far. ``step_counting="official_double"`` (the default, and what the launcher writes into every
+agent conf) reproduces that exactly. ``step_counting="single"`` (an option: what the official checks
+appear to intend) counts each tick once: ticks 1-9 are no-ops and the agent gives up at tick 2001
+(100 s), which raises route completion and driving score on slow runs. ``give_up_seconds: null`` in the
+conf file disables giving up.
 
 Conf file (YAML; ``--agent-config``): ``checkpoint`` (path handed to the policy loader) plus the fields of
 :class:`AgentOptions`. The policy loader is ``gabril_bench.training.checkpoint:load_policy`` unless the
@@ -48,7 +50,9 @@ from gabril_bench.errors import ConfigError  # absolute: the evaluator imports t
 
 DEFAULT_LOADER = "gabril_bench.training.checkpoint:load_policy"
 BRAKE_MODES = ("faithful", "continuous")
-STEP_COUNTINGS = ("single", "official_double")
+STEP_COUNTINGS = ("official_double", "single")
+#: The official agent's counting (two steps per tick); the launcher writes it into every agent conf.
+DEFAULT_STEP_COUNTING = "official_double"
 ACTION_DIM = 7
 
 
@@ -83,7 +87,7 @@ class AgentOptions:
     loader: str | None = None  # "module:function"; default DEFAULT_LOADER
     policy_options: dict[str, Any] = field(default_factory=dict)
     brake_mode: str = "faithful"
-    step_counting: str = "single"
+    step_counting: str = DEFAULT_STEP_COUNTING
     stack: int = 2
     grayscale: bool = True
     obs_width: int = 320
@@ -229,7 +233,7 @@ class StepSchedule:
     agent's second increment in the base ``__call__``), so the checks see 2n-1 at tick n.
     """
 
-    def __init__(self, counting: str = "single", *, fps: float = 20.0, warmup_threshold: int = 10,
+    def __init__(self, counting: str = DEFAULT_STEP_COUNTING, *, fps: float = 20.0, warmup_threshold: int = 10,
                  give_up_seconds: float | None = 100.0):
         if counting not in STEP_COUNTINGS:
             raise ConfigError(f"step_counting {counting!r} is invalid; choose one of {', '.join(STEP_COUNTINGS)}")

@@ -190,7 +190,8 @@ def launch_route(
     """Evaluate ``checkpoint`` on one route with one seed; return the parsed :class:`RouteRun`.
 
     ``out_dir`` receives ``agent_config.yaml``, ``results.json``, ``live_results.txt``,
-    ``agent_log.json`` and ``evaluator.log``. ``runner`` is called like :func:`subprocess.run`
+    ``agent_log.json`` and ``evaluator.log``. The agent conf gets ``step_counting: official_double`` (the
+    official agent's two steps per tick) unless ``agent_options`` names another ``step_counting``. ``runner`` is called like :func:`subprocess.run`
     (``runner(cmd, env=..., cwd=..., stdout=..., stderr=..., timeout=..., check=False)``) so tests can
     inject a fake. The run's ``extra`` holds the return code, the command and the agent's tick log.
     Raises :class:`~gabril_bench.errors.UnavailableError` when CARLA is not usable (checked first unless
@@ -209,7 +210,11 @@ def launch_route(
     for stale in (results_json, agent_log):  # never read a previous run's files
         if stale.exists():
             stale.unlink()
-    options = {"agent_log": str(agent_log), "route_id": str(route_id), "seed": int(seed), **(agent_options or {})}
+    from .carla_agent import DEFAULT_STEP_COUNTING
+
+    # Written explicitly (not left to the agent's default) so every conf records how its steps were counted.
+    options = {"agent_log": str(agent_log), "route_id": str(route_id), "seed": int(seed),
+               "step_counting": DEFAULT_STEP_COUNTING, **(agent_options or {})}
     agent_config = write_agent_config(out / AGENT_CONFIG_NAME, Path(checkpoint), **options)
     cmd = build_command(config, route_id=route_id, seed=seed, agent_config=agent_config, results_json=results_json,
                         live_results=out / LIVE_RESULTS_NAME)

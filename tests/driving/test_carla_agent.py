@@ -136,12 +136,25 @@ def test_official_double_step_counting():
     assert all(never.tick() != "give_up" for _ in range(3000))
 
 
+def test_default_step_counting_is_the_official_double_count():
+    """Official bc_agent.py + autonomous_agent.py: two increments per tick -> 5 no-op ticks, gives up at 1001."""
+    assert AgentOptions().step_counting == "official_double"
+    assert StepSchedule().counting == "official_double"
+    adapter = DrivingPolicyAdapter(FakePolicy(), AgentOptions())
+    img = bgra(5, 5, 5, h=180, w=320)
+    outs = [adapter.step(img) for _ in range(1000)]
+    assert all(o == noop_control() for o in outs[:5]) and outs[5] != noop_control()
+    assert adapter.stats()["warmup_ticks"] == 5
+    with pytest.raises(AgentGaveUp):  # tick 1001: counter 2001 > 20 fps x 100 s (about 50 s simulated)
+        adapter.step(img)
+
+
 def test_adapter_feeds_policy_and_warms_up():
     policy = FakePolicy()
-    adapter = DrivingPolicyAdapter(policy, AgentOptions())
+    adapter = DrivingPolicyAdapter(policy, AgentOptions(step_counting="single"))
     frames = [bgra(v, v, v) for v in (30, 60, 90)]
     outs = [adapter.step(frames[i % 3]) for i in range(10)]
-    assert all(o == noop_control() for o in outs[:9])  # counter < 10
+    assert all(o == noop_control() for o in outs[:9])  # single counting: counter < 10 for 9 ticks
     assert outs[9] == VehicleControlData(throttle=0.5, steer=pytest.approx(0.1), brake=0.0, gear=1)
     assert len(policy.inputs) == 10  # the policy runs on warm-up ticks too, as in the official agent
     first, second = policy.inputs[0], policy.inputs[1]

@@ -184,15 +184,28 @@ def test_launch_route_end_to_end_with_fake_evaluator(tmp_path, seed_data_provide
     expected_seed = 400 if seed_data_provider else 2000  # only the wrapper reseeds CarlaDataProvider
     assert fake["draw"] == int(np.random.RandomState(expected_seed).randint(1 << 30))
     assert fake["sensors"][0]["id"] == "rgb_front" and fake["sensors"][0]["fov"] == 60
-    assert fake["controls"] == [0.0] * 9 + [pytest.approx(0.7)] * 3  # 9 warm-up ticks, then the policy
+    # official step counting (two per tick): 5 warm-up ticks, then the policy
+    assert fake["controls"] == [0.0] * 5 + [pytest.approx(0.7)] * 7
+    assert "step_counting: official_double" in (out / "agent_config.yaml").read_text()
     assert run.route_id == "3100" and run.seed == 400
     assert run.status == "Failed - Agent crashed" and run.agent_crashed
     assert run.route_completion == 42.0 and run.driving_score == pytest.approx(25.2)
     assert run.score_check == "ok"
     assert run.route_length_m == 812.5
     assert run.extra["returncode"] == 0
-    assert run.extra["agent"]["ticks"] == 12 and run.extra["agent"]["warmup_ticks"] == 9
+    assert run.extra["agent"]["ticks"] == 12 and run.extra["agent"]["warmup_ticks"] == 5
+    assert run.extra["agent"]["step_counting"] == "official_double"
     assert (out / "evaluator.log").is_file() and (out / "agent_config.yaml").is_file()
+
+
+def test_launch_route_single_step_counting_option(tmp_path):
+    cfg = config(tmp_path)
+    out = tmp_path / "out"
+    launch_route(cfg, "3100", 400, tmp_path / "policy.pt", out, check_server=False,
+                 agent_options={"loader": "fake_policy:load", "step_counting": "single"}, timeout_s=120)
+    fake = json.loads((out / "fake_eval.json").read_text())
+    assert fake["controls"] == [0.0] * 9 + [pytest.approx(0.7)] * 3  # one step per tick: 9 warm-up ticks
+    assert "step_counting: single" in (out / "agent_config.yaml").read_text()
 
 
 def test_launch_route_with_fake_runner(tmp_path):
