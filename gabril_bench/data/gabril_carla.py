@@ -17,13 +17,18 @@ Reading (:func:`read_gabril_carla`):
 - ``grayscale=True`` gives the plain mean of R, G, B truncated to uint8 (as the official loader; not
   luminance weights). ``grayscale=False`` keeps ``(N, H, W, 3)`` RGB.
 - Gaze columns 0-1 are clipped to [0, 1] (as the official loader does; no error for off-screen).
-- **Validity (our choice; the official loader treats every sample as valid).** A sample is *held*, and
-  ``gaze_valid`` is False, when its third entry equals the previous sample's third entry: the recorder
-  did not get a new sample that step. When the third entry counts steps from 0 this is the same as
-  "third entry != its own index t", and it also holds if the recorder's step counter starts elsewhere
-  or advances by more than one per step. Step 0 is invalid only when it is the recorder's initial
-  placeholder ``(0.5, 0.5, 0)``. Two-column gaze (no third entry) is all valid. The mask builder can
-  still use held samples: ``gaze_xy`` keeps their (held) coordinates.
+- **Held samples** (``held_gaze``). The recorder writes sample-and-hold: when the tracker has no new
+  sample, the tuple repeats the last valid one. ``held_gaze="valid"`` (the default, as the official
+  loader and training script: every recorded sample is used, held ones and the initial placeholder
+  included) marks them valid. ``held_gaze="invalid"`` (an option) marks a sample *held*, ``gaze_valid``
+  False, when its third entry equals the previous sample's third entry: the recorder did not get a new
+  sample that step. When the third entry counts steps from 0 this is the same as "third entry != its own
+  index t", and it also holds if the recorder's step counter starts elsewhere or advances by more than
+  one per step; step 0 is then invalid only when it is the recorder's initial placeholder
+  ``(0.5, 0.5, 0)``. Either way ``gaze_xy`` keeps the held coordinates (the masks are built from them);
+  what differs is which frames the gaze losses (GABRIL, GRIL, Contrastive, CGL) regularise. A ``None``
+  sample (the official recorder never writes one) is invalid under both rules. Two-column gaze (no third
+  entry) has no held samples. ``meta["held_gaze"]`` records the rule.
 - Returns are the run's ``score_composed`` (driving score) when ``stats.json`` has one, else NaN.
 - ``meta["episodes"]``: one dict per episode with ``route``, ``seed``, ``path``, ``length``,
   ``timestamps`` (list of floats) and ``stats`` (the stats.json content or None).
@@ -45,12 +50,22 @@ from .demos import DemoSet
 from .safe_load import atomic_save, atomic_write_text, safe_load
 
 __all__ = ["read_gabril_carla", "write_gabril_carla_episode", "gabril_carla_episode_dir", "list_carla_episodes",
-           "ACTION_NAMES"]
+           "ACTION_NAMES", "HELD_GAZE", "DEFAULT_HELD_GAZE"]
 
 ACTION_NAMES = ("throttle", "steer", "brake", "hand_brake", "reverse", "manual_gear_shift", "gear")
 _ROUTE_RE = re.compile(r"route_(\d+)$")
 _SEED_RE = re.compile(r"seed_(\d+)$")
 _FILES = ("observations.pt", "actions.pt", "gaze.pt")
+#: Rules for sample-and-hold gaze: "valid" (the official code uses every sample) or "invalid" (marked missing).
+HELD_GAZE = ("valid", "invalid")
+DEFAULT_HELD_GAZE = "valid"
+
+
+def check_held_gaze(rule: str) -> str:
+    """``rule`` if it is one of :data:`HELD_GAZE`, else DataFormatError naming the choices."""
+    if rule not in HELD_GAZE:
+        raise DataFormatError(f"held_gaze must be one of {', '.join(HELD_GAZE)}, got {rule!r}")
+    return rule
 
 
 def gabril_carla_episode_dir(root: str | os.PathLike, route: int | str, seed: int | str) -> Path:
@@ -101,15 +116,19 @@ def _numbered(folder: Path, pattern: re.Pattern) -> dict[int, Path]:
 
 # ------------------------------------------------------------------------------------ reading
 def read_gabril_carla(root: str | os.PathLike, *, routes: Sequence[int | str] | None = None,
-                      seeds: Sequence[int | str] | None = None, grayscale: bool = True) -> DemoSet:
+                      seeds: Sequence[int | str] | None = None, grayscale: bool = True,
+                      held_gaze: str = DEFAULT_HELD_GAZE) -> DemoSet:
     """Read ``<root>/route_<id>/seed_<s>/`` episodes into one :class:`DemoSet` (see the module doc).
+
+    ``held_gaze``: "valid" (default, official: held samples count as gaze) or "invalid" (marked missing).
 
     Raises:
         DataNotFoundError: missing folders or files.
         DataFormatError: an unsafe, corrupt or inconsistent file (the message names it).
     """
+    check_held_gaze(held_gaze)
     listing = list_carla_episodes(root, routes=routes, seeds=seeds)
-    episodes = [_read_episode(folder, grayscale) for _, _, folder in listing]
+    episodes = [_read_episode(folder, grayscale, held_gaze) for _, _, folder in listing]
     shapes = {e["frames"].shape[1:] for e in episodes}
     if len(shapes) > 1:
         raise DataFormatError(f"{root}: episodes have different frame shapes {sorted(shapes)}; they must agree")
@@ -127,18 +146,18 @@ def read_gabril_carla(root: str | os.PathLike, *, routes: Sequence[int | str] | 
         terminated=terminated, truncated=np.zeros_like(terminated),
         meta={"format": "gabril-carla", "domain": "driving", "source": "human",
               "path": str(root), "grayscale": grayscale, "action_names": list(ACTION_NAMES),
-              "frame_rate": 20, "episodes": ep_meta},
+              "frame_rate": 20, "held_gaze": held_gaze, "episodes": ep_meta},
     )
 
 
-def _read_episode(folder: Path, grayscale: bool) -> dict[str, Any]:
+def _read_episode(folder: Path, grayscale: bool, held_gaze: str = DEFAULT_HELD_GAZE) -> dict[str, Any]:
     for name in _FILES:
         if not (folder / name).is_file():
             raise DataNotFoundError(f"{folder}: missing {name}; an episode folder needs {list(_FILES)}")
     frames = _frames(safe_load(folder / "observations.pt"), folder / "observations.pt")
     t = len(frames)
     actions, timestamps = _actions(safe_load(folder / "actions.pt"), folder / "actions.pt", t)
-    gaze_xy, gaze_valid = _gaze(safe_load(folder / "gaze.pt"), folder / "gaze.pt", t)
+    gaze_xy, gaze_valid = _gaze(safe_load(folder / "gaze.pt"), folder / "gaze.pt", t, held_gaze)
     stats = _stats(folder / "stats.json")
     if grayscale:
         frames = (frames.sum(axis=-1, dtype=np.uint16) // 3).astype(np.uint8)  # == trunc(mean(R, G, B))
@@ -174,7 +193,7 @@ def _actions(obj: Any, where: Path, t: int) -> tuple[np.ndarray, list[float]]:
     return a, ts
 
 
-def _gaze(obj: Any, where: Path, t: int) -> tuple[np.ndarray, np.ndarray]:
+def _gaze(obj: Any, where: Path, t: int, held_gaze: str = DEFAULT_HELD_GAZE) -> tuple[np.ndarray, np.ndarray]:
     """List of (x, y, step_of_last_valid) -> clipped (T, 2) float32 and the validity rule of the module doc."""
     if isinstance(obj, np.ndarray):
         rows = obj.tolist() if obj.ndim == 2 else None
@@ -204,6 +223,8 @@ def _gaze(obj: Any, where: Path, t: int) -> tuple[np.ndarray, np.ndarray]:
     if not np.isfinite(xy).all():
         raise DataFormatError(f"{where}: gaze holds NaN/inf (first at step {int(np.flatnonzero(~np.isfinite(xy).all(1))[0])})")
     valid = present.copy()
+    if held_gaze == "valid":  # the official loader: every recorded sample is gaze
+        return np.clip(xy, 0.0, 1.0).astype(np.float32), valid
     have = np.isfinite(step)
     held = np.zeros(t, dtype=bool)
     held[1:] = have[1:] & have[:-1] & (step[1:] == step[:-1])

@@ -35,7 +35,7 @@ from typing import Any
 
 from ..errors import DataFormatError, UnavailableError
 from .carla_config import CarlaConfig, check_carla_server
-from .score import RouteRun
+from .score import DEFAULT_SCORING, RouteRun, min_speed_penalty_for
 
 AGENT_FILE = Path(__file__).with_name("carla_agent.py")
 EVALUATOR_MODULE = "leaderboard.leaderboard_evaluator"
@@ -186,17 +186,21 @@ def launch_route(
     agent_options: Mapping[str, Any] | None = None,
     timeout_s: float | None = None,
     check_server: bool = True,
+    scoring: str = DEFAULT_SCORING,
 ) -> RouteRun:
     """Evaluate ``checkpoint`` on one route with one seed; return the parsed :class:`RouteRun`.
 
     ``out_dir`` receives ``agent_config.yaml``, ``results.json``, ``live_results.txt``,
     ``agent_log.json`` and ``evaluator.log``. The agent conf gets ``step_counting: official_double`` (the
-    official agent's two steps per tick) unless ``agent_options`` names another ``step_counting``. ``runner`` is called like :func:`subprocess.run`
+    official agent's two steps per tick) unless ``agent_options`` names another ``step_counting``. The run is
+    scored by ``scoring``: ``"official"`` (default; min-speed penalty applied, as the official runner's
+    statistics manager) or ``"bench2drive"`` (dropped), whichever rule the evaluator's own file used. ``runner`` is called like :func:`subprocess.run`
     (``runner(cmd, env=..., cwd=..., stdout=..., stderr=..., timeout=..., check=False)``) so tests can
     inject a fake. The run's ``extra`` holds the return code, the command and the agent's tick log.
     Raises :class:`~gabril_bench.errors.UnavailableError` when CARLA is not usable (checked first unless
     ``check_server=False``) or when the evaluator wrote no route record.
     """
+    min_speed_penalty_for(scoring)  # an unknown rule fails before the simulator starts
     if check_server:
         ok, reason = check_carla_server(config)
         if not ok:
@@ -230,7 +234,7 @@ def launch_route(
             returncode = None
             log.write(f"\n[gabril-bench] evaluator killed after {timeout_s} s\n")
     try:
-        results = parse_results(results_json, seed=int(seed))
+        results = parse_results(results_json, seed=int(seed), scoring=scoring)
     except DataFormatError as exc:
         raise UnavailableError(
             f"the evaluator (exit code {returncode}) left no usable results for route {route_id} seed {seed}: "

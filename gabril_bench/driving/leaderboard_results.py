@@ -14,8 +14,10 @@ Each record becomes a :class:`~gabril_bench.driving.score.RouteRun`. Infractions
 messages; the percentages of ``outside_route_lanes`` and ``min_speed_infractions`` are parsed from them.
 The driving score is recomputed with :func:`~gabril_bench.driving.score.driving_score` and compared
 with ``score_composed``: a difference is flagged in ``RouteRun.score_check`` (and warned about), never
-raised. A match only with the min-speed penalty off (Bench2Drive's statistics manager) is accepted as
-``"ok-bench2drive"`` and the run is then scored that way.
+raised. A match only with the min-speed penalty off (a file written by Bench2Drive's statistics manager) is
+accepted as ``"ok-bench2drive"``. Either way the run is then **scored by ``scoring``**, not by the rule the
+file used: ``"official"`` (the default: the official GABRIL-CARLA runner's statistics manager, min-speed
+penalty applied) or ``"bench2drive"`` (min-speed penalty dropped). ``RouteRun.scoring`` records which.
 """
 
 from __future__ import annotations
@@ -31,10 +33,12 @@ from typing import Any
 
 from ..errors import DataFormatError
 from .score import (
+    DEFAULT_SCORING,
     INFRACTION_KEYS,
     RouteRun,
     driving_score,
     infraction_penalty,
+    min_speed_penalty_for,
     parse_min_speed_message,
     parse_outside_lanes_message,
 )
@@ -95,7 +99,9 @@ def _messages(key: str, value: Any, where: str) -> list[str] | int:
     raise DataFormatError(f"{where}: infractions[{key!r}] must be a list of event messages, got {value!r}")
 
 
-def _check_score(run: RouteRun, composed: float | None, penalty: float | None) -> None:
+def _check_score(run: RouteRun, composed: float | None, penalty: float | None, scoring: str) -> None:
+    """Say in ``run.score_check`` which rule reproduces the file's scores; then score ``run`` by ``scoring``."""
+    run.min_speed_penalty = min_speed_penalty_for(scoring)
     if composed is None and penalty is None:
         run.score_check, run.score_check_detail = "unchecked", "the record has no scores"
         return
@@ -110,14 +116,15 @@ def _check_score(run: RouteRun, composed: float | None, penalty: float | None) -
 
     ok, ds, ip = agrees(True)
     if ok:
-        run.score_check, run.min_speed_penalty = "ok", True
+        run.score_check = "ok"
         return
     has_min_speed = bool(run.infractions.get("min_speed_infractions"))
     if has_min_speed:
         ok_b2d, _, _ = agrees(False)
         if ok_b2d:
-            run.score_check, run.min_speed_penalty = "ok-bench2drive", False
-            run.score_check_detail = "matches with the min-speed penalty unused (Bench2Drive statistics manager)"
+            run.score_check = "ok-bench2drive"
+            run.score_check_detail = ("matches with the min-speed penalty unused (Bench2Drive statistics manager); "
+                                      f"scored by the {scoring!r} rule")
             return
     run.score_check = "mismatch"
     run.score_check_detail = (
@@ -128,8 +135,10 @@ def _check_score(run: RouteRun, composed: float | None, penalty: float | None) -
                   stacklevel=3)
 
 
-def parse_route_record(record: Mapping[str, Any], *, seed: int | None = None) -> RouteRun:
-    """One ``_checkpoint.records[]`` entry -> :class:`RouteRun` (score checked, see the module docstring)."""
+def parse_route_record(record: Mapping[str, Any], *, seed: int | None = None,
+                       scoring: str = DEFAULT_SCORING) -> RouteRun:
+    """One ``_checkpoint.records[]`` entry -> :class:`RouteRun` (score checked, then scored by ``scoring``)."""
+    min_speed_penalty_for(scoring)  # fail on an unknown rule before reading anything
     if not isinstance(record, Mapping):
         raise DataFormatError(f"a route record must be a JSON object, got {type(record).__name__}")
     route_name = record.get("route_id")
@@ -198,7 +207,7 @@ def parse_route_record(record: Mapping[str, Any], *, seed: int | None = None) ->
         infraction_messages=messages,
         extra=extra,
     )
-    _check_score(run, run.reported_driving_score, run.reported_infraction_penalty)
+    _check_score(run, run.reported_driving_score, run.reported_infraction_penalty, scoring)
     return run
 
 
@@ -223,10 +232,12 @@ def read_results_json(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def parse_results(source: str | Path | Mapping[str, Any], *, seed: int | None = None) -> LeaderboardResults:
+def parse_results(source: str | Path | Mapping[str, Any], *, seed: int | None = None,
+                  scoring: str = DEFAULT_SCORING) -> LeaderboardResults:
     """Parse a results file (path) or its loaded JSON into :class:`LeaderboardResults`.
 
-    ``seed`` is attached to every run (the file itself does not record the traffic-manager seed).
+    ``seed`` is attached to every run (the file itself does not record the traffic-manager seed);
+    ``scoring`` ("official" or "bench2drive") is the rule every run is scored by.
     """
     path: Path | None = None
     if isinstance(source, Mapping):
@@ -240,7 +251,7 @@ def parse_results(source: str | Path | Mapping[str, Any], *, seed: int | None = 
     records = checkpoint.get("records") or []
     if not isinstance(records, list):
         raise DataFormatError("results: '_checkpoint.records' must be a list")
-    runs = [parse_route_record(r, seed=seed) for r in records]
+    runs = [parse_route_record(r, seed=seed, scoring=scoring) for r in records]
     global_record = checkpoint.get("global_record") or {}
     return LeaderboardResults(
         runs=runs,

@@ -11,8 +11,16 @@ GABRIL-CARLA repository) without importing CARLA:
   ``1 - (1 - value) * pct/100`` ("increases": outside route lanes, value 0, i.e. ``1 - pct/100``);
 * ``route_dev``, ``vehicle_blocked`` and ``route_timeout`` end the route but carry no factor.
 
-Bench2Drive's copy of the statistics manager marks the min-speed penalty ``'unused'``; pass
-``min_speed_penalty=False`` to score that way. Pure Python: no numpy, no CARLA.
+Scoring rules (:data:`SCORINGS`):
+
+* ``"official"`` (the default): as the official GABRIL-CARLA runner scores, its Leaderboard 2.0
+  ``statistics_manager`` applying the min-speed penalty. Its ``MinimumSpeedRouteTest`` records a min-speed
+  event only for a checkpoint below its success value of 100 %, so an event at or above 100 % (which
+  Bench2Drive's criterion also records) carries no factor here;
+* ``"bench2drive"``: Bench2Drive's copy of the statistics manager, which marks the min-speed penalty
+  ``'unused'`` (``min_speed_penalty=False``).
+
+Pure Python: no numpy, no CARLA.
 """
 
 from __future__ import annotations
@@ -41,6 +49,21 @@ PERCENTAGE_PENALTIES: dict[str, tuple[float, str]] = {
     "outside_route_lanes": (0.0, "increases"),
     "min_speed_infractions": (0.7, "decreases"),
 }
+
+#: Scoring rules: the official runner's (min-speed penalty applied; the default) and Bench2Drive's (dropped).
+SCORINGS: tuple[str, ...] = ("official", "bench2drive")
+DEFAULT_SCORING = "official"
+
+#: The official MinimumSpeedRouteTest's success value: checkpoints at or above it record no event.
+MIN_SPEED_SUCCESS_PCT = 100.0
+
+
+def min_speed_penalty_for(scoring: str) -> bool:
+    """Whether ``scoring`` (one of :data:`SCORINGS`) applies the min-speed penalty; ValueError otherwise."""
+    if scoring not in SCORINGS:
+        raise ValueError(f"unknown driving scoring {scoring!r}; choose one of {', '.join(SCORINGS)}")
+    return scoring == "official"
+
 
 #: Infractions that stop the route (and set its status) but multiply nothing.
 NO_PENALTY_KEYS: tuple[str, ...] = ("route_dev", "vehicle_blocked", "route_timeout")
@@ -139,8 +162,9 @@ def infraction_penalty(
     ``infractions`` maps Leaderboard 2.0 record keys (:data:`INFRACTION_KEYS`) to an event count (int) or
     a list of events. Fixed-penalty keys accept either; the two percentage keys need the per-event
     percentages (floats, 0-100) or the event message strings they are parsed from. Missing keys mean no
-    events. ``min_speed_penalty=False`` ignores min-speed events, as Bench2Drive's statistics manager does.
-    Unknown keys raise ValueError.
+    events. ``min_speed_penalty=False`` ignores min-speed events, as Bench2Drive's statistics manager does;
+    with it on, a min-speed event at or above :data:`MIN_SPEED_SUCCESS_PCT` carries no factor (the official
+    criterion would not have recorded it). Unknown keys raise ValueError.
     """
     penalty = 1.0
     for key, value in infractions.items():
@@ -153,6 +177,8 @@ def infraction_penalty(
                 continue
             factor_value, kind = PERCENTAGE_PENALTIES[key]
             for pct in pcts:
+                if key == "min_speed_infractions" and pct >= MIN_SPEED_SUCCESS_PCT:
+                    continue  # a passed checkpoint: no event in the official criterion
                 if kind == "decreases":
                     penalty *= 1.0 - (1.0 - factor_value) * (1.0 - pct / 100.0)
                 else:
@@ -217,6 +243,11 @@ class RouteRun:
         return driving_score(self.route_completion, self.infractions, min_speed_penalty=self.min_speed_penalty)
 
     @property
+    def scoring(self) -> str:
+        """The scoring rule this run's :attr:`driving_score` follows (one of :data:`SCORINGS`)."""
+        return "official" if self.min_speed_penalty else "bench2drive"
+
+    @property
     def km_driven(self) -> float:
         """Route length (km) times the completed fraction, as the leaderboard's per-km statistics use it."""
         return self.route_length_m / 1000.0 * self.route_completion / 100.0
@@ -256,6 +287,7 @@ class RouteRun:
                 "status": self.status,
                 "route_length_m": self.route_length_m,
                 "score_check": self.score_check,
+                "scoring": self.scoring,
             },
         )
 

@@ -2,7 +2,8 @@
 
 Per (split, method): mean driving score over training seeds of the per-seed mean over route runs, the
 seed standard deviation, mean route completion, infractions per route run by type, and the
-improvement over BC in percent ``100 * (DS(M) - DS(BC)) / DS(BC)``.
+improvement over BC in percent ``100 * (DS(M) - DS(BC)) / DS(BC)``. Each table's header says which scoring rule
+the route runs were scored by (``extra["scoring"]``: the official runner's, or Bench2Drive's).
 """
 
 from __future__ import annotations
@@ -26,6 +27,23 @@ def _infraction_counts(extra_json: str) -> Counter:
         elif isinstance(value, (int, float)) and value:
             counts[key] += int(value) if float(value).is_integer() else 1
     return counts
+
+
+SCORING_TEXT = {
+    "official": "official runner (Leaderboard 2.0 statistics manager, min-speed penalty applied)",
+    "bench2drive": "Bench2Drive (min-speed penalty dropped)",
+}
+
+
+def scoring_note(df: pd.DataFrame) -> str:
+    """Which scoring rule the rows' route runs used, in words (several are listed; rows without one are counted)."""
+    rules = [json.loads(e).get("scoring") if isinstance(e, str) and e else None for e in df["extra"]]
+    known = sorted({r for r in rules if r})
+    parts = [SCORING_TEXT.get(r, r) for r in known]
+    missing = sum(r is None for r in rules)
+    if missing:
+        parts.append(f"not recorded for {missing} route run{'s' if missing != 1 else ''}")
+    return "; ".join(parts) if parts else "not recorded"
 
 
 def driving_summary(df: pd.DataFrame) -> pd.DataFrame:
@@ -84,6 +102,7 @@ def render_driving_report(df: pd.DataFrame, fmt: str = "markdown", marked: Colle
         head = (f"## Driving, {split} routes\n\n- data: {sources}"
                 + ("  ** SYNTHETIC demonstrations **" if "synthetic" in sources else "")
                 + f"\n- seeds per method: {seeds}; route runs per seed: {runs}; checkpoint: final epoch; "
-                  "driving score = route completion x infraction penalty (Leaderboard 2.0)\n\n")
+                  "driving score = route completion x infraction penalty (Leaderboard 2.0)"
+                + f"\n- scoring: {scoring_note(df[df['variant'] == split])}\n\n")
         parts.append(head + table if fmt == "markdown" else table)
     return "\n".join(parts)

@@ -191,7 +191,8 @@ def episode_row(spec: dict, tspec, demo, ep) -> dict[str, Any]:
     return {
         "cell": spec["key"], "task": spec["task"], "domain": tspec.domain,
         "game": _first(tspec.options, ("game", "scenario", "route"), spec["task"]),
-        "variant": _first(tspec.options, ("variant", "split"), ""),
+        # a task evaluated on several splits (the driving protocol tasks) tags each run with its split
+        "variant": str((ep.extra or {}).get("split") or _first(tspec.options, ("variant", "split"), "")),
         "method": spec["method"], "params_hash": spec["params_hash"], "params": json.dumps(spec["params"], sort_keys=True),
         "budget": spec["budget"], "train": json.dumps(spec["train"], sort_keys=True) if spec.get("train") else "",
         "train_seed": int(spec["seed"]), "episode": int(ep.episode),

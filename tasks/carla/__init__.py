@@ -1,15 +1,25 @@
 """CARLA/Bench2Drive tasks: the paper's 10 seen and 10 unseen routes (needs a CARLA server).
 
-Light module. Each task trains one model on the GABRIL CARLA demonstrations of all 10 seen routes (the
-paper's single mixed model, 200 episodes) and evaluates it on its own route through the Leaderboard 2.0 /
-Bench2Drive evaluator, seeds from 400. Without a configured, reachable server these tasks are listed as
-unavailable and skipped in grids (see docs/driving.md, section CARLA).
+Light module. The paper's protocol is the default: ``carla-mixed-v0`` trains **one** model per method and seed
+on the GABRIL CARLA demonstrations of all 10 seen routes (200 episodes) and evaluates it through the Leaderboard
+2.0 / Bench2Drive evaluator on route runs of both splits: per split, run e drives route ``e % 10`` with seed
+``400 + seed + e // 10``, ``min(eval episodes, 40)`` runs (the paper's 40 seen + 40 unseen at the paper budget).
+Suite ``driving-carla``.
+
+Option: one task per route, ``carla-<split>-route<id>-v0`` (the same 200-episode training, repeated per task,
+evaluated on that route only; suites ``driving-seen-carla`` and ``driving-unseen-carla``).
+
+Without a configured, reachable server these tasks are listed as unavailable and skipped in grids (see
+docs/driving.md, section CARLA).
 """
 
 from gabril_bench.driving.routes import SEEN_ROUTES, UNSEEN_ROUTES
 from gabril_bench.registry import SuiteSpec, TaskSpec
 
 VERSION = "v0"
+PROTOCOL_TASK = f"carla-mixed-{VERSION}"
+#: Route runs per split in the paper (40 seen, 40 unseen).
+PAPER_RUNS_PER_SPLIT = 40
 
 
 def task_id(split: str, route_id: str) -> str:
@@ -30,10 +40,26 @@ TASKS = [
     )
     for route in SEEN_ROUTES + UNSEEN_ROUTES
 ]
+TASKS.append(TaskSpec(
+    name=PROTOCOL_TASK,
+    version=VERSION,
+    summary="CARLA Bench2Drive, the paper's protocol: one model on the 10 seen routes, evaluated on seen and "
+            "unseen route runs",
+    factory="gabril_bench_tasks.carla.task:CarlaProtocolTask",
+    domain="driving",
+    options={"split": "seen+unseen", "scenario": "mixed", "backend": "carla",
+             "runs_per_split": PAPER_RUNS_PER_SPLIT},
+    requires=("carla-server",),
+    tags=("driving", "carla", "seen", "unseen", "mixed"),
+))
 
 SUITES = [
-    SuiteSpec(name=f"driving-{split}-carla", version=VERSION,
-              summary=f"CARLA/Bench2Drive, the paper's 10 {split} routes (needs a CARLA server)",
-              tasks=tuple(task_id(split, r.route_id) for r in routes), seeds=(0,), budget="paper")
-    for split, routes in (("seen", SEEN_ROUTES), ("unseen", UNSEEN_ROUTES))
+    SuiteSpec(name="driving-carla", version=VERSION,
+              summary="CARLA/Bench2Drive, the paper's protocol (default): one model per method and seed, evaluated "
+                      "on 40 seen and 40 unseen route runs (needs a CARLA server)",
+              tasks=(PROTOCOL_TASK,), seeds=(0,), budget="paper"),
+    *(SuiteSpec(name=f"driving-{split}-carla", version=VERSION,
+                summary=f"CARLA/Bench2Drive, one task per {split} route (10 trainings; needs a CARLA server)",
+                tasks=tuple(task_id(split, r.route_id) for r in routes), seeds=(0,), budget="paper")
+      for split, routes in (("seen", SEEN_ROUTES), ("unseen", UNSEEN_ROUTES))),
 ]

@@ -1,25 +1,51 @@
-"""The CARLA route task: GABRIL CARLA data in, Leaderboard route runs out."""
+"""The CARLA tasks: GABRIL CARLA data in, Leaderboard route runs out.
+
+Options shared by both task classes (all in the task spec's ``options``):
+
+* ``held_gaze``: ``valid`` (default, official: every recorded gaze sample is used) or ``invalid`` (held
+  samples marked missing); see :func:`gabril_bench.data.gabril_carla.read_gabril_carla`;
+* ``step_counting``: ``official_double`` (default, the official agent's two steps per tick) or ``single``;
+  see :mod:`gabril_bench.driving.carla_agent`;
+* ``scoring``: ``official`` (default: the official statistics manager, min-speed penalty applied) or
+  ``bench2drive`` (dropped); see :mod:`gabril_bench.driving.score`.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
-from gabril_bench.errors import DataNotFoundError, UnavailableError
+from gabril_bench.errors import ConfigError, DataNotFoundError, UnavailableError
 from gabril_bench.task import DataRequest, EpisodeResult, PolicyFn, TaskInfo
 
 DATASET_DIR = "bench2drive220"  # <data_root>/bench2drive220/route_<id>/seed_<s>/ (official layout)
 
 
 class CarlaRouteTask:
+    """Trains on the 200 demonstrations of the 10 seen routes; evaluates on the task's own route."""
+
     def __init__(self, spec):
+        from gabril_bench.data.gabril_carla import DEFAULT_HELD_GAZE, HELD_GAZE
+        from gabril_bench.driving.carla_agent import DEFAULT_STEP_COUNTING, STEP_COUNTINGS
+        from gabril_bench.driving.score import DEFAULT_SCORING, SCORINGS
+
         self.spec = spec
-        self.route: str = spec.options["route"]
+        self.route: str | None = spec.options.get("route")
         self.split: str = spec.options["split"]
+        self.held_gaze: str = spec.options.get("held_gaze", DEFAULT_HELD_GAZE)
+        self.step_counting: str = spec.options.get("step_counting", DEFAULT_STEP_COUNTING)
+        self.scoring: str = spec.options.get("scoring", DEFAULT_SCORING)
+        for name, value, choices in (("held_gaze", self.held_gaze, HELD_GAZE),
+                                     ("step_counting", self.step_counting, STEP_COUNTINGS),
+                                     ("scoring", self.scoring, SCORINGS)):
+            if value not in choices:
+                raise ConfigError(f"task {spec.name}: {name} must be one of {', '.join(choices)}, got {value!r}")
 
     def info(self) -> TaskInfo:
         return TaskInfo(domain="driving", obs_shape=(2, 180, 320), discrete=False, num_actions=7,
-                        name=self.spec.name, drop_first=False, confounded=False, val_ratio=0.9999)
+                        name=self.spec.name, drop_first=False, confounded=False, val_ratio=0.9999,
+                        extra={"backend": "carla", "held_gaze": self.held_gaze,
+                               "step_counting": self.step_counting, "scoring": self.scoring})
 
     def availability(self) -> tuple[bool, str]:
         from gabril_bench.driving.carla_config import check_carla_server
@@ -35,7 +61,9 @@ class CarlaRouteTask:
         root = self._root(request)
         episodes = sorted(str(p.relative_to(root)) for p in root.glob("route_*/seed_*")) if root.is_dir() else []
         return {"source": "human", "dataset": DATASET_DIR, "episodes": len(episodes),
-                "num_episodes": request.num_episodes}
+                "num_episodes": request.num_episodes, "held_gaze": self.held_gaze,
+                # the evaluation rules, so that cells evaluated under other rules get other keys
+                "step_counting": self.step_counting, "scoring": self.scoring}
 
     def load_demos(self, request: DataRequest, progress: bool = True):
         from gabril_bench.data.gabril_carla import read_gabril_carla
@@ -49,14 +77,21 @@ class CarlaRouteTask:
         seeds = list(TRAIN_SEEDS)
         if request.num_episodes is not None:
             seeds = seeds[: request.num_episodes]
-        return read_gabril_carla(root, routes=[r.route_id for r in SEEN_ROUTES], seeds=seeds)
+        return read_gabril_carla(root, routes=[r.route_id for r in SEEN_ROUTES], seeds=seeds,
+                                 held_gaze=self.held_gaze)
+
+    def route_runs(self, episodes: int, seed: int) -> list[tuple[str, str, int]]:
+        """``(split, route_id, run seed)`` of each evaluation run: seeds 400 + seed + e on this task's route."""
+        from gabril_bench.driving.routes import TEST_START_SEED
+
+        assert self.route is not None
+        return [(self.split, self.route, TEST_START_SEED + int(seed) + e) for e in range(int(episodes))]
 
     def evaluate(self, policy: PolicyFn, *, episodes: int, seed: int, max_steps: int | None = None,
                  progress: bool = True) -> list[EpisodeResult]:
-        """One Leaderboard run per episode, seeds 400 + seed + e, on this task's route."""
+        """One Leaderboard run per entry of :meth:`route_runs`, through the launcher."""
         from gabril_bench.driving.carla_config import load_carla_config
         from gabril_bench.driving.carla_launcher import launch_route
-        from gabril_bench.driving.routes import TEST_START_SEED
 
         checkpoint = getattr(policy, "checkpoint_path", None)
         if checkpoint is None:
@@ -64,9 +99,38 @@ class CarlaRouteTask:
                                    "cell's checkpoint path; run it through `gabril-bench run`")
         config = load_carla_config()
         out_dir = Path(checkpoint).parent / "carla"
+        runs = self.route_runs(episodes, seed)
+        several_splits = len({split for split, _, _ in runs}) > 1
         results = []
-        for e in range(episodes):
-            run_seed = TEST_START_SEED + seed + e
-            run = launch_route(config, self.route, run_seed, checkpoint, out_dir / f"run_{e}")
-            results.append(run.to_episode_result(e))
+        for e, (split, route_id, run_seed) in enumerate(runs):
+            folder = out_dir / (f"{split}_run_{e}" if several_splits else f"run_{e}")
+            run = launch_route(config, route_id, run_seed, checkpoint, folder,
+                               agent_options={"step_counting": self.step_counting}, scoring=self.scoring)
+            result = run.to_episode_result(e)
+            result.extra["split"] = split
+            results.append(result)
         return results
+
+
+class CarlaProtocolTask(CarlaRouteTask):
+    """The paper's protocol: the same training, evaluated on route runs of the seen and the unseen routes.
+
+    Per split, ``min(episodes, runs_per_split)`` runs (option ``runs_per_split``, default 40, the paper's):
+    run e drives route ``e % 10`` of the split with seed ``400 + seed + e // 10``, the seen runs first.
+    """
+
+    def __init__(self, spec):
+        super().__init__(spec)
+        self.runs_per_split = int(spec.options.get("runs_per_split", 40))
+        if self.runs_per_split < 1:
+            raise ConfigError(f"task {spec.name}: runs_per_split must be >= 1, got {self.runs_per_split}")
+
+    def route_runs(self, episodes: int, seed: int) -> list[tuple[str, str, int]]:
+        from gabril_bench.driving.routes import TEST_START_SEED, route_ids
+
+        n = min(int(episodes), self.runs_per_split)
+        out = []
+        for split in ("seen", "unseen"):
+            ids = route_ids(split)
+            out += [(split, ids[e % len(ids)], TEST_START_SEED + int(seed) + e // len(ids)) for e in range(n)]
+        return out

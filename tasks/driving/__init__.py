@@ -3,14 +3,15 @@
 Light module: specs only (no highway-env, pygame or torch imports). The task objects live in
 :mod:`gabril_bench_tasks.driving.task`; the backend in :mod:`gabril_bench.driving.embedded`.
 
-Tasks (``driving-<split>-<scenario>-v0``): one per scenario and split. A model is trained on the demonstrations of
-the **seen** route of the scenario (the unseen variant is paired with the seen route of the same scenario type,
-as in the paper) and evaluated on the task's own route. ``driving-<split>-mixed-v0`` trains on all four seen
-routes (the paper's single mixed model, ``Task_to_Route['Mixed_']``) and evaluates round-robin over the split's
-four routes.
+The paper's protocol is the default: ``driving-mixed-v0`` trains **one** model per method and seed on all four
+seen routes (the paper's single mixed model, ``Task_to_Route['Mixed_']``) and evaluates it on route runs of both
+splits, round-robin over each split's four routes (the rows' ``variant`` is the run's split). Suites ``driving``
+and ``driving-mixed`` hold that one task.
 
-Suites: ``driving-seen`` and ``driving-unseen`` (the per-scenario tasks) and ``driving-mixed`` (the two mixed
-tasks: the paper's protocol of one model evaluated on seen and unseen routes).
+Options, one training per task: ``driving-<split>-<scenario>-v0`` (one per scenario and split: trained on the
+demonstrations of the **seen** route of the scenario, the unseen variant being paired with the seen route of the
+same scenario type as in the paper, and evaluated on the task's own route; suites ``driving-seen`` and
+``driving-unseen``) and ``driving-<split>-mixed-v0`` (the mixed model evaluated on one split).
 """
 
 from gabril_bench.registry import SuiteSpec, TaskSpec
@@ -54,6 +55,17 @@ TASKS = [
     for split in SPLITS
     for scenario in (*SCENARIOS, "mixed")
 ]
+PROTOCOL_TASK = f"driving-mixed-{VERSION}"
+TASKS.append(TaskSpec(
+    name=PROTOCOL_TASK,
+    version=VERSION,
+    summary="embedded driving, the paper's protocol: one model on all seen routes, evaluated on seen and unseen "
+            "route runs",
+    factory="gabril_bench_tasks.driving.task:EmbeddedDrivingTask",
+    domain="driving",
+    options={"scenario": "mixed", "split": "seen+unseen", "backend": "embedded"},
+    tags=("driving", "embedded", "seen", "unseen", "mixed"),
+))
 
 SUITES = [
     SuiteSpec(name="driving-seen", version=VERSION,
@@ -62,7 +74,9 @@ SUITES = [
     SuiteSpec(name="driving-unseen", version=VERSION,
               summary="embedded driving, unseen variants (trained on the paired seen routes)",
               tasks=tuple(task_id("unseen", s) for s in SCENARIOS), seeds=(0, 1, 2), budget="quick"),
-    SuiteSpec(name="driving-mixed", version=VERSION,
-              summary="embedded driving, the paper's protocol: one model on all seen routes, evaluated seen + unseen",
-              tasks=(task_id("seen", "mixed"), task_id("unseen", "mixed")), seeds=(0, 1, 2), budget="quick"),
+    *(SuiteSpec(name=name, version=VERSION,
+                summary="embedded driving, the paper's protocol (default): one model per method and seed on all "
+                        "seen routes, evaluated on seen and unseen route runs",
+                tasks=(PROTOCOL_TASK,), seeds=(0, 1, 2), budget="quick")
+      for name in ("driving", "driving-mixed")),
 ]

@@ -12,29 +12,54 @@ from gabril_bench.task import DataRequest, EpisodeResult, PolicyFn, TaskInfo
 DEMO_SETTINGS: dict[str, tuple[int, int | None]] = {"smoke": (1, 150), "quick": (5, None), "paper": (20, None)}
 GENERATION_SEED = 0
 ACTION_NAMES = ("throttle", "steer", "brake", "hand_brake", "reverse", "manual_gear_shift", "gear")
+#: The ``split`` option of a task evaluated on both splits (the paper's protocol: one model, seen + unseen runs).
+BOTH_SPLITS = "seen+unseen"
 
 
 class EmbeddedDrivingTask:
-    """One scenario (or the mixed set) in one split of the embedded backend."""
+    """One scenario (or the mixed set) in one split, or in both splits, of the embedded backend.
+
+    Options: ``scenario`` (a scenario name or ``mixed``), ``split`` (``seen``, ``unseen`` or ``seen+unseen``),
+    ``binary_brake`` (default True, the official decoder), ``held_gaze`` (``valid``, the official default, or
+    ``invalid``; see :func:`gabril_bench.data.gabril_carla.read_gabril_carla`) and ``scoring`` (``official``,
+    the default: min-speed penalty applied; ``bench2drive``: dropped).
+    """
 
     def __init__(self, spec):
+        from gabril_bench.data.gabril_carla import DEFAULT_HELD_GAZE, HELD_GAZE
         from gabril_bench.driving.embedded.scenarios import SCENARIO_NAMES
+        from gabril_bench.driving.score import DEFAULT_SCORING, SCORINGS
 
         self.spec = spec
         self.split: str = spec.options["split"]
         self.scenario: str = spec.options["scenario"]
         self.binary_brake: bool = bool(spec.options.get("binary_brake", True))
-        if self.split not in ("seen", "unseen"):
-            raise ConfigError(f"task {spec.name}: split must be 'seen' or 'unseen', got {self.split!r}")
+        self.held_gaze: str = spec.options.get("held_gaze", DEFAULT_HELD_GAZE)
+        self.scoring: str = spec.options.get("scoring", DEFAULT_SCORING)
+        if self.split not in ("seen", "unseen", BOTH_SPLITS):
+            raise ConfigError(f"task {spec.name}: split must be 'seen', 'unseen' or {BOTH_SPLITS!r}, "
+                              f"got {self.split!r}")
         if self.scenario != "mixed" and self.scenario not in SCENARIO_NAMES:
             raise ConfigError(f"task {spec.name}: unknown scenario {self.scenario!r}; use one of "
                               f"{', '.join(SCENARIO_NAMES)} or 'mixed'")
+        if self.held_gaze not in HELD_GAZE:
+            raise ConfigError(f"task {spec.name}: held_gaze must be one of {', '.join(HELD_GAZE)}")
+        if self.scoring not in SCORINGS:
+            raise ConfigError(f"task {spec.name}: scoring must be one of {', '.join(SCORINGS)}")
+
+    @property
+    def eval_splits(self) -> tuple[str, ...]:
+        return ("seen", "unseen") if self.split == BOTH_SPLITS else (self.split,)
 
     # ----------------------------------------------------------------- scenarios
-    def eval_scenarios(self):
+    def split_scenarios(self, split: str):
+        """The scenarios this task evaluates on in ``split``."""
         from gabril_bench.driving.embedded.scenarios import get_scenario, scenarios
 
-        return list(scenarios(self.split)) if self.scenario == "mixed" else [get_scenario(self.scenario, self.split)]
+        return list(scenarios(split)) if self.scenario == "mixed" else [get_scenario(self.scenario, split)]
+
+    def eval_scenarios(self):
+        return [s for split in self.eval_splits for s in self.split_scenarios(split)]
 
     def train_scenarios(self):
         """The seen routes whose demonstrations train the model (the paired seen route for unseen tasks)."""
@@ -58,7 +83,8 @@ class EmbeddedDrivingTask:
                    "eval_routes": [s.route_id for s in self.eval_scenarios()],
                    "train_routes": [s.route_id for s in self.train_scenarios()],
                    "action_names": list(ACTION_NAMES), "policy_hz": POLICY_HZ,
-                   "eval_start_seed": EVAL_START_SEED, "binary_brake": self.binary_brake},
+                   "eval_splits": list(self.eval_splits), "eval_start_seed": EVAL_START_SEED,
+                   "binary_brake": self.binary_brake, "held_gaze": self.held_gaze, "scoring": self.scoring},
         )
 
     def availability(self) -> tuple[bool, str]:
@@ -88,7 +114,9 @@ class EmbeddedDrivingTask:
                 "generator_version": GENERATOR_VERSION, "cache": root.name,
                 "key": cache_key("seen", GENERATION_SEED, cap),
                 "train_routes": [s.route_id for s in self.train_scenarios()], "episodes_per_route": episodes,
-                "max_demo_steps": cap, "gaze_fraction": request.gaze_fraction}
+                "max_demo_steps": cap, "gaze_fraction": request.gaze_fraction, "held_gaze": self.held_gaze,
+                # the evaluation rule, so that cells scored by another rule get other keys
+                "scoring": self.scoring}
 
     def load_demos(self, request: DataRequest, progress: bool = True):
         """Demonstrations of the training routes (generated on first use, then cached), route-major."""
@@ -102,19 +130,21 @@ class EmbeddedDrivingTask:
         root = synthesize_driving("seen", episodes_per_route=episodes, seed=GENERATION_SEED,
                                   out_dir=request.data_root, progress=progress, routes=route_ids,
                                   max_demo_steps=cap)
-        demo = load_synthetic_driving(root, route_ids, episodes)
+        demo = load_synthetic_driving(root, route_ids, episodes, held_gaze=self.held_gaze)
         demo.meta.update(task=self.spec.name, train_split="seen", eval_split=self.split, budget=request.budget)
         return demo
 
     def evaluate(self, policy: PolicyFn, *, episodes: int, seed: int, max_steps: int | None = None,
                  progress: bool = True) -> list[EpisodeResult]:
-        """``episodes`` route runs; run e drives route ``e % R`` with environment seed ``400 + seed + e // R``.
+        """``episodes`` route runs per evaluated split; in a split, run e drives route ``e % R`` with environment
+        seed ``400 + seed + e // R``. A ``seen+unseen`` task returns the seen runs, then the unseen runs
+        (``extra["split"]`` says which).
 
         One batched policy call per step over up to 8 simultaneous runs. ``max_steps`` caps each run (default:
         the route's own timeout, 35-45 s of simulated time at 10 Hz).
         """
         from gabril_bench.driving.embedded.evaluate import route_runs_for, run_policy, to_episode_results
 
-        runs = route_runs_for(self.eval_scenarios(), episodes, seed)
+        runs = [run for split in self.eval_splits for run in route_runs_for(self.split_scenarios(split), episodes, seed)]
         results = run_policy(policy, runs, max_steps=max_steps, binary_brake=self.binary_brake, progress=progress)
-        return to_episode_results(results)
+        return to_episode_results(results, scoring=self.scoring)

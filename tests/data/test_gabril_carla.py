@@ -77,11 +77,24 @@ def test_grayscale_is_truncated_mean_not_luminance(tmp_path):
     np.testing.assert_array_equal(rgb.frames, frames)
 
 
-def test_gaze_clipped_and_held_samples_invalid(tmp_path):
+def test_held_samples_used_by_default_as_the_official_loader(tmp_path):
+    """Official utils.load_episode + train_bc: every recorded sample is gaze (is_valid_gaze all ones)."""
     gaze = [(0.5, 0.5, 0), (1.2, -0.1, 1), (1.2, -0.1, 1), (0.3, 0.4, 3), (0.3, 0.4, 3), (0.6, 0.7, 5)]
     write_official(tmp_path, 1, 200, 6, gaze=gaze)
     demo = read_gabril_carla(tmp_path)
+    assert demo.gaze_valid.tolist() == [True] * 6 and demo.meta["held_gaze"] == "valid"
+    np.testing.assert_allclose(demo.gaze_xy[1], [1.0, 0.0])
+    np.testing.assert_allclose(demo.gaze_xy[4], [0.3, 0.4], rtol=1e-6)
+    with pytest.raises(DataFormatError, match="held_gaze"):
+        read_gabril_carla(tmp_path, held_gaze="drop")
+
+
+def test_gaze_clipped_and_held_samples_invalid_option(tmp_path):
+    gaze = [(0.5, 0.5, 0), (1.2, -0.1, 1), (1.2, -0.1, 1), (0.3, 0.4, 3), (0.3, 0.4, 3), (0.6, 0.7, 5)]
+    write_official(tmp_path, 1, 200, 6, gaze=gaze)
+    demo = read_gabril_carla(tmp_path, held_gaze="invalid")
     assert demo.gaze_valid.tolist() == [False, True, False, True, False, True]  # t=0 is the initial placeholder
+    assert demo.meta["held_gaze"] == "invalid"
     np.testing.assert_allclose(demo.gaze_xy[1], [1.0, 0.0])
     np.testing.assert_allclose(demo.gaze_xy[4], [0.3, 0.4], rtol=1e-6)  # held coordinates kept
 
@@ -89,7 +102,7 @@ def test_gaze_clipped_and_held_samples_invalid(tmp_path):
 def test_gaze_valid_with_offset_step_counter(tmp_path):
     """A recorder whose counter starts at 1 still gives fresh samples as valid."""
     write_official(tmp_path, 1, 200, 3, gaze=[(0.1, 0.1, 1), (0.2, 0.2, 2), (0.2, 0.2, 2)])
-    assert read_gabril_carla(tmp_path).gaze_valid.tolist() == [True, True, False]
+    assert read_gabril_carla(tmp_path, held_gaze="invalid").gaze_valid.tolist() == [True, True, False]
 
 
 def test_driving_score_from_stats(tmp_path):
@@ -146,7 +159,9 @@ def test_writer_round_trip(tmp_path):
     demo = read_gabril_carla(tmp_path, grayscale=False)
     np.testing.assert_array_equal(demo.frames, frames)
     np.testing.assert_array_equal(demo.actions, actions)
-    assert demo.gaze_valid.tolist() == [True, False, True, True, False] and demo.returns[0] == 80.0
+    assert demo.gaze_valid.all() and demo.returns[0] == 80.0
+    held = read_gabril_carla(tmp_path, held_gaze="invalid").gaze_valid
+    assert held.tolist() == [True, False, True, True, False]
     assert sorted(p.name for p in folder.iterdir()) == ["actions.pt", "gaze.pt", "observations.pt", "stats.json"]
     with pytest.raises(DataFormatError, match="gaze"):
         write_gabril_carla_episode(tmp_path / "route_1" / "seed_1", frames, actions, gaze[:4], [0.0] * 5)

@@ -96,8 +96,25 @@ def test_bench2drive_unused_min_speed(tmp_path):
     rec = record(0, 1852, "Perfect", 100.0, 1.0, 100.0, 700.0, infractions(min_speed_infractions=[
         "Average speed is 120.5% of the surrounding traffic's one", "Average speed is 80.0% of the surrounding traffic's one"]))
     run = parse_results(results_file(tmp_path, [rec])).runs[0]
-    assert run.score_check == "ok-bench2drive" and run.min_speed_penalty is False
-    assert run.driving_score == 100.0
+    assert run.score_check == "ok-bench2drive"  # the file was scored the Bench2Drive way ...
+    # ... but the default rescoring is the official runner's: the 80 % checkpoint costs 1 - 0.3 * 0.2 = 0.94
+    # (the 120.5 % one passed, and the official criterion records no event for it)
+    assert run.min_speed_penalty is True and run.scoring == "official"
+    assert run.driving_score == pytest.approx(94.0) and run.infraction_penalty == pytest.approx(0.94)
+    assert run.to_episode_result(0).extra["scoring"] == "official"
+    b2d = parse_results(results_file(tmp_path, [rec]), scoring="bench2drive").runs[0]
+    assert b2d.score_check == "ok-bench2drive" and b2d.scoring == "bench2drive"
+    assert b2d.driving_score == 100.0 and b2d.to_episode_result(0).extra["scoring"] == "bench2drive"
+
+
+def test_official_file_rescored_the_bench2drive_way():
+    rec = RECORDS[0]  # an official file: 100 x 0.6 x two min-speed factors = 57.223509
+    run = parse_route_record(rec)
+    assert run.score_check == "ok" and run.driving_score == pytest.approx(57.223509, abs=1e-5)
+    b2d = parse_route_record(rec, scoring="bench2drive")
+    assert b2d.score_check == "ok" and b2d.driving_score == pytest.approx(60.0)
+    with pytest.raises(ValueError, match="bench2drive"):
+        parse_route_record(rec, scoring="leaderboard")
 
 
 def test_mismatch_flagged_not_raised(tmp_path):

@@ -18,8 +18,8 @@ def _no_carla(monkeypatch):
 
 def test_paper_routes_registered_with_requirement():
     carla = [s for s in registry.tasks.all() if s.options.get("backend") == "carla"]
-    assert len(carla) == 20
-    assert {s.options["split"] for s in carla} == {"seen", "unseen"}
+    assert len(carla) == 21  # 20 per-route tasks and the paper's protocol task (carla-mixed-v0)
+    assert {s.options["split"] for s in carla} == {"seen", "unseen", "seen+unseen"}
     assert all(s.requires == ("carla-server",) for s in carla)
     assert len(registry.suites.get("driving-seen-carla").tasks) == 10
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -33,7 +34,7 @@ def test_registered_tasks_and_suites():
     unseen = registry.suites.get("driving-unseen")
     assert seen.tasks == tuple(f"driving-seen-{s}-v0" for s in SCENARIOS)
     assert unseen.tasks == tuple(f"driving-unseen-{s}-v0" for s in SCENARIOS)
-    assert registry.suites.get("driving-mixed").tasks == ("driving-seen-mixed-v0", "driving-unseen-mixed-v0")
+    assert registry.suites.get("driving-mixed").tasks == ("driving-mixed-v0",)  # one training, both splits
     assert registry.tasks.get("driving-seen-merge-v0").domain == "driving"
 
 
@@ -85,4 +86,8 @@ def test_load_demos_smoke(tmp_path):
     assert demo.num_episodes == 1 and demo.frames.shape[1:] == (180, 320)
     assert demo.lengths[0] == 150 and demo.actions.shape == (150, 7)
     assert demo.meta["source"] == "synthetic" and demo.meta["routes"] == [102]
-    assert demo.gaze_valid.mean() > 0.8
+    assert demo.gaze_valid.all() and demo.meta["held_gaze"] == "valid"  # official: held samples are gaze
+    from gabril_bench.driving.embedded.generate import load_synthetic_driving
+
+    held = load_synthetic_driving(Path(demo.meta["path"]), [102], 1, held_gaze="invalid").gaze_valid
+    assert 0.8 < held.mean() < 1.0  # the option: blinks and dropouts held by the recorder are marked missing

@@ -5,11 +5,14 @@ import math
 import pytest
 
 from gabril_bench.driving.score import (
+    DEFAULT_SCORING,
     INFRACTION_KEYS,
+    SCORINGS,
     RouteRun,
     aggregate_route_runs,
     driving_score,
     infraction_penalty,
+    min_speed_penalty_for,
     parse_min_speed_message,
     parse_outside_lanes_message,
 )
@@ -63,6 +66,17 @@ def test_min_speed_percentages():
     # messages are parsed for their percentage
     msgs = ["Average speed is 50.0% of the surrounding traffic's one", "Average speed is 80% of the surrounding traffic's one"]
     assert infraction_penalty({"min_speed_infractions": msgs}) == pytest.approx(0.799)
+
+
+def test_min_speed_checkpoints_at_or_above_100_carry_no_factor():
+    # The official MinimumSpeedRouteTest records an event only below 100 % (Bench2Drive's records every
+    # checkpoint): scoring a Bench2Drive file officially must not turn a fast checkpoint into a bonus.
+    assert infraction_penalty({"min_speed_infractions": [100.0, 120.0, 50.0]}) == pytest.approx(0.85)
+    assert driving_score(80.0, {"min_speed_infractions": [130.0]}) == pytest.approx(80.0)
+    assert min_speed_penalty_for("official") is True and min_speed_penalty_for("bench2drive") is False
+    assert SCORINGS == ("official", "bench2drive") and DEFAULT_SCORING == "official"
+    with pytest.raises(ValueError, match="official"):
+        min_speed_penalty_for("b2d")
 
 
 def test_outside_lanes_percentage():

@@ -136,13 +136,18 @@ def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return agg
 
 
-def to_episode_results(results: Sequence[dict[str, Any]]):
-    """``EpisodeResult`` per run: score = driving score (0-100); extra has RC, infractions, route, status ..."""
+def to_episode_results(results: Sequence[dict[str, Any]], *, scoring: str = "official"):
+    """``EpisodeResult`` per run: score = driving score (0-100) under ``scoring`` ("official": min-speed penalty
+    applied, the default; "bench2drive": dropped); extra has RC, infractions, route, status, scoring ..."""
     from gabril_bench.task import EpisodeResult
 
+    from ..score import min_speed_penalty_for
+
+    penalty = min_speed_penalty_for(scoring)
     out = []
     for e, r in enumerate(results):
         run = r["route_run"]
+        run.min_speed_penalty = penalty
         out.append(EpisodeResult(
             episode=e, eval_seed=int(run.seed), score=float(run.driving_score), length=int(r["steps"]),
             extra={"route_id": run.route_id, "scenario": run.extra.get("scenario"), "split": run.extra.get("split"),
@@ -151,7 +156,7 @@ def to_episode_results(results: Sequence[dict[str, Any]]):
                    "infractions": run.infraction_counts(), "infraction_details": dict(run.infractions),
                    "status": run.status, "route_length_m": float(run.route_length_m),
                    "duration_game_s": float(run.duration_game_s), "outside_lanes_m": run.outside_lanes_m,
-                   "backend": "embedded"}))
+                   "backend": "embedded", "scoring": run.scoring}))
     return out
 
 

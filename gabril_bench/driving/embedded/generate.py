@@ -228,14 +228,17 @@ def episode_seeds(root: Path, route_id: int, n: int) -> list[int]:
 
 
 def load_synthetic_driving(root: Path, route_ids: Sequence[int], episodes_per_route: int, *,
-                           grayscale: bool = True):
-    """Read episodes 0..n-1 of each route (route-major) as a DemoSet marked synthetic."""
+                           grayscale: bool = True, held_gaze: str = "valid"):
+    """Read episodes 0..n-1 of each route (route-major) as a DemoSet marked synthetic.
+
+    ``held_gaze`` as in :func:`gabril_bench.data.gabril_carla.read_gabril_carla` ("valid": the official rule).
+    """
     from gabril_bench.data.gabril_carla import read_gabril_carla
 
     parts = []
     for rid in route_ids:
         seeds = episode_seeds(root, rid, episodes_per_route)
-        parts.append(read_gabril_carla(root, routes=[rid], seeds=seeds, grayscale=grayscale))
+        parts.append(read_gabril_carla(root, routes=[rid], seeds=seeds, grayscale=grayscale, held_gaze=held_gaze))
     demo = parts[0] if len(parts) == 1 else _concat(parts)
     demo.meta.update(source="synthetic", frame_rate=POLICY_HZ, generator="gabril_bench.driving.embedded",
                      generator_version=GENERATOR_VERSION, path=str(root), routes=[int(r) for r in route_ids])
