@@ -212,10 +212,11 @@ def build_report_data(store, *, keys: set[str] | None = None) -> dict:
                       "train_seed": int(first["train_seed"]), "episodes": int(len(block)),
                       "score": float(block["score"].mean()), "degenerate": by_cell.get(str(key), [])})
     groups = []
-    for (task, column), block in df.groupby(["task", "column"], sort=True):
+    # by variant too: a driving protocol task evaluates one cell on both splits (rows tagged seen / unseen)
+    for (task, variant, column), block in df.groupby(["task", "variant", "column"], sort=True):
         per_seed = block.groupby("train_seed")["score"].mean()
         flagged = sorted({f for k in block["cell"].unique() for f in by_cell.get(str(k), [])})
-        groups.append({"task": task, "game": block["game"].iloc[0], "variant": block["variant"].iloc[0],
+        groups.append({"task": task, "game": block["game"].iloc[0], "variant": variant,
                        "method": block["method"].iloc[0], "column": column, "seeds": int(len(per_seed)),
                        "episodes": int(len(block)), "score": float(per_seed.mean()),
                        "seed_std": float(per_seed.std(ddof=1)) if len(per_seed) > 1 else None,

@@ -216,6 +216,17 @@ class Cell:
         return defaults.get(key) != self.params.get(key)
 
 
+def task_eval_rows(tspec: Any, episodes: int) -> int:
+    """Result rows of a cell of ``tspec`` when the budget (or ``--eval-episodes``) asks for ``episodes``.
+
+    The task class may define ``eval_rows(spec, episodes)``: a task that evaluates one model on several
+    splits runs ``episodes`` route runs per split (the driving protocol tasks). The cell records the rows,
+    its evaluation is asked for them, and a done cell is complete when it holds that many.
+    """
+    rule = getattr(registry.load_object(tspec.factory), "eval_rows", None)
+    return int(rule(tspec, int(episodes))) if rule is not None else int(episodes)
+
+
 def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: str,
                 *, eval_episodes: int | None = None, eval_max_steps: int | None = None,
                 data_root: str | None = None, with_data_identity: bool = True,
@@ -257,7 +268,7 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
                 cells.append(Cell(
                     task=tspec.name, task_version=tspec.version, method=mspec.name,
                     method_version=mspec.version, params=params, seed=seed, budget=b.name,
-                    eval={"episodes": eval_episodes or b.eval_episodes,
+                    eval={"episodes": task_eval_rows(tspec, eval_episodes or b.eval_episodes),
                           "max_steps": eval_max_steps or b.eval_max_steps},
                     data=data_identity, train=train,
                 ))

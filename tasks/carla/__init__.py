@@ -3,7 +3,8 @@
 Light module. The paper's protocol is the default: ``carla-mixed-v0`` trains **one** model per method and seed
 on the GABRIL CARLA demonstrations of all 10 seen routes (200 episodes) and evaluates it through the Leaderboard
 2.0 / Bench2Drive evaluator on route runs of both splits: per split, run e drives route ``e % 10`` with seed
-``400 + seed + e // 10``, ``min(eval episodes, 40)`` runs (the paper's 40 seen + 40 unseen at the paper budget).
+``400 + seed + e // 10``, ``min(eval episodes, 40)`` runs (the paper's 40 seen + 40 unseen at the paper budget;
+the grid cell records the total, see ``CarlaProtocolTask.eval_rows``).
 Suite ``driving-carla``.
 
 Option: one task per route, ``carla-<split>-route<id>-v0`` (the same 200-episode training, repeated per task,

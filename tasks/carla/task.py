@@ -115,22 +115,31 @@ class CarlaRouteTask:
 class CarlaProtocolTask(CarlaRouteTask):
     """The paper's protocol: the same training, evaluated on route runs of the seen and the unseen routes.
 
-    Per split, ``min(episodes, runs_per_split)`` runs (option ``runs_per_split``, default 40, the paper's):
-    run e drives route ``e % 10`` of the split with seed ``400 + seed + e // 10``, the seen runs first.
+    A grid cell asks for ``min(budget episodes, runs_per_split)`` runs per split (option ``runs_per_split``,
+    default 40, the paper's), :meth:`eval_rows` in all. ``evaluate(episodes=N)`` runs ``ceil(N/2)`` seen runs,
+    then ``N // 2`` unseen runs: in a split, run e drives route ``e % 10`` with seed ``400 + seed + e // 10``.
     """
 
     def __init__(self, spec):
         super().__init__(spec)
-        self.runs_per_split = int(spec.options.get("runs_per_split", 40))
+        self.runs_per_split = self.runs_per_split_of(spec)
         if self.runs_per_split < 1:
             raise ConfigError(f"task {spec.name}: runs_per_split must be >= 1, got {self.runs_per_split}")
+
+    @staticmethod
+    def runs_per_split_of(spec) -> int:
+        return int(spec.options.get("runs_per_split", 40))
+
+    @classmethod
+    def eval_rows(cls, spec, episodes: int) -> int:
+        """Route runs of a cell whose budget asks for ``episodes``: that many per split, capped per split."""
+        return 2 * min(int(episodes), cls.runs_per_split_of(spec))
 
     def route_runs(self, episodes: int, seed: int) -> list[tuple[str, str, int]]:
         from gabril_bench.driving.routes import TEST_START_SEED, route_ids
 
-        n = min(int(episodes), self.runs_per_split)
         out = []
-        for split in ("seen", "unseen"):
+        for split, n in (("seen", (int(episodes) + 1) // 2), ("unseen", int(episodes) // 2)):
             ids = route_ids(split)
             out += [(split, ids[e % len(ids)], TEST_START_SEED + int(seed) + e // len(ids)) for e in range(n)]
         return out

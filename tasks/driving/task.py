@@ -51,6 +51,17 @@ class EmbeddedDrivingTask:
     def eval_splits(self) -> tuple[str, ...]:
         return ("seen", "unseen") if self.split == BOTH_SPLITS else (self.split,)
 
+    @staticmethod
+    def eval_rows(spec, episodes: int) -> int:
+        """Route runs of a grid cell whose budget asks for ``episodes``: that many per evaluated split."""
+        return int(episodes) * (2 if spec.options.get("split") == BOTH_SPLITS else 1)
+
+    def _split_counts(self, episodes: int) -> list[tuple[str, int]]:
+        """``episodes`` runs in all: a seen+unseen task gives ceil(N/2) to seen and N // 2 to unseen."""
+        if len(self.eval_splits) == 1:
+            return [(self.split, int(episodes))]
+        return [("seen", (int(episodes) + 1) // 2), ("unseen", int(episodes) // 2)]
+
     # ----------------------------------------------------------------- scenarios
     def split_scenarios(self, split: str):
         """The scenarios this task evaluates on in ``split``."""
@@ -136,15 +147,17 @@ class EmbeddedDrivingTask:
 
     def evaluate(self, policy: PolicyFn, *, episodes: int, seed: int, max_steps: int | None = None,
                  progress: bool = True) -> list[EpisodeResult]:
-        """``episodes`` route runs per evaluated split; in a split, run e drives route ``e % R`` with environment
-        seed ``400 + seed + e // R``. A ``seen+unseen`` task returns the seen runs, then the unseen runs
-        (``extra["split"]`` says which).
+        """``episodes`` route runs; in a split, run e drives route ``e % R`` with environment seed
+        ``400 + seed + e // R``. A ``seen+unseen`` task runs ``ceil(episodes/2)`` seen runs, then
+        ``episodes // 2`` unseen runs (``extra["split"]`` says which); its grid cells ask for twice the
+        budget's count (:meth:`eval_rows`), so each split gets the budget's episodes.
 
         One batched policy call per step over up to 8 simultaneous runs. ``max_steps`` caps each run (default:
         the route's own timeout, 35-45 s of simulated time at 10 Hz).
         """
         from gabril_bench.driving.embedded.evaluate import route_runs_for, run_policy, to_episode_results
 
-        runs = [run for split in self.eval_splits for run in route_runs_for(self.split_scenarios(split), episodes, seed)]
+        runs = [run for split, n in self._split_counts(episodes)
+                for run in route_runs_for(self.split_scenarios(split), n, seed)]
         results = run_policy(policy, runs, max_steps=max_steps, binary_brake=self.binary_brake, progress=progress)
         return to_episode_results(results, scoring=self.scoring)

@@ -71,7 +71,7 @@ def test_carla_protocol_grid_trains_once_per_method_and_seed(tmp_path, capsys):
 def test_carla_protocol_evaluates_seen_then_unseen_runs(monkeypatch, tmp_path):
     calls = fake_launcher(monkeypatch)
     task = registry.tasks.get("carla-mixed-v0").load()
-    results = task.evaluate(policy_with_checkpoint(tmp_path), episodes=12, seed=3)
+    results = task.evaluate(policy_with_checkpoint(tmp_path), episodes=24, seed=3)  # 12 per split
     seen, unseen = [r.route_id for r in SEEN_ROUTES], [r.route_id for r in UNSEEN_ROUTES]
     assert [c["route"] for c in calls] == seen + seen[:2] + unseen + unseen[:2]
     assert [c["seed"] for c in calls] == ([403] * 10 + [404] * 2) * 2  # 400 + seed + e // 10
@@ -85,9 +85,16 @@ def test_carla_protocol_evaluates_seen_then_unseen_runs(monkeypatch, tmp_path):
 
 
 def test_carla_protocol_caps_at_the_papers_40_runs_per_split(monkeypatch, tmp_path):
+    from gabril_bench.runner.grid import expand_grid
+
+    # the paper budget's 100 evaluation episodes -> 40 seen + 40 unseen route runs per cell
+    (cell,) = expand_grid("carla-mixed-v0", "bc", "0", "paper", with_data_identity=False)
+    assert cell.eval["episodes"] == 80
+    (small,) = expand_grid("carla-mixed-v0", "bc", "0", "smoke", with_data_identity=False)
+    assert small.eval["episodes"] == 2 * 2  # smoke: 2 per split
     calls = fake_launcher(monkeypatch)
     task = registry.tasks.get("carla-mixed-v0").load()
-    results = task.evaluate(policy_with_checkpoint(tmp_path), episodes=100, seed=0)
+    results = task.evaluate(policy_with_checkpoint(tmp_path), episodes=cell.eval["episodes"], seed=0)
     assert len(results) == 80 and sum(r.extra["split"] == "unseen" for r in results) == 40
     assert sorted({c["seed"] for c in calls}) == [400, 401, 402, 403]  # 4 runs per route, as routes.test_runs
 
@@ -132,10 +139,26 @@ def test_embedded_protocol_task_evaluates_both_splits():
         out[:, 0] = 0.4
         return out
 
-    res = task.evaluate(policy, episodes=2, seed=0, max_steps=6, progress=False)
+    res = task.evaluate(policy, episodes=4, seed=0, max_steps=6, progress=False)  # 2 per split
     assert [r.extra["split"] for r in res] == ["seen", "seen", "unseen", "unseen"]
     assert [r.extra["route_id"] for r in res] == ["101", "102", "201", "202"]
     assert [r.eval_seed for r in res] == [400] * 4 and all(r.extra["scoring"] == "official" for r in res)
+
+
+def test_embedded_protocol_cells_ask_for_the_budgets_runs_on_each_split(tmp_path):
+    from gabril_bench.runner.grid import expand_grid
+    from gabril_bench.runner.store import STATUS_DONE, ResultStore
+
+    (cell,) = expand_grid("driving-mixed-v0", "bc", "0", "smoke", with_data_identity=False)
+    (per_split,) = expand_grid("driving-seen-mixed-v0", "bc", "0", "smoke", with_data_identity=False)
+    assert cell.eval["episodes"] == 2 * per_split.eval["episodes"]
+    # a done cell holding that many rows is complete (not re-run)
+    store = ResultStore(tmp_path / "s")
+    store.write_spec(cell.key, {**cell.identity(), "key": cell.key})
+    rows = pd.concat([_protocol_rows()] * (cell.eval["episodes"] // 4), ignore_index=True)
+    store.write_episodes(cell.key, rows)
+    store.write_status(cell.key, state="done", attempts=1, finished=0.0)
+    assert store.state(cell.key) == STATUS_DONE
 
 
 def test_embedded_bench2drive_scoring_option_drops_min_speed():
@@ -182,3 +205,19 @@ def test_report_says_bench2drive_scoring_and_unrecorded_rules():
     df.loc[2:, "extra"] = [json.dumps({"split": "unseen", "scoring": "bench2drive"}), "{}"]
     text = render_driving_report(df)
     assert "scoring: Bench2Drive (min-speed penalty dropped); not recorded for 1 route run\n" in text
+
+
+def test_report_json_gives_a_group_per_split_of_a_protocol_cell(tmp_path):
+    from gabril_bench.cli.report import build_report_data
+    from gabril_bench.runner.grid import budget_identity
+    from gabril_bench.runner.store import ResultStore
+
+    store = ResultStore(tmp_path / "store")
+    store.write_spec("k", {"key": "k", "task": "carla-mixed-v0", "method": "bc", "params": {}, "seed": 0,
+                           "budget": "smoke", "eval": {"episodes": 4, "max_steps": 5}, "label": "x",
+                           "params_hash": "h", "domain": "driving", **budget_identity("smoke", None, "driving")})
+    store.write_episodes("k", _protocol_rows())
+    store.write_status("k", state="done", attempts=1, finished=0.0)
+    groups = {g["variant"]: g for g in build_report_data(store)["groups"]}
+    assert sorted(groups) == ["seen", "unseen"]
+    assert groups["seen"]["score"] == pytest.approx(70.0) and groups["unseen"]["score"] == pytest.approx(30.0)
