@@ -35,7 +35,7 @@ from typing import Any
 
 from ..errors import DataFormatError, UnavailableError
 from .carla_config import CarlaConfig, check_carla_server
-from .score import RouteRun
+from .score import DEFAULT_SCORING, RouteRun, min_speed_penalty_for
 
 AGENT_FILE = Path(__file__).with_name("carla_agent.py")
 EVALUATOR_MODULE = "leaderboard.leaderboard_evaluator"
@@ -186,16 +186,21 @@ def launch_route(
     agent_options: Mapping[str, Any] | None = None,
     timeout_s: float | None = None,
     check_server: bool = True,
+    scoring: str = DEFAULT_SCORING,
 ) -> RouteRun:
     """Evaluate ``checkpoint`` on one route with one seed; return the parsed :class:`RouteRun`.
 
     ``out_dir`` receives ``agent_config.yaml``, ``results.json``, ``live_results.txt``,
-    ``agent_log.json`` and ``evaluator.log``. ``runner`` is called like :func:`subprocess.run`
+    ``agent_log.json`` and ``evaluator.log``. The agent conf gets ``step_counting: official_double`` (the
+    official agent's two steps per tick) unless ``agent_options`` names another ``step_counting``. The run is
+    scored by ``scoring``: ``"official"`` (default; min-speed penalty applied, as the official runner's
+    statistics manager) or ``"bench2drive"`` (dropped), whichever rule the evaluator's own file used. ``runner`` is called like :func:`subprocess.run`
     (``runner(cmd, env=..., cwd=..., stdout=..., stderr=..., timeout=..., check=False)``) so tests can
     inject a fake. The run's ``extra`` holds the return code, the command and the agent's tick log.
     Raises :class:`~gabril_bench.errors.UnavailableError` when CARLA is not usable (checked first unless
     ``check_server=False``) or when the evaluator wrote no route record.
     """
+    min_speed_penalty_for(scoring)  # an unknown rule fails before the simulator starts
     if check_server:
         ok, reason = check_carla_server(config)
         if not ok:
@@ -209,7 +214,11 @@ def launch_route(
     for stale in (results_json, agent_log):  # never read a previous run's files
         if stale.exists():
             stale.unlink()
-    options = {"agent_log": str(agent_log), "route_id": str(route_id), "seed": int(seed), **(agent_options or {})}
+    from .carla_agent import DEFAULT_STEP_COUNTING
+
+    # Written explicitly (not left to the agent's default) so every conf records how its steps were counted.
+    options = {"agent_log": str(agent_log), "route_id": str(route_id), "seed": int(seed),
+               "step_counting": DEFAULT_STEP_COUNTING, **(agent_options or {})}
     agent_config = write_agent_config(out / AGENT_CONFIG_NAME, Path(checkpoint), **options)
     cmd = build_command(config, route_id=route_id, seed=seed, agent_config=agent_config, results_json=results_json,
                         live_results=out / LIVE_RESULTS_NAME)
@@ -225,7 +234,7 @@ def launch_route(
             returncode = None
             log.write(f"\n[gabril-bench] evaluator killed after {timeout_s} s\n")
     try:
-        results = parse_results(results_json, seed=int(seed))
+        results = parse_results(results_json, seed=int(seed), scoring=scoring)
     except DataFormatError as exc:
         raise UnavailableError(
             f"the evaluator (exit code {returncode}) left no usable results for route {route_id} seed {seed}: "
