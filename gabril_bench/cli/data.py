@@ -16,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ..errors import ConfigError, DataFormatError, DataNotFoundError
+from ..errors import ConfigError, DataFormatError, DataNotFoundError, GabrilBenchError
 from ..synthetic.cli import register_synthesize
 
 FORMATS = ("auto", "gabril-atari", "gabril-carla", "atari-head")
@@ -45,14 +45,17 @@ def _register_inspect(actions: argparse._SubParsersAction) -> None:
     p = actions.add_parser(
         "inspect", help="summarise a demonstration data set",
         description="Read a data set and print its summary: format, game, episodes, frames, action counts, "
-                    "gaze coverage, returns. The format is detected from the path unless --format is given: "
-                    "a .pt file or a game folder -> gabril-atari; a folder with route_*/seed_* -> gabril-carla; "
-                    "a folder of .tar.bz2 + .txt trials -> atari-head.",
+                    "gaze coverage, returns. On a data root (the official dataset/ folder or its parent, "
+                    "dataset/bench2drive220, an Atari-HEAD root with meta_data.csv and per-game folders or zips, "
+                    "or an installed data root) it prints one line per game or route and totals; --game picks "
+                    "one game (or route) of the root. Otherwise the format is detected from the path unless "
+                    "--format is given: a .pt file or a game folder -> gabril-atari; a route_*/seed_* folder -> "
+                    "gabril-carla; a folder of .tar.bz2 + .txt trials -> atari-head.",
     )
     p.add_argument("path", help="file or folder; a relative path not found here is tried under the data root")
     p.add_argument("--format", choices=FORMATS, default="auto", help="data format (default: detect)")
-    p.add_argument("--game", help="game: picks <path>/<Game>/ under a data root; needed for atari-head when the "
-                                  "folder name is not the game")
+    p.add_argument("--game", help="game (or CARLA route id): picks that game or route of a data root, in every "
+                                  "layout; needed for an atari-head game folder whose name is not the game")
     p.add_argument("--num-episodes", type=int, metavar="N", help="only the first N episodes")
     p.add_argument("--clip-gaze", action="store_true",
                    help="gabril-atari: clip out-of-range gaze to [0, 1] like the official loader instead of failing")
@@ -62,9 +65,24 @@ def _register_inspect(actions: argparse._SubParsersAction) -> None:
 
 
 def run_inspect(args: argparse.Namespace) -> int:
-    path = _resolve(Path(args.path), args.data_root)
-    fmt = args.format if args.format != "auto" else detect_format(path, args.game)
-    demo = load_demos(path, fmt, game=args.game, num_episodes=args.num_episodes, clip_gaze=args.clip_gaze)
+    from .data_roots import inspect_root, one_line
+
+    try:
+        path = _resolve(Path(args.path), args.data_root)
+        if path.is_dir():
+            from ..data.catalog import find_layouts
+
+            layouts = find_layouts(path)
+            if layouts:  # a data root (official dataset/ folder, Atari-HEAD root, installed data root)
+                return inspect_root(path, layouts, args, lambda p, fmt, game: _inspect_one(p, fmt, game, args))
+        fmt = args.format if args.format != "auto" else detect_format(path, args.game)
+        return _inspect_one(path, fmt, args.game, args)
+    except GabrilBenchError as exc:
+        raise one_line(exc) from None
+
+
+def _inspect_one(path: Path, fmt: str, game: str | None, args: argparse.Namespace) -> int:
+    demo = load_demos(path, fmt, game=game, num_episodes=args.num_episodes, clip_gaze=args.clip_gaze)
     info = dict(demo.summary(), path=str(demo.meta.get("path", path)), notes=_notes(demo.meta))
     if args.json:
         print(json.dumps(info, indent=2))

@@ -46,7 +46,8 @@ import numpy as np
 from ..errors import ConfigError, DataFormatError, DataNotFoundError
 from .demos import DemoSet
 
-__all__ = ["read_atari_head", "find_trials", "parse_labels", "minimal_action_set", "RAW_SIZE"]
+__all__ = ["read_atari_head", "find_trials", "parse_labels", "parse_label_text", "archive_members",
+           "split_episodes", "minimal_action_set", "RAW_SIZE"]
 
 RAW_SIZE = (160, 210)  # (width, height) of the raw Atari screen; gaze pixels are in this frame
 OUT_SIZE = (84, 84)
@@ -105,9 +106,16 @@ def parse_labels(path: str | os.PathLike) -> list[LabelRow]:
     """Parse a trial's ``.txt`` label file (header line skipped, ``null`` -> None / no gaze)."""
     path = Path(path)
     try:
-        lines = path.read_text(encoding="utf-8", errors="strict").splitlines()
+        text = path.read_text(encoding="utf-8", errors="strict")
     except (OSError, UnicodeDecodeError) as exc:
-        raise DataFormatError(f"{path}: unreadable label file ({exc})") from None
+        raise DataFormatError(f"{path}: unreadable label file ({_one_line(exc)})") from None
+    return parse_label_text(text, path)
+
+
+def parse_label_text(text: str, path: str | os.PathLike) -> list[LabelRow]:
+    """:func:`parse_labels` on a label file's text already read (``path`` names it in errors)."""
+    path = Path(path)
+    lines = text.splitlines()
     if not lines or not lines[0].lower().startswith("frame_id"):
         raise DataFormatError(f"{path}: expected a header line starting with 'frame_id'; is this an Atari-HEAD label file?")
     return [_parse_row(line, path, n) for n, line in enumerate(lines[1:], start=2) if line.strip()]
@@ -131,18 +139,38 @@ def _parse_row(line: str, path: Path, lineno: int) -> LabelRow:
     return LabelRow(frame_id=f[0], episode_id=episode, reward=reward, action=action, gaze=gaze)
 
 
-def _archive_pngs(path: Path) -> dict[str, bytes]:
-    """``frame_id -> PNG bytes`` for every regular ``*.png`` member (folder names ignored)."""
+def _archive_pngs(path: Path, keep_bytes: bool = True) -> dict[str, bytes]:
+    """``frame_id -> PNG bytes`` for every regular ``*.png`` member (folder names ignored); with
+    ``keep_bytes=False`` the members are read (checked) but the values are empty."""
     out = {}
     try:
         with tarfile.open(path, mode="r:*") as tar:
             for m in tar:
                 if m.isfile() and m.name.lower().endswith(".png"):
                     name = m.name.replace("\\", "/").rsplit("/", 1)[-1][:-4]
-                    out[name] = tar.extractfile(m).read()
+                    data = tar.extractfile(m).read()
+                    out[name] = data if keep_bytes else b""
     except (tarfile.TarError, OSError, EOFError) as exc:
-        raise DataFormatError(f"{path}: cannot read the trial archive, it looks truncated or corrupt ({exc})") from None
+        raise DataFormatError(
+            f"{path}: cannot read the trial archive, it looks truncated or corrupt ({_one_line(exc)}); "
+            "re-download the game's zip"
+        ) from None
     return out
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception's text on one line (tarfile's "r:*" error lists every method it tried on its own line)."""
+    text = " ".join(str(exc).split())
+    return (text[:200] or type(exc).__name__)
+
+
+def archive_members(path: str | os.PathLike) -> set[str]:
+    """The frame ids (``<frame_id>`` of ``<frame_id>.png``) of a trial archive, read through to its end.
+
+    Reading every member checks the whole bz2 stream (a truncated or corrupt archive raises
+    :class:`DataFormatError`) without decoding any PNG.
+    """
+    return set(_archive_pngs(Path(path), keep_bytes=False))
 
 
 # ------------------------------------------------------------------------------------ actions
@@ -238,7 +266,7 @@ class _Accumulator:
                 f"{archive}: {len(missing)} frame(s) listed in {labels.name} are not in the archive "
                 f"(first: {missing[0]}.png); the archive and label file do not match"
             )
-        episodes = _split_episodes(rows)
+        episodes = split_episodes(rows)
         for i, ep in enumerate(episodes):
             self._add_episode(ep, archive, pngs, last_in_trial=i == len(episodes) - 1)
 
@@ -273,7 +301,7 @@ class _Accumulator:
         return idx
 
 
-def _split_episodes(rows: list[LabelRow]) -> list[list[LabelRow]]:
+def split_episodes(rows: list[LabelRow]) -> list[list[LabelRow]]:
     """Cut rows where the episode id changes; a null id continues the current episode (leading nulls
     join the first identified episode)."""
     episodes: list[list[LabelRow]] = [[]]
@@ -306,6 +334,14 @@ def _block_frame(last_two: list[np.ndarray]) -> np.ndarray:
     # imdecode gives BGR; BGR2GRAY on it equals RGB2GRAY on the RGB frame.
     gray = cv2.cvtColor(pooled, cv2.COLOR_BGR2GRAY)
     return cv2.resize(gray, OUT_SIZE, interpolation=cv2.INTER_AREA)
+
+
+def on_screen(gaze: np.ndarray) -> np.ndarray:
+    """The rows of a (k, 2) pixel gaze array that lie on the raw screen ([0, 160] x [0, 210])."""
+    w, h = RAW_SIZE
+    if not len(gaze):
+        return gaze
+    return gaze[(gaze[:, 0] >= 0) & (gaze[:, 0] <= w) & (gaze[:, 1] >= 0) & (gaze[:, 1] <= h)]
 
 
 def _block_gaze(block: list[LabelRow]) -> tuple[float, float] | None:

@@ -54,7 +54,9 @@ def test_inspect_relative_to_data_root(tmp_path, capsys, monkeypatch):
 def test_inspect_gabril_carla(tmp_path, capsys):
     for seed in (200, 201):
         write_official(tmp_path, 24759, seed, 3)
-    code, out, _ = run(["data", "inspect", str(tmp_path)], capsys)
+    code, out, _ = run(["data", "inspect", str(tmp_path)], capsys)  # a root: one row per route
+    assert code == 0 and "gabril-carla" in out and "route_24759" in out and "seeds 200-201" in out
+    code, out, _ = run(["data", "inspect", str(tmp_path), "--game", "24759"], capsys)  # one route in full
     assert code == 0 and "gabril-carla" in out and "7-d continuous" in out and "throttle" in out
     code, out, _ = run(["data", "inspect", str(tmp_path / "route_24759" / "seed_201"), "--json"], capsys)
     info = json.loads(out)
