@@ -4,7 +4,8 @@ Each action is a sub-subcommand. To add one, write ``_register_<action>(actions)
 parser to ``actions`` and sets ``func``, and append it to :data:`ACTIONS`. Keep heavy imports (torch,
 cv2, ale-py) inside the ``func``; this module is imported for every ``gabril-bench`` call.
 
-``inspect`` reads a data set in any supported format and prints its summary.
+``inspect`` reads a data set in any supported format (or a whole data root) and prints its summary;
+``import`` installs published data sets into the data root; ``list`` shows what the data root holds.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import Any
 
 from ..errors import ConfigError, DataFormatError, DataNotFoundError, GabrilBenchError
 from ..synthetic.cli import register_synthesize
+from .data_import import register_import, register_list
 
 FORMATS = ("auto", "gabril-atari", "gabril-carla", "atari-head")
 _ATARI_FILE = re.compile(r"num_episodes_\d+_fs4_human\.pt$")
@@ -220,4 +222,5 @@ def format_summary(info: dict[str, Any]) -> str:
 
 
 #: The ``data`` actions, in --help order. Append new ``_register_<action>`` functions here.
-ACTIONS: list[Callable[[argparse._SubParsersAction], None]] = [_register_inspect, register_synthesize]
+ACTIONS: list[Callable[[argparse._SubParsersAction], None]] = [_register_inspect, register_import, register_list,
+                                                                register_synthesize]

@@ -11,6 +11,7 @@ import argparse
 import json
 import tempfile
 import zipfile
+import zlib
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -86,7 +87,7 @@ def _readable(group: Path, fmt: str) -> Iterator[Path]:
                     with zf.open(m) as src, open(target, "wb") as dst:
                         while chunk := src.read(1 << 20):
                             dst.write(chunk)
-        except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        except (zipfile.BadZipFile, zlib.error, OSError, EOFError) as exc:
             raise DataFormatError(f"{group}: cannot read the zip, it looks truncated or corrupt "
                                   f"({' '.join(str(exc).split())[:200]}); re-download it") from None
         folder = Path(tmp) / _name(group)

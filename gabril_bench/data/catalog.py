@@ -20,6 +20,7 @@ import math
 import os
 import re
 import zipfile
+import zlib
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -247,7 +248,7 @@ def head_label_texts(game: Path) -> list[tuple[str, str]]:
                 if n.endswith(".txt") and n[:-4] + ".tar.bz2" in names:
                     out.append((f"{game}:{n}", io.TextIOWrapper(zf.open(n), encoding="utf-8").read()))
             return out
-    except (zipfile.BadZipFile, OSError, UnicodeDecodeError, EOFError) as exc:
+    except (zipfile.BadZipFile, zlib.error, OSError, UnicodeDecodeError, EOFError) as exc:
         raise DataFormatError(
             f"{game}: cannot read the zip, it looks truncated or corrupt ({' '.join(str(exc).split())[:200]}); "
             "re-download it"

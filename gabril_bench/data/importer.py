@@ -1,0 +1,424 @@
+"""Install published data sets into the data root, validated, with a manifest, all or nothing.
+
+:func:`import_data` takes the official zips (GABRIL Atari ``dataset.zip``, GABRIL CARLA ``dataset.zip``),
+their extracted folders, Atari-HEAD per-game zips (``ms_pacman.zip``) or a folder of them, and installs
+what it finds where the suite looks for real data (:mod:`gabril_bench.data.roots`):
+
+==============  ==========================================================  ======================
+format          installed as                                                one unit per
+==============  ==========================================================  ======================
+gabril-atari    ``<root>/gabril-atari/<Game>/num_episodes_<N>_fs4_human.pt``  game
+gabril-carla    ``<root>/bench2drive220/route_<id>/seed_<s>/*``                route
+atari-head      ``<root>/atari-head/<game>/<trial>.tar.bz2`` + ``.txt``         game
+                (and ``<root>/atari-head/meta_data.csv``)
+==============  ==========================================================  ======================
+
+Files are recognised by their place in the official layouts, wherever they sit in the archive or
+folder; anything else (READMEs, ``__MACOSX``) is ignored and reported.
+
+Every unit is copied into a staging folder inside its install folder, and every file is read with
+the safe loaders (``.pt``: the restricted unpickler and the format checks; Atari-HEAD: every label
+row parsed and every archive read to its end, each labelled frame present). Only when every unit of
+every PATH passed are the staging folders renamed into place; on any error they are removed and
+nothing is installed. Each unit gets a ``manifest.json``: per file its path, size, sha256, and the
+episodes and frames it holds. A unit whose manifest already lists the same files (same sizes and
+sha256) is skipped, so importing twice is a no-op; a unit that exists with other content is refused
+unless ``replace=True``.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import os
+import re
+import shutil
+import tempfile
+import zipfile
+import zlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from ..errors import DataFormatError, DataNotFoundError, GabrilBenchError
+from .catalog import INSTALL_DIRS
+
+__all__ = ["import_data", "ImportResult", "MANIFEST", "read_manifest"]
+
+MANIFEST = "manifest.json"
+_ATARI = re.compile(r"(?:^|/)([^/]+)/(num_episodes_\d+_fs4_human\.pt(?:\.meta\.json)?)$")
+_CARLA = re.compile(r"(?:^|/)(route_\d+)/(seed_\d+)/(observations\.pt|actions\.pt|gaze\.pt|stats\.json)$")
+_HEAD = re.compile(r"(?:^|/)([^/]+)/([^/]+)\.(tar\.bz2|txt)$")
+_CARLA_NEEDS = ("observations.pt", "actions.pt", "gaze.pt")
+_CHUNK = 1 << 20
+
+
+@dataclass
+class Entry:
+    """One file of a source: its path inside the source, size, and how to open it."""
+
+    rel: str
+    size: int
+    opener: Callable[[], IO[bytes]]
+    origin: str
+
+
+@dataclass
+class Unit:
+    """What is installed (and skipped, refused or replaced) as one folder: a game or a route."""
+
+    format: str
+    name: str
+    files: dict[str, Entry] = field(default_factory=dict)  # path inside the unit -> source file
+
+    @property
+    def origin(self) -> str:
+        return next(iter(self.files.values())).origin.split("!")[0]
+
+
+@dataclass
+class ImportResult:
+    """What :func:`import_data` did: ``installed`` and ``skipped`` units as (format, name, dest, info)."""
+
+    installed: list[dict[str, Any]] = field(default_factory=list)
+    skipped: list[dict[str, Any]] = field(default_factory=list)
+    ignored: list[str] = field(default_factory=list)
+
+
+# ------------------------------------------------------------------------------------ sources
+def _source_entries(path: Path, stack: list) -> list[Entry]:
+    if path.is_dir():
+        out = []
+        for f in sorted(p for p in path.rglob("*") if p.is_file()):
+            rel = f.relative_to(path).as_posix()
+            if f.suffix.lower() == ".zip":
+                out += _zip_entries(f, stack, prefix=str(Path(rel).parent.as_posix()).strip("."))
+            else:
+                out.append(Entry(rel, f.stat().st_size, (lambda f=f: open(f, "rb")), str(f)))
+        return out
+    if path.is_file() and zipfile.is_zipfile(path):
+        return _zip_entries(path, stack, prefix="")
+    if path.is_file() and (path.name == "meta_data.csv" or _ATARI.search(f"{path.parent.name}/{path.name}")):
+        rel = f"{path.parent.name}/{path.name}"  # a single file: its folder names the game
+        return [Entry(rel, path.stat().st_size, (lambda: open(path, "rb")), str(path))]
+    if path.is_file():
+        raise DataFormatError(
+            f"{path}: not a zip archive (or a truncated one: its directory at the end is missing); give the "
+            "official dataset.zip, an Atari-HEAD <game>.zip, or an extracted folder, re-downloading a damaged file"
+        )
+    raise DataNotFoundError(f"{path}: no such file or folder; check the path")
+
+
+def _zip_entries(path: Path, stack: list, prefix: str) -> list[Entry]:
+    try:
+        zf = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise DataFormatError(f"{path}: not a readable zip ({_one_line(exc)}); it looks truncated or corrupt, "
+                              "re-download it") from None
+    stack.append(zf)
+    stem = path.name[:-4]
+    out = []
+    for info in zf.infolist():
+        if info.is_dir():
+            continue
+        name = info.filename.replace("\\", "/")
+        if "/" not in name and name.endswith((".tar.bz2", ".txt")):
+            name = f"{stem}/{name}"  # a flat Atari-HEAD <game>.zip: the game is the zip's name
+        rel = f"{prefix}/{name}" if prefix else name
+        out.append(Entry(rel, info.file_size, (lambda info=info: zf.open(info)), f"{path}!{info.filename}"))
+    return out
+
+
+def _units(entries: list[Entry]) -> tuple[list[Unit], list[str]]:
+    """Sort source files into install units; return the units and the ignored files."""
+    units: dict[tuple[str, str], Unit] = {}
+    ignored, labels, archives = [], {}, {}
+
+    def add(fmt: str, name: str, rel: str, entry: Entry) -> None:
+        unit = units.setdefault((fmt, name), Unit(fmt, name))
+        if rel in unit.files:
+            raise DataFormatError(f"{fmt} {name}: {rel} is given twice ({unit.files[rel].origin} and "
+                                  f"{entry.origin}); import one copy")
+        unit.files[rel] = entry
+
+    for e in entries:
+        parts = e.rel.split("/")
+        if "__MACOSX" in parts or parts[-1].startswith("._"):
+            ignored.append(e.rel)
+            continue
+        if m := _CARLA.search(e.rel):
+            add("gabril-carla", m.group(1), f"{m.group(2)}/{m.group(3)}", e)
+        elif m := _ATARI.search(e.rel):
+            add("gabril-atari", m.group(1), m.group(2), e)
+        elif parts[-1] == "meta_data.csv":
+            add("atari-head", "meta_data.csv", "meta_data.csv", e)
+        elif m := _HEAD.search(e.rel):
+            key = (m.group(1), m.group(2))
+            (archives if m.group(3) == "tar.bz2" else labels)[key] = e
+        else:
+            ignored.append(e.rel)
+    for key, e in archives.items():
+        if key not in labels:
+            raise DataFormatError(f"{e.origin}: Atari-HEAD trial {key[1]} has its archive but no {key[1]}.txt "
+                                  "label file; the download is partial, re-download the game's zip")
+        add("atari-head", key[0], f"{key[1]}.tar.bz2", e)
+        add("atari-head", key[0], f"{key[1]}.txt", labels[key])
+    ignored += [e.rel for key, e in labels.items() if key not in archives]
+    for unit in units.values():
+        if unit.format == "gabril-carla":
+            seeds = {rel.split("/")[0] for rel in unit.files}
+            for s in sorted(seeds):
+                lacking = [n for n in _CARLA_NEEDS if f"{s}/{n}" not in unit.files]
+                if lacking:
+                    raise DataFormatError(f"{unit.origin}: {unit.name}/{s} lacks {', '.join(lacking)}; the archive is "
+                                          "partial, re-download dataset.zip")
+    return list(units.values()), ignored
+
+
+# ------------------------------------------------------------------------------------ import
+def import_data(paths: list[str | os.PathLike], root: str | os.PathLike, *, replace: bool = False,
+                log: Callable[[str], None] = lambda s: None) -> ImportResult:
+    """Install the data sets in ``paths`` into the data root ``root`` (see the module doc).
+
+    Raises:
+        DataNotFoundError: a path does not exist. DataFormatError: a path holds no data set, or a file is
+        partial, corrupt or unsafe, or a unit exists with other content (and not ``replace``). Nothing
+        is installed when it raises.
+    """
+    root = Path(root)
+    zips: list[zipfile.ZipFile] = []
+    staged: list[Path] = []
+    made: list[Path] = []
+    try:
+        entries = []
+        for p in paths:
+            found = _source_entries(Path(p), zips)
+            if not any(_CARLA.search(e.rel) or _ATARI.search(e.rel) or _HEAD.search(e.rel)
+                       or e.rel.endswith("meta_data.csv") for e in found):
+                raise DataFormatError(
+                    f"{p}: holds no GABRIL Atari (<Game>/num_episodes_<N>_fs4_human.pt), GABRIL CARLA "
+                    "(route_<id>/seed_<s>/) or Atari-HEAD (<trial>.tar.bz2 + <trial>.txt) files; check the path"
+                )
+            entries += found
+        units, ignored = _units(entries)
+        if not units:
+            raise DataFormatError(f"{', '.join(map(str, paths))}: no complete data set found (only {len(ignored)} "
+                                  "unrelated files); check the path")
+        result = ImportResult(ignored=ignored)
+        todo = []
+        for unit in sorted(units, key=lambda u: (u.format, u.name)):
+            dest = root / INSTALL_DIRS[unit.format] / unit.name
+            state = _installed_state(unit, dest)
+            if state == "same":
+                result.skipped.append({"format": unit.format, "name": unit.name, "dest": str(dest)})
+                continue
+            if state == "other" and not replace:
+                raise DataFormatError(
+                    f"{dest}: already holds a different {unit.format} {unit.name} (not this import's files); "
+                    "pass --replace to replace it, or move it away"
+                )
+            todo.append((unit, dest))
+        for unit, dest in todo:
+            folder = dest.parent
+            if not folder.exists():
+                folder.mkdir(parents=True)
+                made.append(folder)
+            stage = Path(tempfile.mkdtemp(prefix=".import-", dir=folder))
+            staged.append(stage)
+            log(f"validating {unit.format} {unit.name} ({len(unit.files)} files) ...")
+            manifest = _stage(unit, stage)
+            result.installed.append({"format": unit.format, "name": unit.name, "dest": str(dest),
+                                     "episodes": manifest["episodes"], "frames": manifest["frames"],
+                                     "files": len(manifest["files"]),
+                                     "bytes": sum(f["size"] for f in manifest["files"]), "_stage": stage})
+        for item in result.installed:  # everything validated: move into place
+            _move_into_place(item.pop("_stage") / "unit", Path(item["dest"]))
+        return result
+    except BaseException:
+        for item in staged:
+            shutil.rmtree(item, ignore_errors=True)
+        for folder in reversed(made):
+            try:
+                folder.rmdir()
+            except OSError:
+                pass
+        raise
+    finally:
+        for stage in staged:
+            shutil.rmtree(stage, ignore_errors=True)
+        for zf in zips:
+            zf.close()
+
+
+def _installed_state(unit: Unit, dest: Path) -> str:
+    """``"absent"``, ``"same"`` (manifest lists exactly these files, and they are in place), ``"damaged"``
+    (the manifest lists them but installed files are missing or resized) or ``"other"``."""
+    if unit.format == "atari-head" and unit.name == "meta_data.csv":
+        if not dest.exists():
+            return "absent"
+        return "same" if _sha256_file(dest) == _sha256_entry(unit.files["meta_data.csv"]) else "other"
+    if not dest.exists():
+        return "absent"
+    manifest = read_manifest(dest)
+    if manifest is None:
+        return "other"
+    listed = {f["file"]: f for f in manifest.get("files", [])}
+    if set(listed) != set(unit.files) or any(listed[r]["size"] != e.size for r, e in unit.files.items()):
+        return "other"
+    if any(not (dest / r).is_file() or (dest / r).stat().st_size != listed[r]["size"] for r in listed):
+        return "damaged"  # our own install, files since lost or changed: reinstall it
+    if any(_sha256_entry(e) != listed[r]["sha256"] for r, e in unit.files.items()):
+        return "other"
+    return "same"
+
+
+def _stage(unit: Unit, stage: Path) -> dict[str, Any]:
+    """Copy ``unit`` to ``stage/unit`` (or ``stage/unit`` as a file for meta_data.csv), validate, write its manifest."""
+    target = stage / "unit"
+    files = []
+    for rel, entry in sorted(unit.files.items()):
+        out = target / rel if unit.name != "meta_data.csv" else target
+        out.parent.mkdir(parents=True, exist_ok=True)
+        files.append({"file": rel, "size": entry.size, "sha256": _copy(entry, out), "episodes": None, "frames": None})
+    if unit.name == "meta_data.csv":
+        _check_meta_csv(target, unit.files["meta_data.csv"].origin)
+        return {"episodes": None, "frames": None, "files": files}
+    validate = {"gabril-atari": _validate_atari, "gabril-carla": _validate_carla, "atari-head": _validate_head}[
+        unit.format]
+    try:
+        counts = validate(unit, target)
+    except GabrilBenchError as exc:  # name the source file, not the staging copy
+        text = str(exc)
+        for rel, entry in unit.files.items():
+            text = text.replace(str(target / rel), entry.origin)
+        raise type(exc)(text.replace(str(target), f"{unit.origin} ({unit.name})")) from None
+    for f in files:
+        f["episodes"], f["frames"] = counts.get(f["file"], (None, None))
+    manifest = {"format": unit.format, "name": unit.name, "source": unit.origin,
+                "imported_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+                "episodes": sum(e for e, _ in counts.values()), "frames": sum(n for _, n in counts.values()),
+                "files": files}
+    (target / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
+    return manifest
+
+
+def _validate_atari(unit: Unit, target: Path) -> dict[str, tuple[int, int]]:
+    from .gabril_atari import read_gabril_atari
+
+    out = {}
+    for rel in unit.files:
+        if rel.endswith(".pt"):
+            demo = read_gabril_atari(target / rel, clip_gaze=True)  # the official loader clips gaze
+            out[rel] = (demo.num_episodes, demo.num_steps)
+    return out
+
+
+def _validate_carla(unit: Unit, target: Path) -> dict[str, tuple[int, int]]:
+    from .gabril_carla import read_gabril_carla
+
+    rid = int(unit.name.split("_")[1])
+    out = {}
+    with tempfile.TemporaryDirectory(dir=target.parent) as tmp:  # the reader wants <root>/route_<id>/
+        link = Path(tmp) / unit.name
+        os.symlink(target, link)
+        for seed in sorted({rel.split("/")[0] for rel in unit.files}):
+            demo = read_gabril_carla(tmp, routes=[rid], seeds=[int(seed.split("_")[1])])
+            out[f"{seed}/observations.pt"] = (1, demo.num_steps)
+    return out
+
+
+def _validate_head(unit: Unit, target: Path) -> dict[str, tuple[int, int]]:
+    from .atari_head import archive_members, parse_labels, split_episodes
+
+    out = {}
+    for rel in unit.files:
+        if not rel.endswith(".txt"):
+            continue
+        rows = parse_labels(target / rel)
+        archive = target / (rel[:-4] + ".tar.bz2")
+        have = archive_members(archive)
+        missing = [r.frame_id for r in rows if r.frame_id not in have]
+        if missing:
+            raise DataFormatError(f"{unit.files[rel[:-4] + '.tar.bz2'].origin}: {len(missing)} frame(s) listed in "
+                                  f"{Path(rel).name} are not in the archive (first: {missing[0]}.png); the archive "
+                                  "is partial, re-download the game's zip")
+        out[rel] = (len(split_episodes(rows)), len(rows))
+    return out
+
+
+def _check_meta_csv(path: Path, origin: str) -> None:
+    try:
+        head = path.read_text(encoding="utf-8").splitlines()[:1]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataFormatError(f"{origin}: unreadable meta_data.csv ({_one_line(exc)})") from None
+    if not head or "GameName" not in head[0] or "trial_id" not in head[0]:
+        raise DataFormatError(f"{origin}: not the Atari-HEAD meta_data.csv (its header must name GameName and "
+                              "trial_id)")
+
+
+def _move_into_place(staged: Path, dest: Path) -> None:
+    """Rename ``staged`` to ``dest``; an existing ``dest`` (--replace) is moved aside first, then removed."""
+    old = None
+    if dest.exists():
+        old = dest.with_name(f".replaced-{dest.name}-{os.getpid()}")
+        os.replace(dest, old)
+    os.replace(staged, dest)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True) if old.is_dir() else old.unlink()
+
+
+# ------------------------------------------------------------------------------------ helpers
+def read_manifest(folder: str | os.PathLike) -> dict[str, Any] | None:
+    """The ``manifest.json`` of an installed unit, or None (absent or unreadable)."""
+    p = Path(folder) / MANIFEST
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def _chunks(f: IO[bytes]) -> Iterator[bytes]:
+    while chunk := f.read(_CHUNK):
+        yield chunk
+
+
+def _copy(entry: Entry, out: Path) -> str:
+    h = hashlib.sha256()
+    try:
+        with entry.opener() as src, open(out, "wb") as dst:
+            for chunk in _chunks(src):
+                h.update(chunk)
+                dst.write(chunk)
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError) as exc:
+        raise DataFormatError(f"{entry.origin}: cannot be read ({_one_line(exc)}); the archive is corrupt, "
+                              "re-download it") from None
+    if out.stat().st_size != entry.size:
+        raise DataFormatError(f"{entry.origin}: holds {out.stat().st_size} bytes, its archive says {entry.size}; "
+                              "the archive is corrupt, re-download it")
+    return h.hexdigest()
+
+
+def _sha256_entry(entry: Entry) -> str:
+    h = hashlib.sha256()
+    try:
+        with entry.opener() as src:
+            for chunk in _chunks(src):
+                h.update(chunk)
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError) as exc:
+        raise DataFormatError(f"{entry.origin}: cannot be read ({_one_line(exc)}); re-download it") from None
+    return h.hexdigest()
+
+
+def _sha256_file(path: Path) -> str:
+    with open(path, "rb") as f:
+        h = hashlib.sha256()
+        for chunk in _chunks(f):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())[:200] or type(exc).__name__
