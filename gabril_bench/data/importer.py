@@ -353,9 +353,9 @@ def _check_meta_csv(path: Path, origin: str) -> None:
         head = path.read_text(encoding="utf-8").splitlines()[:1]
     except (OSError, UnicodeDecodeError) as exc:
         raise DataFormatError(f"{origin}: unreadable meta_data.csv ({_one_line(exc)})") from None
-    if not head or "GameName" not in head[0] or "trial_id" not in head[0]:
-        raise DataFormatError(f"{origin}: not the Atari-HEAD meta_data.csv (its header must name GameName and "
-                              "trial_id)")
+    if not head or "," not in head[0]:
+        raise DataFormatError(f"{origin}: not the Atari-HEAD meta_data.csv (a CSV file with a header line); "
+                              "re-download it")
 
 
 def _move_into_place(staged: Path, dest: Path) -> None:
