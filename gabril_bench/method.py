@@ -5,7 +5,8 @@ A method is a :class:`torch.nn.Module` subclass of :class:`Method`, registered w
 
 1. resolves the method's parameters (a frozen :class:`~gabril_bench.params.MethodParams`),
 2. builds shared artefacts it declares (``requirements``: gaze predictor, VQ-VAE) and passes them in,
-3. calls ``Method(params, info, artefacts)``, then :meth:`Method.prepare` once with the training data,
+3. calls ``Method(params, info, artefacts)``, then :meth:`Method.prepare` once with the training data
+   (the stable view :class:`~gabril_bench.training.view.TrainingView`),
 4. for every batch calls :meth:`Method.loss` (inside ``train()``), and
 5. at evaluation calls :meth:`Method.act` on float observations in [0, 1] (inside ``eval()``), and after
    every epoch :meth:`Method.validation_outputs` (policy output and attention) on the held-out samples.
@@ -38,6 +39,7 @@ from .nets.encoder import Encoder, PolicyHead, latent_shape, weight_init
 from .params import MethodParams
 from .registry import MethodRequirements
 from .task import TaskInfo
+from .training.view import TrainingView
 
 
 @dataclass
@@ -109,8 +111,13 @@ class Method(nn.Module):
         """Requirements under these parameters (e.g. GABRIL's teacher target needs a gaze predictor)."""
         return cls.requirements
 
-    def prepare(self, data: Any) -> dict[str, torch.Tensor]:
-        """Called once before training; may precompute per-sample tensors (returned by name)."""
+    def prepare(self, data: TrainingView) -> dict[str, torch.Tensor]:
+        """Called once before training with the cell's training set; may precompute per-sample tensors.
+
+        ``data`` is the stable read-only view :class:`~gabril_bench.training.view.TrainingView`: frames,
+        stack indices, actions, train/validation indices, episode boundaries, action counts, and human
+        gaze for methods that declare ``train_gaze``. Return ``{name: tensor}`` with first dimension
+        ``data.num_samples`` for every name in :attr:`extras`; batches carry them as ``batch.extras``."""
         return {}
 
     def loss(self, batch: Batch) -> LossOutput:

@@ -190,7 +190,8 @@ class Registry:
             other = specs[key]
             raise RegistryError(
                 f"{self.kind[:-1]} name {spec.name!r} is registered twice: by distribution "
-                f"{other.distribution!r} and by {spec.distribution!r}. Uninstall one of them, or rename the plugin."
+                f"{other.distribution!r} and by {spec.distribution!r}. Uninstall one of them, or rename the plugin; "
+                f"set {DISABLE_ENV}=1 to load only the built-in plugins meanwhile."
             )
         specs[key] = spec
 

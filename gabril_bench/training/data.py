@@ -48,6 +48,8 @@ class TrainingData:
     """Index-addressable training set for one cell (one task, one data slice, one seed).
 
     Per-sample arrays have length ``N`` (samples); ``frames`` and ``mask_frames`` are per *frame*.
+    What :meth:`gabril_bench.method.Method.prepare` may rely on is the stable public view
+    :class:`gabril_bench.training.view.TrainingView`; the other attributes are internal and may change.
     """
 
     frames: torch.Tensor  # uint8 (F, H, W)
@@ -130,6 +132,26 @@ class TrainingData:
             masks = self._episode_masks(int(starts[e]), int(self.frame_lengths[e]))
             out[torch.from_numpy(rows)] = masks[torch.from_numpy(frame_ids[rows] - starts[e])].float()
         return out.to(self.frames.device)
+
+    # ------------------------------------------------------- episodes, counts
+    @property
+    def episode_starts(self) -> np.ndarray:
+        """Index in ``frames`` of each episode's first frame, int64 ``(E,)``; episode e holds frames
+        ``episode_starts[e] : episode_starts[e] + frame_lengths[e]``."""
+        return np.concatenate([[0], np.cumsum(self.frame_lengths)[:-1]]).astype(np.int64)
+
+    @property
+    def sample_episode(self) -> torch.Tensor:
+        """Episode index of every sample, int64 ``(N,)`` (from its current frame), on the data's device."""
+        current = self.stack_index[:, -1].cpu().numpy()
+        ep = np.searchsorted(self.episode_starts, current, side="right") - 1
+        return torch.from_numpy(ep.astype(np.int64)).to(self.stack_index.device)
+
+    def action_counts(self) -> torch.Tensor:
+        """How often each action occurs among the *training* samples, int64 ``(A,)`` (discrete tasks only)."""
+        if not self.info.discrete:
+            raise TypeError("action_counts() is for discrete actions; this task's actions are continuous vectors")
+        return torch.bincount(self.actions[self.train_idx].cpu(), minlength=int(self.info.num_actions))
 
     def gaze_masks(self, idx: torch.Tensor, current_only: bool = False) -> torch.Tensor:
         """Human gaze masks float32 ``(B, k, H, W)`` (or ``(B, 1, H, W)`` for the current frame)."""

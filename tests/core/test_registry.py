@@ -52,6 +52,7 @@ def test_duplicate_name_names_both_distributions(duplicate_plugin_path, with_sys
     with pytest.raises(RegistryError) as err:
         registry.methods.get("bc")
     assert "gabril-bench" in str(err.value) and "gb-duplicate-plugin" in str(err.value)
+    assert "GABRIL_BENCH_DISABLE_PLUGINS=1" in str(err.value)
 
 
 def test_unknown_name_lists_registered():
