@@ -16,7 +16,7 @@ from .. import __version__
 from ..errors import GabrilBenchError
 
 # Order = order in --help.
-SUBCOMMAND_MODULES = ["list_cmd", "data", "run", "run_cell", "status", "report", "explain", "check"]
+SUBCOMMAND_MODULES = ["list_cmd", "show", "data", "run", "run_cell", "status", "report", "explain", "check"]
 
 
 def build_parser() -> argparse.ArgumentParser:

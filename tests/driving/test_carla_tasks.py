@@ -25,10 +25,13 @@ def test_paper_routes_registered_with_requirement():
 
 
 def test_list_explains_what_is_missing(capsys):
-    assert main(["list", "tasks"]) == 0
+    assert main(["list", "tasks", "--all"]) == 0
     out = capsys.readouterr().out
     line = next(row for row in out.splitlines() if "carla-seen-route24759-v0" in row)
-    assert "unavailable" in line and "GABRIL_BENCH_CARLA_ROOT" in line
+    assert "unavailable [1]" in line
+    assert out.count("GABRIL_BENCH_CARLA_ROOT") == 1  # the reason is said once, as note [1]
+    note = next(row for row in out.splitlines() if row.startswith("[1] "))
+    assert "CARLA server not configured" in note and "GABRIL_BENCH_CARLA_ROOT" in note
 
 
 def test_grid_skips_carla_cells_without_a_server(tmp_path, capsys):
