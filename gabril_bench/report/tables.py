@@ -26,13 +26,25 @@ PAPER_ORDER = ["bc", "visarl", "agil", "contrastive", "cgl", "gril", "gabril", "
 
 
 def method_columns(df: pd.DataFrame) -> pd.Series:
-    """Column label per row: the method name, plus its parameters when a method has several settings."""
+    """Column label per row: the method name, plus the parameters that differ from the method's defaults
+    for the row's domain (``gabril[lam=1.0]``), also when the grid has only that one setting."""
     labels = df["method"].copy()
-    multi = df.groupby("method")["params_hash"].nunique()
-    for method in multi[multi > 1].index:
-        rows = df["method"] == method
-        defaults = _default_params(method, df.loc[rows, "domain"].iloc[0])
-        labels[rows] = df.loc[rows, "params"].map(lambda p, m=method, d=defaults: _param_label(m, p, d))
+    if "params" in df.columns and len(df):
+        cache: dict[tuple[str, str], dict | None] = {}
+        domains = df["domain"] if "domain" in df.columns else pd.Series([None] * len(df), index=df.index)
+        multi = set()
+        if "params_hash" in df.columns:
+            n = df.groupby("method")["params_hash"].nunique()
+            multi = set(n[n > 1].index)
+
+        def label(method: str, params: str, domain: str | None) -> str:
+            if (method, domain) not in cache:
+                d = _default_params(method, domain)
+                cache[(method, domain)] = {} if d is None and method in multi else d  # unknown: name them all
+            return _param_label(method, params, cache[(method, domain)]) if params else method
+
+        labels = pd.Series([label(m, p, d) for m, p, d in zip(df["method"], df["params"], domains)],
+                           index=df.index, dtype=object)
     if "train" in df.columns:  # budget overrides (--epochs, --precision) make a separate column, never a merge
         suffix = df["train"].fillna("").map(_train_label)
         labels = labels + suffix
@@ -46,14 +58,18 @@ def _train_label(train_json: str) -> str:
     return "@" + ",".join(f"{k}={v}" for k, v in sorted(train.items())) if train else ""
 
 
-def _default_params(method: str, domain: str) -> dict:
+def _default_params(method: str, domain: str | None) -> dict | None:
+    """The method's default parameters for ``domain``; None when the method is not registered here (then
+    no parameter is named: without its defaults every one would look changed)."""
     try:
         return registry.methods.get(method).params.resolve({}, domain=domain).canonical()
     except Exception:
-        return {}
+        return None
 
 
-def _param_label(method: str, params_json: str, defaults: dict) -> str:
+def _param_label(method: str, params_json: str, defaults: dict | None) -> str:
+    if defaults is None:
+        return method
     params = json.loads(params_json)
     diff = {k: v for k, v in params.items() if defaults.get(k) != v}
     return f"{method}[{','.join(f'{k}={v}' for k, v in sorted(diff.items()))}]" if diff else method

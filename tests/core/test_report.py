@@ -89,3 +89,22 @@ def test_driving_summary_and_improvement_over_bc():
     assert s.loc["gabril", "vs_bc_pct"] == pytest.approx(100 * 20 / 60)
     assert s.loc["bc", "inf/collisions_vehicle"] == pytest.approx(0.5)
     assert "Driving, seen routes" in render_driving_report(df)
+
+
+def test_single_setting_column_names_the_changed_parameters():
+    """A grid with one non-default setting of a method still names it: gabril[lam=2.0], not gabril."""
+    import pandas as pd
+
+    from gabril_bench.report.tables import method_columns
+
+    df = pd.DataFrame([
+        {"method": "gabril", "params_hash": "a", "params": json.dumps({"lam": 2.0, "beta": 50.0, "target": "reg",
+                                                                        "distance": "mse", "norm": "max"}),
+         "domain": "atari"},
+        {"method": "gabril", "params_hash": "b", "params": json.dumps({"lam": 1e-4, "beta": 50.0, "target": "reg",
+                                                                        "distance": "mse", "norm": "minmax"}),
+         "domain": "driving"},  # the driving defaults: no parameter differs
+        {"method": "bc", "params_hash": "c", "params": "{}", "domain": "atari"},
+        {"method": "not-registered", "params_hash": "d", "params": json.dumps({"w": 3}), "domain": "atari"},
+    ])
+    assert method_columns(df).tolist() == ["gabril[lam=2.0]", "gabril", "bc", "not-registered"]
