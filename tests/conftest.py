@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 FIXTURES = Path(__file__).parent / "fixtures"
+EXAMPLES = Path(__file__).parents[1] / "examples"
 
 
 @pytest.fixture(autouse=True)
@@ -20,11 +21,12 @@ def _isolated_data_root(tmp_path_factory, monkeypatch):
     yield
 
 
-def _pip_install_target(package: str, target: Path) -> Path:
-    """Install a fixture package for real (pip, wheel build) into ``target``."""
+def _pip_install_target(package: str | Path, target: Path) -> Path:
+    """Install a package for real (pip, wheel build) into ``target``: a fixture name, or a source folder."""
+    source = package if isinstance(package, Path) else FIXTURES / package
     if not (target / ".done").exists():
         subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
-                        "--target", str(target), str(FIXTURES / package)], check=True)
+                        "--target", str(target), str(source)], check=True)
         (target / ".done").write_text("ok")
     return target
 
@@ -37,6 +39,12 @@ def dummy_plugin_path(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def duplicate_plugin_path(tmp_path_factory) -> Path:
     return _pip_install_target("gb_duplicate_plugin", tmp_path_factory.getbasetemp() / "site-duplicate")
+
+
+@pytest.fixture(scope="session")
+def example_plugin_path(tmp_path_factory) -> Path:
+    """The documented example plugin (examples/gabril-bench-example-plugin), installed as a user would."""
+    return _pip_install_target(EXAMPLES / "gabril-bench-example-plugin", tmp_path_factory.getbasetemp() / "site-example")
 
 
 @pytest.fixture
