@@ -56,3 +56,26 @@ def test_smoke_grid(example, tmp_path, capsys):
                  "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "smooth-bc[label_smoothing=0.2]" in out  # the report column names the non-default setting
+
+
+def test_plugins_doc_covers_the_api_and_matches_the_example():
+    """docs/plugins.md names every MethodSpec / MethodRequirements field and TrainingView member, and its
+    pyproject lines are the example's."""
+    import dataclasses
+    from pathlib import Path
+
+    from gabril_bench.registry import MethodRequirements, MethodSpec
+    from gabril_bench.training.view import TrainingView
+
+    repo = Path(__file__).parents[2]
+    doc = (repo / "docs" / "plugins.md").read_text()
+    pyproject = (repo / "examples" / "gabril-bench-example-plugin" / "pyproject.toml").read_text()
+    for line in ('[project.entry-points."gabril_bench.methods"]', 'smooth-bc = "gabril_bench_example:SPEC"'):
+        assert line in doc and line in pyproject
+    for cls in (MethodSpec, MethodRequirements):
+        for f in dataclasses.fields(cls):
+            assert f"| `{f.name}` |" in doc, f"docs/plugins.md does not document {cls.__name__}.{f.name}"
+    members = set(TrainingView.__annotations__) | {n for n in vars(TrainingView) if not n.startswith("_")}
+    for name in members:
+        assert f"`{name}" in doc, f"docs/plugins.md does not document TrainingView.{name}"
+    assert "GABRIL_BENCH_DISABLE_PLUGINS=1" in doc and "check_method" in doc
