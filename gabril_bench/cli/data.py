@@ -77,6 +77,11 @@ def run_inspect(args: argparse.Namespace) -> int:
             layouts = find_layouts(path)
             if layouts:  # a data root (official dataset/ folder, Atari-HEAD root, installed data root)
                 return inspect_root(path, layouts, args, lambda p, fmt, game: _inspect_one(p, fmt, game, args))
+            if args.format == "auto" and any((path / d).is_dir() for d in ("synthetic", "synthetic-driving")):
+                raise DataNotFoundError(
+                    f"{path}: holds no real data, only synthetic caches; `gabril-bench data list` shows them, "
+                    "`gabril-bench data import` installs the published data sets (docs/data.md)"
+                )
         fmt = args.format if args.format != "auto" else detect_format(path, args.game)
         return _inspect_one(path, fmt, args.game, args)
     except GabrilBenchError as exc:

@@ -84,7 +84,8 @@ def find_layouts(root: str | os.PathLike) -> list[Layout]:
     bases = [root, root / "dataset"]
     found: list[Layout] = []
     for fmt, finder in (("gabril-atari", _atari_dir), ("gabril-carla", _carla_dir), ("atari-head", _head_dir)):
-        candidates = [b for base in bases for b in (base, base / INSTALL_DIRS[fmt])]
+        # The install folder first: it is where the tasks look first (tasks/atari/task.py).
+        candidates = [b for base in bases for b in (base / INSTALL_DIRS[fmt], base)]
         if fmt == "gabril-carla":
             candidates += [b / "bench2drive220" for b in bases]
         seen = set()

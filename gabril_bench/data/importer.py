@@ -91,8 +91,11 @@ class ImportResult:
 def _source_entries(path: Path, stack: list) -> list[Entry]:
     if path.is_dir():
         out = []
+        path = path.resolve()
         for f in sorted(p for p in path.rglob("*") if p.is_file()):
-            rel = f.relative_to(path).as_posix()
+            # The folder's own name leads: a game folder (Breakout/, ms_pacman/) or route_<id>/ given alone
+            # still has the parent its files are recognised by.
+            rel = f"{path.name}/{f.relative_to(path).as_posix()}"
             if f.suffix.lower() == ".zip":
                 out += _zip_entries(f, stack, prefix=str(Path(rel).parent.as_posix()).strip("."))
             else:

@@ -248,3 +248,21 @@ def test_not_a_data_set(tmp_path, capsys, content):
     assert code == 2 and "holds no GABRIL Atari" in err
     code, _, err = run(["data", "import", str(tmp_path / "missing.zip")], capsys)
     assert code == 2 and "no such file" in err
+
+
+def test_import_single_game_and_route_folders(tmp_path, capsys):
+    """A game folder or a route folder given alone is recognised by its own name."""
+    atari_zip(tmp_path, games=("Freeway",))
+    carla_zip(tmp_path)
+    root = tmp_path / "root"
+    code, out, _ = run(["data", "import", str(tmp_path / "atari-src" / "dataset" / "Freeway"),
+                        str(tmp_path / "carla-src" / "dataset" / "bench2drive220" / "route_3100"),
+                        "--data-root", str(root)], capsys)
+    assert code == 0 and "installed gabril-atari Freeway" in out and "installed gabril-carla route_3100" in out
+    assert "route_24759" not in out
+
+
+def test_inspect_a_root_with_only_synthetic_data(tmp_path, capsys):
+    (tmp_path / "synthetic" / "v2").mkdir(parents=True)
+    code, _, err = run(["data", "inspect", str(tmp_path)], capsys)
+    assert code == 2 and "only synthetic caches" in err and "data import" in err
