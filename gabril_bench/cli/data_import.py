@@ -114,6 +114,9 @@ def format_holdings(info: dict[str, Any]) -> str:
         else:
             what = f"{e['routes']} routes"
         lines.append(f"  {e['domain']:<8} {e['version']}/{e['key']}  {what}; {_size(e['bytes'])}  {e['path']}")
+    for b in info.get("bundled", []):
+        lines.append(f"  shipped with the package (copied into the cache on first use): {', '.join(b['games'])} "
+                     f"({b['key']})")
     return "\n".join(lines)
 
 

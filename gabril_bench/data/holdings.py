@@ -3,7 +3,8 @@
 Real data: units installed by :mod:`~gabril_bench.data.importer` (from their manifests) and data sets
 placed by hand in the layouts :func:`~gabril_bench.data.catalog.find_layouts` knows (from their file
 names). Synthetic data: the caches the suite generates on demand, ``<root>/synthetic/v<ver>/<hash>/``
-(Atari) and ``<root>/synthetic-driving/v<ver>/<hash>/`` (embedded driving).
+(Atari) and ``<root>/synthetic-driving/v<ver>/<hash>/`` (embedded driving), and the pre-generated
+synthetic data shipped inside the package.
 """
 
 from __future__ import annotations
@@ -33,7 +34,17 @@ def holdings(root: str | os.PathLike) -> dict[str, Any]:
     if meta_csv.is_file():
         real.append({"format": "atari-head", "name": "meta_data.csv", "path": str(meta_csv),
                      "bytes": meta_csv.stat().st_size, "manifest": False, "files": 1})
-    return {"root": str(root), "real": real, "synthetic": _synthetic(root)}
+    return {"root": str(root), "real": real, "synthetic": _synthetic(root), "bundled": _bundled()}
+
+
+def _bundled() -> list[dict[str, Any]]:
+    """Synthetic data shipped inside the package (copied into the cache on first use)."""
+    from ..synthetic.bundle import BUNDLE_DIR
+
+    if not BUNDLE_DIR.is_dir():
+        return []
+    return [{"key": d.name, "games": sorted(g.name for g in d.iterdir() if g.is_dir()), "path": str(d)}
+            for d in sorted(BUNDLE_DIR.iterdir()) if d.is_dir()]
 
 
 def _real_entry(fmt: str, group: Path) -> dict[str, Any]:

@@ -266,3 +266,15 @@ def test_inspect_a_root_with_only_synthetic_data(tmp_path, capsys):
     (tmp_path / "synthetic" / "v2").mkdir(parents=True)
     code, _, err = run(["data", "inspect", str(tmp_path)], capsys)
     assert code == 2 and "only synthetic caches" in err and "data import" in err
+
+
+def test_data_list_shows_synthetic_caches(tmp_path, capsys):
+    game = tmp_path / "synthetic" / "v2" / "abc123" / "Breakout"
+    game.mkdir(parents=True)
+    (game / "num_episodes_6_fs4_human.pt").write_bytes(b"x" * 10)
+    code, out, _ = run(["data", "list", "--data-root", str(tmp_path), "--json"], capsys)
+    info = json.loads(out)
+    assert code == 0 and info["real"] == []
+    assert info["synthetic"][0]["games"] == {"Breakout": 6} and info["synthetic"][0]["version"] == "v2"
+    code, out, _ = run(["data", "list", "--data-root", str(tmp_path)], capsys)
+    assert "real data (0)" in out and "v2/abc123  Breakout (6 ep)" in out
