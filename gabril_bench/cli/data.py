@@ -4,7 +4,8 @@ Each action is a sub-subcommand. To add one, write ``_register_<action>(actions)
 parser to ``actions`` and sets ``func``, and append it to :data:`ACTIONS`. Keep heavy imports (torch,
 cv2, ale-py) inside the ``func``; this module is imported for every ``gabril-bench`` call.
 
-``inspect`` reads a data set in any supported format and prints its summary.
+``inspect`` reads a data set in any supported format (or a whole data root) and prints its summary;
+``import`` installs published data sets into the data root; ``list`` shows what the data root holds.
 """
 
 from __future__ import annotations
@@ -16,9 +17,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ..errors import ConfigError, DataFormatError, DataNotFoundError
+from ..errors import ConfigError, DataFormatError, DataNotFoundError, GabrilBenchError
 from ..synthetic.cli import register_synthesize
 from .argtypes import positive_int
+from .data_import import register_import, register_list
 
 FORMATS = ("auto", "gabril-atari", "gabril-carla", "atari-head")
 _ATARI_FILE = re.compile(r"num_episodes_\d+_fs4_human\.pt$")
@@ -46,14 +48,17 @@ def _register_inspect(actions: argparse._SubParsersAction) -> None:
     p = actions.add_parser(
         "inspect", help="summarise a demonstration data set",
         description="Read a data set and print its summary: format, game, episodes, frames, action counts, "
-                    "gaze coverage, returns. The format is detected from the path unless --format is given: "
-                    "a .pt file or a game folder -> gabril-atari; a folder with route_*/seed_* -> gabril-carla; "
-                    "a folder of .tar.bz2 + .txt trials -> atari-head.",
+                    "gaze coverage, returns. On a data root (the official dataset/ folder or its parent, "
+                    "dataset/bench2drive220, an Atari-HEAD root with meta_data.csv and per-game folders or zips, "
+                    "or an installed data root) it prints one line per game or route and totals; --game picks "
+                    "one game (or route) of the root. Otherwise the format is detected from the path unless "
+                    "--format is given: a .pt file or a game folder -> gabril-atari; a route_*/seed_* folder -> "
+                    "gabril-carla; a folder of .tar.bz2 + .txt trials -> atari-head.",
     )
     p.add_argument("path", help="file or folder; a relative path not found here is tried under the data root")
     p.add_argument("--format", choices=FORMATS, default="auto", help="data format (default: detect)")
-    p.add_argument("--game", help="game: picks <path>/<Game>/ under a data root; needed for atari-head when the "
-                                  "folder name is not the game")
+    p.add_argument("--game", help="game (or CARLA route id): picks that game or route of a data root, in every "
+                                  "layout; needed for an atari-head game folder whose name is not the game")
     p.add_argument("--num-episodes", type=positive_int, metavar="N", help="only the first N episodes")
     p.add_argument("--clip-gaze", action="store_true",
                    help="gabril-atari with --missing-gaze invalid: clip out-of-range gaze to [0, 1] instead of failing")
@@ -67,9 +72,29 @@ def _register_inspect(actions: argparse._SubParsersAction) -> None:
 
 
 def run_inspect(args: argparse.Namespace) -> int:
-    path = _resolve(Path(args.path), args.data_root)
-    fmt = args.format if args.format != "auto" else detect_format(path, args.game)
-    demo = load_demos(path, fmt, game=args.game, num_episodes=args.num_episodes, clip_gaze=args.clip_gaze,
+    from .data_roots import inspect_root, one_line
+
+    try:
+        path = _resolve(Path(args.path), args.data_root)
+        if path.is_dir():
+            from ..data.catalog import find_layouts
+
+            layouts = find_layouts(path)
+            if layouts:  # a data root (official dataset/ folder, Atari-HEAD root, installed data root)
+                return inspect_root(path, layouts, args, lambda p, fmt, game: _inspect_one(p, fmt, game, args))
+            if args.format == "auto" and any((path / d).is_dir() for d in ("synthetic", "synthetic-driving")):
+                raise DataNotFoundError(
+                    f"{path}: holds no real data, only synthetic caches; `gabril-bench data list` shows them, "
+                    "`gabril-bench data import` installs the published data sets (docs/data.md)"
+                )
+        fmt = args.format if args.format != "auto" else detect_format(path, args.game)
+        return _inspect_one(path, fmt, args.game, args)
+    except GabrilBenchError as exc:
+        raise one_line(exc) from None
+
+
+def _inspect_one(path: Path, fmt: str, game: str | None, args: argparse.Namespace) -> int:
+    demo = load_demos(path, fmt, game=game, num_episodes=args.num_episodes, clip_gaze=args.clip_gaze,
                       missing_gaze=args.missing_gaze)
     info = dict(demo.summary(), path=str(demo.meta.get("path", path)), notes=_notes(demo.meta))
     if args.json:
@@ -219,4 +244,5 @@ def format_summary(info: dict[str, Any]) -> str:
 
 
 #: The ``data`` actions, in --help order. Append new ``_register_<action>`` functions here.
-ACTIONS: list[Callable[[argparse._SubParsersAction], None]] = [_register_inspect, register_synthesize]
+ACTIONS: list[Callable[[argparse._SubParsersAction], None]] = [_register_inspect, register_import, register_list,
+                                                                register_synthesize]
