@@ -25,7 +25,9 @@ def _train(name: str, precision: str):
     data = build_training_data(tiny_demo("atari", num_actions=4), info, seed=0)
     spec = registry.methods.get(name)
     torch.manual_seed(0)
-    method = spec.load()(spec.params.resolve({}, domain="atari"), info, None)
+    # gabril with the human-mask target: no gaze-predictor artefact needed (the Atari default is teacher)
+    values = {"target": "reg"} if name == "gabril" else {}
+    method = spec.load()(spec.params.resolve(values, domain="atari"), info, None)
     result = train_method(method, data, optim=OPTIM, budget=BUDGET, seed=0, device=torch.device("cpu"),
                           progress=False, precision=precision)
     return method, result
