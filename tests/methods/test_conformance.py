@@ -8,15 +8,12 @@ from gabril_bench.testing import check_method
 METHODS = ["bc", "visarl", "agil", "contrastive", "cgl", "gril", "gabril", "gmd", "gmd+gabril", "oreo",
            "oreo+gabril"]
 ATARI_ONLY = {"oreo", "oreo+gabril"}
-#: GMD's faithful default normalises its gaze mask over the whole evaluation batch, so an episode's actions depend
-#: on the other episodes of its batch: the kit's batch-independence check fails it. Fixed in GMD itself by
-#: issue 13 item 1 (a parallel branch); remove this marker when that lands.
-GMD_BATCH_COUPLED = pytest.mark.xfail(raises=AssertionError, strict=False,
-                                      reason="issue 13 item 1: GMD normalises over the evaluation batch")
 
 
 def _marked(names):
-    return [pytest.param(n, marks=GMD_BATCH_COUPLED) if n in ("gmd", "gmd+gabril") else n for n in names]
+    # GMD and GMD+GABRIL once normalised over the evaluation batch and failed the batch-independence check;
+    # they normalise per sample at evaluation now (issue 13 item 1), so every method must pass it.
+    return list(names)
 
 
 def test_all_paper_methods_registered_in_paper_order():
@@ -65,10 +62,10 @@ def test_conformance_driving(name):
 
 
 @pytest.mark.slow  # the same code paths have unit tests; these add the full kit on each variant
-@pytest.mark.parametrize("name,params", [pytest.param("gmd", {"placement": "encoder"}, marks=GMD_BATCH_COUPLED),
+@pytest.mark.parametrize("name,params", [pytest.param("gmd", {"placement": "encoder"}),
                                          ("gmd", {"normalize": "per-sample"}),
                                          ("cgl", {"mode": "gabril-kl"}),
-                                         pytest.param("gmd+gabril", {"target": "teacher"}, marks=GMD_BATCH_COUPLED),
+                                         pytest.param("gmd+gabril", {"target": "teacher"}),
                                          ("contrastive", {"blur_stack_axis": False})])
 def test_conformance_atari_variants(name, params):
     check_method(name, domain="atari", params=params, steps=2, batch_size=8)
