@@ -25,6 +25,7 @@ from .. import __version__, registry
 from ..atomic import atomic_write_bytes, clean_temp_files
 from ..errors import DamagedCellError, StoreError
 from .data_request import cell_budget, data_request_for  # noqa: F401 - re-exported: callers import them here
+from .episode_rows import episode_row  # noqa: F401 - re-exported: callers import it here
 from .grid import Cell, installed_version
 from .store import STATUS_DAMAGED, STATUS_DONE, STATUS_FAILED, STATUS_PENDING, STATUS_RUNNING, ResultStore
 
@@ -254,29 +255,6 @@ def _execute_cell(spec: dict[str, Any], store: ResultStore, budget: Budget, *, p
              # degenerate results (constant action/score), so status.json shows them without recomputing
              "degenerate": cell_flags(frame)}
     return frame, extra
-
-
-def episode_row(spec: dict, tspec, demo, ep) -> dict[str, Any]:
-    import json
-
-    return {
-        "cell": spec["key"], "task": spec["task"], "domain": tspec.domain,
-        "game": _first(tspec.options, ("game", "scenario", "route"), spec["task"]),
-        # a task evaluated on several splits (the driving protocol tasks) tags each run with its split
-        "variant": str((ep.extra or {}).get("split") or _first(tspec.options, ("variant", "split"), "")),
-        "method": spec["method"], "params_hash": spec["params_hash"], "params": json.dumps(spec["params"], sort_keys=True),
-        "budget": spec["budget"], "train": json.dumps(spec["train"], sort_keys=True) if spec.get("train") else "",
-        "train_seed": int(spec["seed"]), "episode": int(ep.episode),
-        "eval_seed": int(ep.eval_seed), "score": float(ep.score), "length": int(ep.length),
-        "data_source": demo.meta.get("source", "unknown"), "extra": json.dumps(ep.extra, sort_keys=True, default=str),
-    }
-
-
-def _first(options: dict, keys: tuple[str, ...], default: Any) -> Any:
-    for key in keys:
-        if options.get(key) not in (None, ""):
-            return str(options[key])
-    return default
 
 
 def save_checkpoint(path: Path, method, spec: dict) -> None:

@@ -48,7 +48,7 @@ def intermediate_evaluator(spec: dict[str, Any], *, task: Any, tspec: Any, demo:
         import torch
 
         from ..training.engine import policy_fn
-        from .cell import episode_row
+        from .episode_rows import episode_row
 
         cpu_state = torch.get_rng_state()
         cuda_state = torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None
