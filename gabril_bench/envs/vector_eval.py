@@ -77,13 +77,11 @@ class _Slot:
 
 
 def _progress(total: int, enabled: bool, desc: str):
-    if not enabled:
+    from ..progress import on_terminal, progress_bar
+
+    if not (enabled and on_terminal()):  # no bar in logs: callers test for None
         return None
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:  # tqdm is a dependency, but progress is optional
-        return None
-    return tqdm(total=total, desc=desc, unit="ep", leave=False)
+    return progress_bar(total=total, desc=desc, unit="ep", leave=False)
 
 
 def _result(slot: _Slot, seed: int, terminated: bool, truncated: bool, info: dict) -> EpisodeResult:

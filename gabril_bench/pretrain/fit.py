@@ -38,8 +38,7 @@ def fit(model: nn.Module, loss_fn: Callable[[torch.Tensor], torch.Tensor], train
         config: FitConfig, *, progress: bool = False, desc: str = "pretrain",
         on_epoch: Callable[[int, float], None] | None = None) -> dict[str, float]:
     """Minimise ``loss_fn(batch_indices)`` over ``train_idx``; returns final-epoch logs and timings."""
-    from tqdm.auto import tqdm
-
+    from ..progress import progress_bar
     from ..training.engine import iterate_batches
 
     params = [p for p in model.parameters() if p.requires_grad]
@@ -50,7 +49,7 @@ def fit(model: nn.Module, loss_fn: Callable[[torch.Tensor], torch.Tensor], train
     per_epoch = math.ceil(len(train_idx) / config.batch_size)
     if config.max_updates_per_epoch is not None:
         per_epoch = min(per_epoch, config.max_updates_per_epoch)
-    bar = tqdm(total=per_epoch * config.epochs, desc=desc, unit="upd", disable=not progress, leave=False)
+    bar = progress_bar(total=per_epoch * config.epochs, desc=desc, unit="upd", enabled=progress, leave=False)
     t0 = time.perf_counter()
     updates = 0
     epoch_loss = float("nan")

@@ -84,7 +84,7 @@ def run_synthesize(args: argparse.Namespace) -> int:
     import threading
     from concurrent.futures import ProcessPoolExecutor
 
-    from tqdm.auto import tqdm
+    from ..progress import progress_bar
 
     games = parse_games(args.games)
     if args.episodes < 1:
@@ -96,7 +96,7 @@ def run_synthesize(args: argparse.Namespace) -> int:
     out = Path(args.out).expanduser()
     out.mkdir(parents=True, exist_ok=True)
     total = len(games) * args.episodes * args.max_steps
-    bar = tqdm(total=total, unit="step", desc="synthesize", disable=args.no_progress, dynamic_ncols=True)
+    bar = progress_bar(total=total, unit="step", desc="synthesize", enabled=not args.no_progress, dynamic_ncols=True)
     results: list[tuple[str, str, dict]] = []
     ctx = mp.get_context("spawn")
     with ctx.Manager() as manager:

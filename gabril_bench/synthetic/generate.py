@@ -237,9 +237,9 @@ def _progress_callback(progress: ProgressArg, total: int, desc: str) -> tuple[Ca
         return progress, None
     if not progress:
         return None, None
-    from tqdm.auto import tqdm
+    from ..progress import progress_bar
 
-    bar = tqdm(total=total, desc=desc, unit="step", dynamic_ncols=True)
+    bar = progress_bar(total=total, desc=desc, unit="step", dynamic_ncols=True)
     return bar.update, bar
 
 

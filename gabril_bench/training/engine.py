@@ -193,8 +193,7 @@ def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budg
     held-out metrics of :func:`~gabril_bench.training.validation.validate` are computed after every epoch
     (without touching the training RNGs), logged beside the losses and returned for the final epoch.
     """
-    from tqdm.auto import tqdm
-
+    from ..progress import progress_bar
     from .train_state import load_train_state, rng_states, save_train_state, set_rng_states
     from .validation import prepare_validation, validate
 
@@ -237,8 +236,8 @@ def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budg
     if budget.max_updates_per_epoch is not None:
         per_epoch = min(per_epoch, budget.max_updates_per_epoch)
     total = per_epoch * budget.epochs
-    bar = tqdm(total=total, initial=min(total, per_epoch * start_epoch), desc="train", unit="upd",
-               disable=not progress, leave=False)
+    bar = progress_bar(total=total, initial=min(total, per_epoch * start_epoch), desc="train", unit="upd",
+               enabled=progress, leave=False)
     kept_rows = (_truncate_log(log_path, start_epoch) or []) if (log_path and resume) else []
     log = _EpochLog(log_path, kept_rows)
     updates, samples = (resume.updates, resume.samples) if resume else (0, 0)
