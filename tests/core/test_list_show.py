@@ -13,7 +13,7 @@ def test_list_is_compact_with_families_and_reasons_once(capsys):
     assert len(out.splitlines()) < 60 < n_tasks
     assert "atari confounded " in out and "driving carla seen" in out and "Alien-confounded-v0 ... UpNDown-confounded-v0" in out
     assert out.count("CARLA server not configured") == 1
-    assert "by family: bc 1" in out and "presets: official-atari, official-carla" in out
+    assert "by family: bc 1" in out and "presets: reg, paper-carla, official-atari, official-carla" in out
     assert main(["list", "--all"]) == 0
     full = capsys.readouterr().out
     assert all(s.name in full for s in registry.tasks.all())
@@ -31,7 +31,8 @@ def test_show_method_text_and_json(capsys):
     out = capsys.readouterr().out
     assert "distribution:  gabril-bench" in out and "requirements:  gaze@train" in out
     lam = next(line for line in out.splitlines() if line.strip().startswith("lam "))
-    assert lam.split()[:3] == ["lam", "float", "10.0"] and "0.0001" in lam  # driving default
+    assert lam.split()[:3] == ["lam", "float", "10.0"] and lam.split()[-1] == "10.0"  # driving default: official
+    assert "paper-carla: lam=0.0001" in out  # the paper's stated CARLA lambda, as a preset
     assert "official-carla: lam=10.0" in out
     assert main(["show", "method", "GMD", "--json"]) == 0
     info = json.loads(capsys.readouterr().out)

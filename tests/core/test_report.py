@@ -98,12 +98,12 @@ def test_single_setting_column_names_the_changed_parameters():
     from gabril_bench.report.tables import method_columns
 
     df = pd.DataFrame([
-        {"method": "gabril", "params_hash": "a", "params": json.dumps({"lam": 2.0, "beta": 50.0, "target": "reg",
+        {"method": "gabril", "params_hash": "a", "params": json.dumps({"lam": 2.0, "beta": 50.0, "target": "teacher",
                                                                         "distance": "mse", "norm": "max"}),
          "domain": "atari"},
-        {"method": "gabril", "params_hash": "b", "params": json.dumps({"lam": 1e-4, "beta": 50.0, "target": "reg",
+        {"method": "gabril", "params_hash": "b", "params": json.dumps({"lam": 10.0, "beta": 50.0, "target": "reg",
                                                                         "distance": "mse", "norm": "minmax"}),
-         "domain": "driving"},  # the driving defaults: no parameter differs
+         "domain": "driving"},  # the driving defaults (the official CARLA command): no parameter differs
         {"method": "bc", "params_hash": "c", "params": "{}", "domain": "atari"},
         {"method": "not-registered", "params_hash": "d", "params": json.dumps({"w": 3}), "domain": "atari"},
     ])

@@ -157,6 +157,7 @@ def test_embedded_protocol_cells_ask_for_the_budgets_runs_on_each_split(tmp_path
     store.write_spec(cell.key, {**cell.identity(), "key": cell.key})
     rows = pd.concat([_protocol_rows()] * (cell.eval["episodes"] // 4), ignore_index=True)
     store.write_episodes(cell.key, rows)
+    _fake_policy(store, cell.key)
     store.write_status(cell.key, state="done", attempts=1, finished=0.0)
     assert store.state(cell.key) == STATUS_DONE
 
@@ -172,6 +173,14 @@ def test_embedded_bench2drive_scoring_option_drops_min_speed():
     assert to_episode_results(result())[0].score == pytest.approx(85.0)  # 1 - 0.3 * 0.5
     b2d = to_episode_results(result(), scoring="bench2drive")[0]
     assert b2d.score == pytest.approx(100.0) and b2d.extra["scoring"] == "bench2drive"
+
+
+def _fake_policy(store, key: str) -> None:
+    """A stand-in ``policy.pt`` (a zip, as torch.save writes): a done cell needs its policy (docs: store)."""
+    import zipfile
+
+    with zipfile.ZipFile(store.policy_path(key), "w") as zf:
+        zf.writestr("fake/data.pkl", b"")
 
 
 def _protocol_rows():
@@ -217,6 +226,7 @@ def test_report_json_gives_a_group_per_split_of_a_protocol_cell(tmp_path):
                            "budget": "smoke", "eval": {"episodes": 4, "max_steps": 5}, "label": "x",
                            "params_hash": "h", "domain": "driving", **budget_identity("smoke", None, "driving")})
     store.write_episodes("k", _protocol_rows())
+    _fake_policy(store, "k")
     store.write_status("k", state="done", attempts=1, finished=0.0)
     groups = {g["variant"]: g for g in build_report_data(store)["groups"]}
     assert sorted(groups) == ["seen", "unseen"]

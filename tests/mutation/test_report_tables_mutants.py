@@ -72,9 +72,12 @@ def test_marker_per_format():
     assert marker("markdown") == "†" and marker("csv") == "†" and marker("latex") == "$^\\dagger$"
 
 
-def test_method_columns_name_settings_only_when_a_method_has_several():
+def test_method_columns_name_the_parameters_that_differ_from_the_defaults():
     one = _rows({("normal", "A", "gabril", 0): [1]}, params={"gabril": {"lam": 1.0}})
-    assert method_columns(one).tolist() == ["gabril"]  # a single setting keeps the plain name
+    # a single setting is named by what differs from the method's defaults (lam 10), as several settings are
+    assert method_columns(one).tolist() == ["gabril[lam=1.0]"]
+    default = _rows({("normal", "A", "gabril", 0): [1]}, params={"gabril": {"lam": 10.0}})
+    assert method_columns(default).tolist() == ["gabril"]  # the default setting keeps the plain name
     two = _rows({("normal", "A", "gabril@1", 0): [1], ("normal", "A", "gabril@100", 0): [2]},
                 params={"gabril@1": {"lam": 1.0}, "gabril@100": {"lam": 100.0}})
     assert method_columns(two).tolist() == ["gabril[lam=1.0]", "gabril[lam=100.0]"]
