@@ -23,7 +23,9 @@ SUITES = [
         version="v0",
         summary="MsPacman: BC normal, BC and GABRIL confounded, 2 seeds, quick budget, synthetic data",
         tasks=tuple(f"{g}-{v}-v0" for g in QUICKSTART_GAMES for v in ("normal", "confounded")),
-        methods=("bc", "gabril"),
+        # GABRIL with the human-gaze target (the paper's description; preset `reg`): the official Atari default,
+        # the Teacher target, first pretrains a gaze predictor, which doubles the quickstart's time on 2 cores.
+        methods=("bc", "gabril[preset=reg]"),
         seeds=(0, 1),
         budget=QUICKSTART_BUDGET,
         # GABRIL on the normal variant is left out to fit the README's 10 minutes on 2 cores; run it with
