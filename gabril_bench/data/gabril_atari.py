@@ -170,13 +170,19 @@ def read_gabril_atari(path: str | os.PathLike, *, num_episodes: int | None = Non
 
 
 def missing_gaze_rule(path: str | os.PathLike, missing_gaze: str | None = None) -> str:
-    """The missing-gaze rule for a file: ``missing_gaze`` if given, else its sidecar's, else ``"clip"``."""
+    """The missing-gaze rule for a file: ``missing_gaze`` if given, else its sidecar's (``"invalid"`` for the
+    synthetic generator's files, which mark missing gaze with -1), else ``"clip"``."""
     rule = missing_gaze
     if rule is None:
         side = sidecar_path(path)
         if side.is_file():
             try:
-                rule = json.loads(side.read_text(encoding="utf-8")).get("missing_gaze")
+                sidecar = json.loads(side.read_text(encoding="utf-8"))
+                rule = sidecar.get("missing_gaze")
+                if rule is None and sidecar.get("source") == "synthetic":
+                    # the synthetic generator has always marked missing gaze with -1 (files made before the
+                    # sidecar recorded the rule, such as the bundled data, included)
+                    rule = "invalid"
             except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
                 rule = None  # _meta reports an unreadable sidecar
     rule = rule or "clip"

@@ -53,3 +53,13 @@ def test_a_larger_cached_file_serves_a_smaller_request(tmp_path):
     small = ensure_synthetic_dataset("Breakout", episodes=1, max_steps=12, data_root=tmp_path, progress=False,
                                      planner=cheap, jobs=1)
     assert small == big
+
+
+def test_bundled_data_reads_missing_gaze_as_missing():
+    """The generator marks frames without gaze with -1: they must stay missing, not be clipped to (0, 0)."""
+    from gabril_bench.data.gabril_atari import missing_gaze_rule
+
+    for game, budget in BUNDLED:
+        episodes, max_steps = SYNTHETIC_SETTINGS[budget]
+        gz = bundled_file(settings_hash(SynthSettings(max_steps=max_steps)), game, episodes)
+        assert gz is not None and missing_gaze_rule(gz.with_name(gz.name[: -len(".gz")])) == "invalid", game
