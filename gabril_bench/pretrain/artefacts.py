@@ -159,16 +159,6 @@ def _read_json(path: Path) -> dict[str, Any]:
         return {}
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def _try_lock(path: Path) -> bool:
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
@@ -188,7 +178,9 @@ def _lock_stale(directory: Path, stale_after_s: float) -> bool:
         return False
     owner = _read_json(lock)
     if owner.get("host") == socket.gethostname() and "pid" in owner:
-        return not _pid_alive(int(owner["pid"]))
+        from ..atomic import pid_alive
+
+        return not pid_alive(int(owner["pid"]))
     # Another machine (or an unreadable lock): trust the owner's heartbeat in status.json.
     beat = float(_read_json(directory / "status.json").get("updated", 0.0))
     return time.time() - max(beat, mtime) > stale_after_s

@@ -1,18 +1,10 @@
-"""A fixed torch thread count for a benchmark, restored afterwards (timings depend on it)."""
+"""A fixed torch thread count for a benchmark, restored afterwards (timings depend on it).
+
+The same helper the ``ci`` budget uses for its cells (:func:`gabril_bench.training.engine.torch_threads`).
+"""
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator
+from gabril_bench.training.engine import torch_threads
 
-import torch
-
-
-@contextlib.contextmanager
-def torch_threads(n: int) -> Iterator[None]:
-    before = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
+__all__ = ["torch_threads"]
