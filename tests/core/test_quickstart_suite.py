@@ -13,7 +13,8 @@ def test_quickstart_runs_bc_normal_and_bc_gabril_confounded(tmp_path, capsys):
     labels = sorted(line.split(None, 3)[3] for line in out.splitlines() if " / seed " in line)
     assert labels == [
         "MsPacman-confounded-v0 / bc / seed 0", "MsPacman-confounded-v0 / bc / seed 1",
-        "MsPacman-confounded-v0 / gabril / seed 0", "MsPacman-confounded-v0 / gabril / seed 1",
+        # GABRIL with the human-gaze target (preset reg), so the quickstart needs no gaze predictor
+        "MsPacman-confounded-v0 / gabril[target=reg] / seed 0", "MsPacman-confounded-v0 / gabril[target=reg] / seed 1",
         "MsPacman-normal-v0 / bc / seed 0", "MsPacman-normal-v0 / bc / seed 1",
     ]
 
