@@ -6,8 +6,8 @@ number of agent steps (at most ``max_episode_steps + 1``, see the step-cap note 
 
 :func:`evaluate_atari` keeps ``num_envs`` such envs in one process and, at every step, passes the observations
 of all running episodes to the policy in ONE batched call; when an episode ends, the next pending episode starts
-in its slot. With ``num_workers > 0`` the envs live in worker subprocesses instead (one policy call per worker
-step, round-robin, so env stepping overlaps the policy). Because every episode is reset with its own seed (which
+in its slot. With ``num_workers > 0`` the envs live in worker subprocesses instead, stepped in two lanes each so that
+env stepping overlaps the policy (:mod:`.eval_pipeline`). Because every episode is reset with its own seed (which
 re-seeds ALE and the sticky-action RNG and reloads the ROM), an episode's trajectory depends only on its seed and
 on the policy's answers for its own observations. So for any policy whose answer for a sample does not depend on
 the rest of the batch, the results equal :func:`evaluate_atari_sequential` (one env, batch-1 calls) episode by
@@ -22,6 +22,8 @@ identical to the protocol's.
 
 from __future__ import annotations
 
+import contextlib
+import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -104,23 +106,47 @@ def _result(slot: _Slot, seed: int, terminated: bool, truncated: bool, info: dic
 
 
 class _EnvGroup:
-    """``n_slots`` protocol envs working through a fixed list of episodes (a slot takes the next one when free)."""
+    """Up to ``n_slots`` protocol envs working through a fixed list of episodes (a slot takes the next one when
+    free).
 
-    def __init__(self, game: str, episodes: list[int], seed: int, n_slots: int, env_kwargs: dict):
+    ``built`` envs are made at once (default: all); the rest are added one by one with :meth:`grow`, so a worker
+    can hand out its first observations while it is still loading ROMs (a seeded reset reloads the ROM: about
+    0.1 s per env, and making the env costs as much again). A grown slot joins the batch after the next step.
+    """
+
+    def __init__(self, game: str, episodes: list[int], seed: int, n_slots: int, env_kwargs: dict,
+                 built: int | None = None):
         self.seed = seed
+        self.game, self.env_kwargs = game, env_kwargs
         self._pending: Iterator[int] = iter(episodes)
-        self.slots = [_Slot(make_atari_env(game, **env_kwargs)) for _ in range(max(1, min(n_slots, len(episodes))))]
+        self._left = len(episodes)  # episodes not started yet
+        self.capacity = max(1, min(n_slots, len(episodes)))
+        n = self.capacity if built is None else max(1, min(built, self.capacity))
+        self.slots = [_Slot(make_atari_env(game, **env_kwargs)) for _ in range(n)]
         self.active: list[int] = []
+        self._joining: list[int] = []
 
     def _start(self, i: int) -> bool:
         e = next(self._pending, None)
         if e is None:
             return False
+        self._left -= 1
         slot = self.slots[i]
         slot.episode, slot.score, slot.length, slot.t0 = e, 0.0, 0, time.perf_counter()
         slot.reset_stats()
         slot.obs, _ = slot.env.reset(seed=episode_seed(self.seed, e))
         return True
+
+    @property
+    def can_grow(self) -> bool:
+        """Whether :meth:`grow` would add a slot (capacity left and an episode waiting for it)."""
+        return len(self.slots) < self.capacity and self._left > 0
+
+    def grow(self) -> None:
+        """Make one more env and start the next pending episode in it; it joins the batch after the next step."""
+        self.slots.append(_Slot(make_atari_env(self.game, **self.env_kwargs)))
+        if self._start(len(self.slots) - 1):
+            self._joining.append(len(self.slots) - 1)
 
     def start(self) -> np.ndarray:
         self.active = [i for i in range(len(self.slots)) if self._start(i)]
@@ -149,7 +175,8 @@ class _EnvGroup:
             else:
                 slot.obs = obs
                 still.append(i)
-        self.active = still
+        self.active = still + self._joining
+        self._joining = []
         return self.batch(), finished
 
     def close(self) -> None:
@@ -169,7 +196,7 @@ def evaluate_atari(
     max_episode_steps: int = MAX_EPISODE_STEPS,
     num_envs: int | None = None,
     sticky_prob: float = STICKY_PROB,
-    num_workers: int = 0,
+    num_workers: int | None = None,
     progress: bool = True,
 ) -> list[EpisodeResult]:
     """Evaluate ``policy`` on ``episodes`` protocol episodes, stepping up to ``num_envs`` envs together.
@@ -179,12 +206,12 @@ def evaluate_atari(
     random action's with probability ``confound_randomness``, drawn from the episode's own seed).
     Returns one :class:`EpisodeResult` per episode, ordered by episode index.
 
-    ``num_workers=0`` (default) steps all envs in this process, one batched policy call per step.
-    ``num_workers=W > 0`` spreads the envs over W worker processes (episode e goes to worker e mod W) and calls
-    the policy once per worker step, round-robin, so the workers step their envs while the policy runs on
-    another worker's batch. That pays off when spare CPU cores exist (for example a GPU policy on a many-core
-    machine); on a 2-core machine whose policy already uses both cores it only adds contention. Results are
-    identical in every mode.
+    ``num_workers=0`` steps all envs in this process, one batched policy call per step: env stepping and the
+    policy take turns. ``num_workers=W > 0`` runs the envs in W worker processes, each holding them in two
+    *lanes* that it steps alternately: while a worker steps one lane, this process runs the policy on the other
+    lane's observations, so stepping and the policy overlap (:mod:`.eval_pipeline`). ``None`` (default) picks
+    :func:`auto_workers`: workers when the policy has at least two torch threads (some of its cores go to the
+    workers for the evaluation), else in-process. Results are identical in every mode.
     """
     if episodes <= 0:
         return []
@@ -200,8 +227,9 @@ def evaluate_atari(
         if bar is not None and finished:
             bar.update(len(finished))
 
+    workers, policy_threads = auto_workers(episodes) if num_workers is None else (int(num_workers), None)
     try:
-        if num_workers <= 0:
+        if workers <= 0:
             group = _EnvGroup(game, list(range(episodes)), seed, n, env_kwargs)
             try:
                 batch = group.start()
@@ -211,7 +239,10 @@ def evaluate_atari(
             finally:
                 group.close()
         else:
-            _run_workers(policy, game, episodes, seed, n, min(int(num_workers), episodes), env_kwargs, collect)
+            from .eval_pipeline import run_pipeline
+
+            with _policy_threads(policy_threads):
+                run_pipeline(policy, game, episodes, seed, n, min(workers, episodes), env_kwargs, collect)
     finally:
         if bar is not None:
             bar.close()
@@ -219,68 +250,37 @@ def evaluate_atari(
     return results
 
 
-class _Worker:
-    """A worker subprocess (see :mod:`._eval_worker`) talking over two pipes."""
+def auto_workers(episodes: int) -> tuple[int, int | None]:
+    """``(num_workers, policy_threads)`` that :func:`evaluate_atari` uses by default.
 
-    def __init__(self, init: tuple):
-        import os
-        import subprocess
-        import sys
-        from multiprocessing.connection import Connection
-
-        down_r, down_w = os.pipe()
-        up_r, up_w = os.pipe()
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "gabril_bench.envs._eval_worker", str(down_r), str(up_w)],
-            pass_fds=(down_r, up_w), env=env, stdin=subprocess.DEVNULL,
-        )
-        os.close(down_r)
-        os.close(up_w)
-        self.tx = Connection(down_w, readable=False)
-        self.rx = Connection(up_r, writable=False)
-        self.tx.send(init)
-
-    def close(self) -> None:
-        for conn in (self.tx, self.rx):
-            try:
-                conn.close()
-            except OSError:
-                pass
-        try:
-            self.proc.wait(timeout=10)
-        except Exception:
-            self.proc.kill()
-            self.proc.wait()
+    A torch policy with T >= 2 intra-op threads (and at least two episodes) gets W = max(2, T // 2) env
+    workers (at most one per episode) and max(1, T - W) threads, so env stepping and the policy run at the
+    same time. On 2 cores that is two workers and a one-thread policy: measured faster than one worker with
+    two lanes (the two workers load their ROMs in parallel, and one steps while the other waits for its
+    actions) and than in-process stepping with a two-thread policy (docs/performance.md). With one thread, or
+    without torch, stepping stays in-process: a worker would only take turns with the policy on one core.
+    """
+    torch = sys.modules.get("torch")
+    threads = torch.get_num_threads() if torch is not None else 1
+    if threads >= 2 and episodes >= 2:
+        workers = min(max(2, threads // 2), episodes)
+        return workers, max(1, threads - workers)
+    return 0, None
 
 
-def _run_workers(policy: PolicyFn, game: str, episodes: int, seed: int, n: int, workers: int,
-                 env_kwargs: dict, collect) -> None:
-    per = -(-n // workers)
-    procs: list[_Worker] = []
+@contextlib.contextmanager
+def _policy_threads(threads: int | None):
+    """Give the policy ``threads`` torch threads for the block (None: unchanged); restored after."""
+    torch = sys.modules.get("torch")
+    if threads is None or torch is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
     try:
-        for w in range(workers):
-            procs.append(_Worker((game, list(range(w, episodes, workers)), seed, per, env_kwargs)))
-        live = list(range(workers))
-        while live:
-            still = []
-            for w in live:  # round-robin: worker w steps while the policy runs on the next worker's batch
-                try:
-                    status, batch, finished = procs[w].rx.recv()
-                except EOFError:
-                    raise RuntimeError(f"Atari eval worker {w} exited unexpectedly (see its stderr above)") from None
-                if status != "ok":
-                    raise RuntimeError(f"Atari eval worker {w} failed:\n{batch}")
-                collect(finished)
-                if len(batch):
-                    procs[w].tx.send(_to_actions(policy(batch), len(batch)))
-                    still.append(w)
-                else:
-                    procs[w].tx.send(None)
-            live = still
+        yield
     finally:
-        for proc in procs:
-            proc.close()
+        torch.set_num_threads(before)
 
 
 def evaluate_atari_sequential(

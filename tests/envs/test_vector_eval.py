@@ -119,3 +119,52 @@ def test_vector_equals_sequential_with_confounder_randomness():
     vec = evaluate_atari(HashPolicy(18), "Alien", num_envs=2, **rand)
     assert key(vec) == key(evaluate_atari_sequential(HashPolicy(18), "Alien", **rand))
     assert key(vec) != key(evaluate_atari(HashPolicy(18), "Alien", num_envs=2, **kw))  # the random digits matter
+
+
+def test_one_worker_two_lanes_with_slots_grown_lazily():
+    """One worker: two lanes, each starting with one env and growing while the parent runs the policy;
+    more episodes than slots, so freed slots take new episodes too."""
+    kw = dict(episodes=7, seed=1, max_episode_steps=300, progress=False)
+    policy = HashPolicy(6)
+    one = evaluate_atari(policy, "Qbert", num_envs=4, num_workers=1, **kw)
+    assert key(one) == key(evaluate_atari_sequential(HashPolicy(6), "Qbert", **kw))
+    assert max(policy.batch_sizes) == 2  # 4 envs over 2 lanes
+    assert min(policy.batch_sizes) == 1  # a lane starts with one env
+
+
+def test_auto_workers_follow_the_policy_threads():
+    from gabril_bench.envs.vector_eval import auto_workers
+
+    torch = pytest.importorskip("torch")
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        assert auto_workers(16) == (0, None)  # one core: in-process
+        torch.set_num_threads(2)
+        assert auto_workers(16) == (2, 1)  # two env workers and a one-thread policy
+        assert auto_workers(1) == (0, None)
+        torch.set_num_threads(8)
+        assert auto_workers(16) == (4, 4)
+        assert auto_workers(3) == (3, 5)
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_default_mode_restores_threads_and_matches_sequential():
+    torch = pytest.importorskip("torch")
+    before = torch.get_num_threads()
+    seen: list[int] = []
+
+    def policy(obs):
+        seen.append(torch.get_num_threads())
+        return HashPolicy(4)(obs)
+
+    kw = dict(episodes=3, seed=0, max_episode_steps=50, progress=False)
+    try:
+        torch.set_num_threads(2)
+        auto = evaluate_atari(policy, "Breakout", num_envs=3, **kw)
+        assert set(seen) == {1}  # the policy ran with one thread; the other core stepped envs
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
+    assert key(auto) == key(evaluate_atari_sequential(HashPolicy(4), "Breakout", **kw))
