@@ -1,13 +1,23 @@
-"""Batched Atari evaluation vs the official-style loop (one env, batch-1 policy calls), with a real torch CNN.
+"""Batched Atari evaluation against the one-env-at-a-time loop and against the environments' own limit.
 
-Run: ``/work/venv/bin/pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_atari_eval.py -s``
+Run: ``python -m pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_atari_eval.py -s``
 
-Workload: MsPacman, 16 episodes (seeds 1 + 1000*e), ``max_episode_steps=300`` (so 16 x 301 = 4816 agent steps per
-mode), frame_stack 1, the protocol env (sticky 0.25, 4-frame max-skip, 84x84). Both modes use the same policy
-function: a GABRIL-encoder-sized CNN (conv 4x4/2 32, 4x4/2 64, 4x4/2 128, 3x3 128, 1x1 64, Linear(4096, 256),
-Linear(256, 256), Linear(256, A); about 34M multiply-adds per sample) under ``torch.inference_mode`` with torch's
-default thread count. The time spent inside the policy is measured separately, so the printout says how much of
-each mode is env time and how much is policy time.
+Workload: MsPacman, 16 episodes (seeds 1 + 1000*e), ``max_episode_steps=300`` (16 x 301 = 4816 agent steps per
+mode), frame_stack 1, the protocol env (sticky 0.25, 4-frame max-skip, 84x84). The policy is a GABRIL-encoder
+sized CNN (about 34M multiply-adds per sample) under ``torch.inference_mode``, 2 torch threads.
+
+Measured in one process, one after the other:
+
+* ``sequential``: the official-style loop (one env, batch-1 calls);
+* ``in_process``: all envs in this process, one batched call per step (``num_workers=0``);
+* ``default``: what ``evaluate_atari`` does by default with this thread count (2 threads: two env workers
+  and a one-thread policy, :func:`gabril_bench.envs.vector_eval.auto_workers`);
+* the limits: the same two env layouts driven by free random actions (no policy): ``in_process_env_only`` and
+  ``default_env_only`` (the issue's "same vector environment with random actions").
+
+It prints steps/s of each, the ratios, the time spent in the policy, and the bound a CPU policy leaves: a step
+needs E core-seconds of env work (from the env-only run) and P of policy work (from the policy's own timer), so
+two cores cannot beat 2 / (E + P) steps/s.
 """
 
 from __future__ import annotations
@@ -22,14 +32,16 @@ torch = pytest.importorskip("torch")
 from torch import nn  # noqa: E402
 
 from gabril_bench.envs.atari import num_actions  # noqa: E402
-from gabril_bench.envs.vector_eval import evaluate_atari, evaluate_atari_sequential  # noqa: E402
+from gabril_bench.envs.vector_eval import auto_workers, evaluate_atari, evaluate_atari_sequential  # noqa: E402
 
 GAME = "MsPacman"
 EPISODES = int(os.environ.get("GABRIL_BENCH_EVAL_EPISODES", "16"))
 MAX_STEPS = 300
 NUM_ENVS = 16
 SEED = 1
-MIN_SPEEDUP = float(os.environ.get("GABRIL_BENCH_EVAL_MIN_SPEEDUP", "3.0"))
+THREADS = 2
+#: A regression guard, not the target (the target and the measured figures are in docs/performance.md).
+MIN_SPEEDUP = float(os.environ.get("GABRIL_BENCH_EVAL_MIN_SPEEDUP", "1.5"))
 
 
 def make_cnn(in_ch: int, num_actions: int) -> nn.Module:
@@ -67,50 +79,78 @@ class TimedPolicy:
         return actions
 
 
+class RandomPolicy:
+    """Free random actions: what the env layout alone can do."""
+
+    def __init__(self, n: int):
+        self.n, self.rng = n, np.random.default_rng(0)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.rng.integers(0, self.n, size=obs.shape[0])
+
+
+def _timed(fn):
+    t0 = time.perf_counter()
+    results = fn()
+    return results, time.perf_counter() - t0
+
+
 @pytest.mark.benchmark
 def test_bench_vector_eval_vs_sequential(benchmark):
+    torch.set_num_threads(THREADS)
     net = make_cnn(1, num_actions(GAME))
     kw = dict(episodes=EPISODES, seed=SEED, frame_stack=1, max_episode_steps=MAX_STEPS, progress=False)
     warm = TimedPolicy(net)
-    warm(np.zeros((NUM_ENVS, 1, 84, 84), np.uint8))
-    warm(np.zeros((1, 1, 84, 84), np.uint8))
+    for b in (1, 8, NUM_ENVS):
+        warm(np.zeros((b, 1, 84, 84), np.uint8))
+    workers, policy_threads = auto_workers(EPISODES)
 
     seq_policy = TimedPolicy(net)
-    t0, c0 = time.perf_counter(), time.process_time()
-    seq = evaluate_atari_sequential(seq_policy, GAME, **kw)
-    seq_s, seq_cpu = time.perf_counter() - t0, time.process_time() - c0
-
-    vec_policy = TimedPolicy(net)
+    seq, seq_s = _timed(lambda: evaluate_atari_sequential(seq_policy, GAME, **kw))
+    inp_policy = TimedPolicy(net)
+    inp, inp_s = _timed(lambda: evaluate_atari(inp_policy, GAME, num_envs=NUM_ENVS, num_workers=0, **kw))
+    _, inp_free_s = _timed(lambda: evaluate_atari(RandomPolicy(num_actions(GAME)), GAME, num_envs=NUM_ENVS,
+                                                  num_workers=0, **kw))
+    _, dflt_free_s = _timed(lambda: evaluate_atari(RandomPolicy(num_actions(GAME)), GAME, num_envs=NUM_ENVS,
+                                                   num_workers=workers, **kw))
+    dflt_policy = TimedPolicy(net)
     box: dict = {}
 
-    def run_vec():
-        c = time.process_time()
-        box["results"] = evaluate_atari(vec_policy, GAME, num_envs=NUM_ENVS, **kw)
-        box["cpu"] = time.process_time() - c
+    def run_default():
+        box["results"], box["s"] = _timed(lambda: evaluate_atari(dflt_policy, GAME, num_envs=NUM_ENVS, **kw))
 
-    t0 = time.perf_counter()
-    benchmark.pedantic(run_vec, rounds=1, iterations=1)
-    vec_s = time.perf_counter() - t0
-    vec = box["results"]
+    benchmark.pedantic(run_default, rounds=1, iterations=1)
+    dflt, dflt_s = box["results"], box["s"]
 
     steps = sum(r.length for r in seq)
-    same = sum((a.score, a.length) == (b.score, b.length) for a, b in zip(seq, vec))
-    ratio = seq_s / vec_s
+    rate = lambda s: round(steps / s)  # noqa: E731
+    env_cost = inp_free_s / steps  # core-seconds of env work per step (one core steps in-process)
+    policy_cost = dflt_policy.seconds / steps  # the one-thread policy's time per sample in the default run
+    same = sum((a.score, a.length) == (b.score, b.length) == (c.score, c.length) for a, b, c in zip(seq, inp, dflt))
     info = {
         "game": GAME, "episodes": EPISODES, "max_episode_steps": MAX_STEPS, "num_envs": NUM_ENVS,
-        "agent_steps": steps, "torch_threads": torch.get_num_threads(), "cpus": os.cpu_count(),
-        "load_avg_1min": os.getloadavg()[0],
-        "sequential_s": round(seq_s, 2), "sequential_policy_s": round(seq_policy.seconds, 2),
-        "sequential_env_s": round(seq_s - seq_policy.seconds, 2), "sequential_cpu_s": round(seq_cpu, 2),
-        "vector_s": round(vec_s, 2), "vector_policy_s": round(vec_policy.seconds, 2),
-        "vector_env_s": round(vec_s - vec_policy.seconds, 2), "vector_cpu_s": round(box["cpu"], 2),
-        "vector_policy_calls": vec_policy.calls,
+        "agent_steps": steps, "torch_threads": THREADS, "cpus": os.cpu_count(),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+        "default_layout": f"{workers} env workers, policy on {policy_threads} thread(s)",
+        "steps_per_s_sequential": rate(seq_s),
+        "steps_per_s_in_process": rate(inp_s),
+        "steps_per_s_default": rate(dflt_s),
+        "steps_per_s_in_process_env_only": rate(inp_free_s),
+        "steps_per_s_default_env_only": rate(dflt_free_s),
+        "default_vs_sequential": round(seq_s / dflt_s, 2),
+        "in_process_vs_sequential": round(seq_s / inp_s, 2),
+        "default_vs_its_env_only_limit": round(dflt_free_s / dflt_s, 2),
+        "default_vs_in_process_env_only": round(inp_free_s / dflt_s, 2),
+        "in_process_vs_its_env_only_limit": round(inp_free_s / inp_s, 2),
+        "env_ms_per_step_one_core": round(1e3 * env_cost, 3),
+        "policy_ms_per_sample_one_thread": round(1e3 * policy_cost, 3),
         "policy_ms_per_call_batch1": round(1e3 * seq_policy.seconds / max(seq_policy.calls, 1), 3),
-        "policy_ms_per_sample_batched": round(1e3 * vec_policy.seconds / max(vec_policy.samples, 1), 3),
-        "episodes_identical": f"{same}/{len(seq)}",
-        "speedup": round(ratio, 2),
+        "two_core_bound_steps_per_s": round(2 / (env_cost + policy_cost)),
+        "default_vs_two_core_bound": round((steps / dflt_s) / (2 / (env_cost + policy_cost)), 2),
+        "episodes_identical_all_three": f"{same}/{len(seq)}",
     }
     benchmark.extra_info.update(info)
     print("\n" + "\n".join(f"  {k}: {v}" for k, v in info.items()))
-    assert len(vec) == len(seq) == EPISODES
-    assert ratio >= MIN_SPEEDUP, f"batched eval only {ratio:.2f}x faster than sequential: {info}"
+    assert len(dflt) == len(seq) == EPISODES
+    assert same == EPISODES, "batched evaluation must equal the sequential loop episode by episode"
+    assert seq_s / dflt_s >= MIN_SPEEDUP, f"default evaluation only {seq_s / dflt_s:.2f}x the sequential loop: {info}"

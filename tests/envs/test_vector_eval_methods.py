@@ -120,3 +120,12 @@ def test_policy_output_does_not_depend_on_the_batch(name):
     assert not torch.allclose(together[0], together[1:]), f"{name}: identical outputs would make this vacuous"
     torch.testing.assert_close(together, alone, rtol=1e-5, atol=1e-6)
     assert torch.equal(acts, acts_alone)
+
+
+@pytest.mark.parametrize("name", ATARI_METHODS)
+def test_pipelined_evaluation_equals_sequential(name):
+    """The default on a policy with two or more threads: env workers stepping while the policy runs."""
+    policy = policy_fn(_method(name), torch.device("cpu"))
+    kw = {**KW, "episodes": 4}
+    piped = evaluate_atari(policy, GAME, num_envs=4, num_workers=2, **kw)
+    assert _key(piped) == _key(evaluate_atari_sequential(policy, GAME, **kw))
