@@ -130,7 +130,7 @@ def test_bench_vector_eval_vs_sequential(benchmark):
     info = {
         "game": GAME, "episodes": EPISODES, "max_episode_steps": MAX_STEPS, "num_envs": NUM_ENVS,
         "agent_steps": steps, "torch_threads": THREADS, "cpus": os.cpu_count(),
-        "load_avg_1min": round(os.getloadavg()[0], 2),
+        "load_avg_1min_at_end": round(os.getloadavg()[0], 2),
         "default_layout": f"{workers} env workers, policy on {policy_threads} thread(s)",
         "steps_per_s_sequential": rate(seq_s),
         "steps_per_s_in_process": rate(inp_s),
