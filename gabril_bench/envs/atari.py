@@ -34,6 +34,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import Any
 
@@ -57,9 +58,48 @@ def env_id(game: str) -> str:
     return f"{canonical_game(game)}NoFrameskip-v4"
 
 
-def make_base_env(game: str) -> gym.Env:
-    """The raw ale-py ``<Game>NoFrameskip-v4`` env (frameskip 1, ALE sticky 0, minimal action set)."""
-    env = gym.make(env_id(game))
+class PreloadedAtariEnv(ale_py.env.AtariEnv):
+    """ale-py's ``AtariEnv`` whose constructor loads the ROM already seeded for the first episode.
+
+    A seeded ``reset(seed=s)`` seeds the env and ALE, then reloads the ROM (about 0.1 s); the constructor has
+    just loaded it once (with a random seed). Given ``preload_seed=s``, the constructor seeds with ``s``
+    instead, and the first ``reset(seed=s)`` skips the reload: the ALE's state then comes from the same calls
+    in the same order (seed settings, ``loadROM``, ``reset_game``), and ``loadROM`` rebuilds the console and
+    re-seeds ALE's RNG from the settings alone, so the episode is the same (checked episode by episode in
+    ``tests/envs/test_atari_env.py``). Any other reset behaves as ale-py's.
+    """
+
+    def __init__(self, *args, preload_seed: int | None = None, **kwargs):
+        self._preload_seed = preload_seed
+        self._preloaded = False
+        super().__init__(*args, **kwargs)
+        self._preloaded = preload_seed is not None
+
+    def seed_game(self, seed: int | None = None):
+        if seed is None and not self._preloaded and self._preload_seed is not None:  # the constructor's call
+            seed = self._preload_seed
+        return super().seed_game(seed)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if self._preloaded and seed is not None and seed == self._preload_seed:
+            self._preloaded = False
+            super().reset(seed=None, options=options)  # np_random and the ROM are already seeded with it
+            return self._get_obs(), self._get_info()
+        self._preloaded = False
+        return super().reset(seed=seed, options=options)
+
+
+def make_base_env(game: str, preload_seed: int | None = None) -> gym.Env:
+    """The raw ale-py ``<Game>NoFrameskip-v4`` env (frameskip 1, ALE sticky 0, minimal action set).
+
+    ``preload_seed``: the seed the first ``reset`` will pass; the ROM is then loaded once instead of twice
+    (:class:`PreloadedAtariEnv`).
+    """
+    if preload_seed is None:
+        env = gym.make(env_id(game))
+    else:
+        spec = dataclasses.replace(gym.spec(env_id(game)), entry_point=PreloadedAtariEnv)
+        env = gym.make(spec, preload_seed=int(preload_seed))
     inner = env.unwrapped
     # The protocol relies on these registration values; fail loudly if an ale-py release changes them.
     if inner._frameskip != 1 or float(inner.ale.getFloat("repeat_action_probability")) != 0.0:
@@ -300,6 +340,7 @@ def make_atari_env(
     confounded: bool = False,
     confound_randomness: float = 0.0,
     fast: bool = True,
+    preload_seed: int | None = None,
 ) -> gym.Env:
     """Build the protocol env for ``game`` (module docstring lists every step).
 
@@ -309,9 +350,11 @@ def make_atari_env(
     ``max_episode_steps + 1`` steps). ``confounded=True`` adds the previous chosen action's digit to every
     frame (a random action's with probability ``confound_randomness``, see :class:`ConfoundDigit`).
     ``fast=False`` reads the screen on every raw frame via the gym API (same results; for tests).
+    ``preload_seed``: the seed the first ``reset(seed=...)`` will pass (evaluation knows it), so the ROM is
+    loaded once for it instead of twice (same episode, :class:`PreloadedAtariEnv`).
     """
     name = canonical_game(game)
-    env: gym.Env = make_base_env(name)
+    env: gym.Env = make_base_env(name, preload_seed)
     env = StickyAction(env, sticky_prob)
     env = MaxAndSkip(env, FRAME_SKIP, fast=fast)
     if name in FIRE_RESET_GAMES:

@@ -118,11 +118,12 @@ class _EnvGroup:
                  built: int | None = None):
         self.seed = seed
         self.game, self.env_kwargs = game, env_kwargs
-        self._pending: Iterator[int] = iter(episodes)
+        self._episodes = list(episodes)
+        self._pending: Iterator[int] = iter(self._episodes)
         self._left = len(episodes)  # episodes not started yet
         self.capacity = max(1, min(n_slots, len(episodes)))
         n = self.capacity if built is None else max(1, min(built, self.capacity))
-        self.slots = [_Slot(make_atari_env(game, **env_kwargs)) for _ in range(n)]
+        self.slots = [_Slot(self._make_env(i)) for i in range(n)]
         self.active: list[int] = []
         self._joining: list[int] = []
 
@@ -137,6 +138,14 @@ class _EnvGroup:
         slot.obs, _ = slot.env.reset(seed=episode_seed(self.seed, e))
         return True
 
+    def _make_env(self, k: int):
+        """An env whose ROM is loaded for pending episode ``k`` (0: the next one), the one it will start with.
+
+        A wrong guess costs only the saving: a reset with another seed reloads the ROM as usual."""
+        i = len(self._episodes) - self._left + k
+        seed = episode_seed(self.seed, self._episodes[i]) if i < len(self._episodes) else None
+        return make_atari_env(self.game, preload_seed=seed, **self.env_kwargs)
+
     @property
     def can_grow(self) -> bool:
         """Whether :meth:`grow` would add a slot (capacity left and an episode waiting for it)."""
@@ -144,7 +153,7 @@ class _EnvGroup:
 
     def grow(self) -> None:
         """Make one more env and start the next pending episode in it; it joins the batch after the next step."""
-        self.slots.append(_Slot(make_atari_env(self.game, **self.env_kwargs)))
+        self.slots.append(_Slot(self._make_env(0)))
         if self._start(len(self.slots) - 1):
             self._joining.append(len(self.slots) - 1)
 
@@ -302,7 +311,7 @@ def evaluate_atari_sequential(
     game = canonical_game(game)
     env = make_atari_env(game, frame_stack=frame_stack, sticky_prob=sticky_prob,
                          max_episode_steps=max_episode_steps, confounded=confounded,
-                         confound_randomness=confound_randomness)
+                         confound_randomness=confound_randomness, preload_seed=episode_seed(seed, 0))
     results: list[EpisodeResult] = []
     bar = _progress(episodes, progress, f"eval {game} (sequential)")
     try:

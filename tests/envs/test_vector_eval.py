@@ -35,7 +35,7 @@ def test_vector_equals_sequential_natural_ends():
     # Qbert under this policy ends naturally after ~250-320 steps, at different steps per episode
     kw = dict(episodes=5, seed=3, max_episode_steps=400, progress=False)
     vec_policy = HashPolicy(6)
-    vec = evaluate_atari(vec_policy, "Qbert", num_envs=2, **kw)
+    vec = evaluate_atari(vec_policy, "Qbert", num_envs=2, num_workers=0, **kw)  # in-process: batches of 2
     seq = evaluate_atari_sequential(HashPolicy(6), "Qbert", **kw)
     assert key(vec) == key(seq)
     assert [r.episode for r in vec] == list(range(5))

@@ -57,6 +57,7 @@ class _EnvPool:
         self.make, self.free, self.made = make, {}, []
 
     def __call__(self, game, **kwargs):
+        kwargs.pop("preload_seed", None)  # a pooled env is reset with its own seed: the ROM reloads as usual
         key = (game, tuple(sorted(kwargs.items())))
         free = self.free.setdefault(key, [])
         if not free:
