@@ -23,9 +23,10 @@ identical to the protocol's.
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -206,6 +207,7 @@ def evaluate_atari(
     num_envs: int | None = None,
     sticky_prob: float = STICKY_PROB,
     num_workers: int | None = None,
+    processes: int | None = None,
     progress: bool = True,
 ) -> list[EpisodeResult]:
     """Evaluate ``policy`` on ``episodes`` protocol episodes, stepping up to ``num_envs`` envs together.
@@ -215,12 +217,16 @@ def evaluate_atari(
     random action's with probability ``confound_randomness``, drawn from the episode's own seed).
     Returns one :class:`EpisodeResult` per episode, ordered by episode index.
 
-    ``num_workers=0`` steps all envs in this process, one batched policy call per step: env stepping and the
-    policy take turns. ``num_workers=W > 0`` runs the envs in W worker processes, each holding them in two
-    *lanes* that it steps alternately: while a worker steps one lane, this process runs the policy on the other
-    lane's observations, so stepping and the policy overlap (:mod:`.eval_pipeline`). ``None`` (default) picks
-    :func:`auto_workers`: workers when the policy has at least two torch threads (some of its cores go to the
-    workers for the evaluation), else in-process. Results are identical in every mode.
+    How the work is laid out on the cores (results are identical in every layout):
+
+    * in-process (``num_workers=0``, ``processes`` unset): all envs here, one batched policy call per step;
+    * ``processes=K > 1``: the episodes are split over this process and K - 1 forked copies of it, each with
+      its own copy of the policy on one torch thread and its share of the envs in-process
+      (:mod:`.eval_split`). Only for a policy that can be forked: a CPU policy (not CUDA);
+    * ``num_workers=W > 0``: the envs live in W worker processes that step them while this process runs the
+      policy on another worker's batch (:mod:`.eval_pipeline`); any policy (a GPU one included).
+
+    By default (both unset) :func:`auto_layout` chooses from the policy's torch threads and its device.
     """
     if episodes <= 0:
         return []
@@ -236,22 +242,26 @@ def evaluate_atari(
         if bar is not None and finished:
             bar.update(len(finished))
 
-    workers, policy_threads = auto_workers(episodes) if num_workers is None else (int(num_workers), None)
+    if num_workers is None and processes is None:
+        layout = auto_layout(policy, episodes)
+    else:
+        workers = int(num_workers or 0)
+        threads = sys.modules["torch"].get_num_threads() if "torch" in sys.modules else 1
+        # the workers take cores from the policy: without this a 2-thread policy and 2 workers oversubscribe
+        layout = EvalLayout(workers=workers, processes=int(processes or 1),
+                            policy_threads=max(1, threads - workers) if workers and threads > 1 else None)
     try:
-        if workers <= 0:
-            group = _EnvGroup(game, list(range(episodes)), seed, n, env_kwargs)
-            try:
-                batch = group.start()
-                while len(batch):
-                    batch, finished = group.step(_to_actions(policy(batch), len(batch)))
-                    collect(finished)
-            finally:
-                group.close()
-        else:
+        if layout.processes > 1:
+            from .eval_split import run_split
+
+            run_split(policy, game, episodes, seed, n, min(layout.processes, episodes), env_kwargs, collect)
+        elif layout.workers > 0:
             from .eval_pipeline import run_pipeline
 
-            with _policy_threads(policy_threads):
-                run_pipeline(policy, game, episodes, seed, n, min(workers, episodes), env_kwargs, collect)
+            with policy_threads(layout.policy_threads):
+                run_pipeline(policy, game, episodes, seed, n, min(layout.workers, episodes), env_kwargs, collect)
+        else:
+            run_in_process(policy, game, list(range(episodes)), seed, n, env_kwargs, collect)
     finally:
         if bar is not None:
             bar.close()
@@ -259,26 +269,61 @@ def evaluate_atari(
     return results
 
 
-def auto_workers(episodes: int) -> tuple[int, int | None]:
-    """``(num_workers, policy_threads)`` that :func:`evaluate_atari` uses by default.
+def run_in_process(policy: PolicyFn, game: str, episodes: list[int], seed: int, num_envs: int, env_kwargs: dict,
+                   collect: Callable[[list[EpisodeResult]], None]) -> None:
+    """Evaluate ``episodes`` with ``num_envs`` envs in this process, one batched policy call per step."""
+    group = _EnvGroup(game, episodes, seed, num_envs, env_kwargs)
+    try:
+        batch = group.start()
+        while len(batch):
+            batch, finished = group.step(_to_actions(policy(batch), len(batch)))
+            collect(finished)
+    finally:
+        group.close()
 
-    A torch policy with T >= 2 intra-op threads (and at least two episodes) gets W = max(2, T // 2) env
-    workers (at most one per episode) and max(1, T - W) threads, so env stepping and the policy run at the
-    same time. On 2 cores that is two workers and a one-thread policy: measured faster than one worker with
-    two lanes (the two workers load their ROMs in parallel, and one steps while the other waits for its
-    actions) and than in-process stepping with a two-thread policy (docs/performance.md). With one thread, or
-    without torch, stepping stays in-process: a worker would only take turns with the policy on one core.
+
+@dataclass(frozen=True)
+class EvalLayout:
+    """How :func:`evaluate_atari` spreads its work: ``processes`` > 1 forks episode shares, else ``workers``
+    > 0 env worker processes with the policy on ``policy_threads`` threads here, else all in-process."""
+
+    workers: int = 0
+    processes: int = 1
+    policy_threads: int | None = None
+
+
+def can_fork(policy) -> bool:
+    """Whether ``policy`` declares itself safe to run in a forked copy of this process: its ``device``
+    attribute (set by :func:`gabril_bench.training.engine.policy_fn`) is the CPU. A CUDA context does not
+    survive a fork, and an undeclared callable may hold anything, so neither is forked."""
+    device = getattr(policy, "device", None)
+    return getattr(device, "type", device) == "cpu" and hasattr(os, "fork")
+
+
+def auto_layout(policy, episodes: int) -> EvalLayout:
+    """The default layout for ``policy`` with the current torch thread count T.
+
+    * T < 2 (a runner cell given one core, ``-j`` = cores), fewer than two episodes, or no torch: in-process.
+    * A CPU policy (:func:`can_fork`): T processes, each with one thread and its share of the episodes. On 2
+      cores it measured 2.6x the sequential loop, against 2.0x for env workers (docs/performance.md): every
+      core steps its own envs and runs its own policy calls, with no per-step messages.
+    * Any other policy: W = max(2, T // 2) env workers (at most one per episode) and max(1, T - W) policy
+      threads here.
+
+    The number of busy cores stays about T, which keeps a runner's core split valid.
     """
     torch = sys.modules.get("torch")
     threads = torch.get_num_threads() if torch is not None else 1
-    if threads >= 2 and episodes >= 2:
-        workers = min(max(2, threads // 2), episodes)
-        return workers, max(1, threads - workers)
-    return 0, None
+    if threads < 2 or episodes < 2:
+        return EvalLayout()
+    if can_fork(policy):
+        return EvalLayout(processes=min(threads, episodes))
+    workers = min(max(2, threads // 2), episodes)
+    return EvalLayout(workers=workers, policy_threads=max(1, threads - workers))
 
 
 @contextlib.contextmanager
-def _policy_threads(threads: int | None):
+def policy_threads(threads: int | None):
     """Give the policy ``threads`` torch threads for the block (None: unchanged); restored after."""
     torch = sys.modules.get("torch")
     if threads is None or torch is None:

@@ -33,11 +33,12 @@ def _measure(game: str, seed: int, episodes: int, max_steps: int) -> list[float]
     n = num_actions(game)
     rng = np.random.default_rng([seed, 0x5A4D])  # its own stream: the evaluation seeds stay the cells'
 
-    def act(obs: np.ndarray) -> np.ndarray:
+    def act(obs: np.ndarray) -> np.ndarray:  # one stream over the batches: in-process keeps the scores stable
         return rng.integers(0, n, size=len(obs))
 
     return [float(r.score) for r in evaluate_atari(act, game, episodes=episodes, seed=seed,
-                                                   max_episode_steps=max_steps, progress=False)]
+                                                   max_episode_steps=max_steps, num_workers=0,
+                                                   progress=False)]
 
 
 def random_scores(store_root: Path, block: pd.DataFrame) -> dict[str, tuple[float, int]]:

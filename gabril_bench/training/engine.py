@@ -310,4 +310,5 @@ def policy_fn(method: Method, device: torch.device | None = None):
             x = x.contiguous(memory_format=torch.channels_last)
             return method.act(x).cpu().numpy()
 
+    act.device = device  # evaluators may fork a CPU policy (gabril_bench.envs.vector_eval.can_fork)
     return act

@@ -10,14 +10,17 @@ Measured in one process, one after the other:
 
 * ``sequential``: the official-style loop (one env, batch-1 calls);
 * ``in_process``: all envs in this process, one batched call per step (``num_workers=0``);
-* ``default``: what ``evaluate_atari`` does by default with this thread count (2 threads: two env workers
-  and a one-thread policy, :func:`gabril_bench.envs.vector_eval.auto_workers`);
-* the limits: the same two env layouts driven by free random actions (no policy): ``in_process_env_only`` and
-  ``default_env_only`` (the issue's "same vector environment with random actions").
+* ``default``: what ``evaluate_atari`` does by default for a CPU policy with this thread count (2 threads:
+  the episodes split over this process and a forked copy, one thread each,
+  :func:`gabril_bench.envs.vector_eval.auto_layout`);
+* ``workers``: the layout for a policy that cannot be forked (a GPU one): two env worker processes stepping
+  while a one-thread policy runs here;
+* the limits: the in-process and the default layout driven by free random actions (no policy):
+  ``in_process_env_only`` and ``default_env_only`` (the same vector environment with random actions).
 
-It prints steps/s of each, the ratios, the time spent in the policy, and the bound a CPU policy leaves: a step
-needs E core-seconds of env work (from the env-only run) and P of policy work (from the policy's own timer), so
-two cores cannot beat 2 / (E + P) steps/s.
+It prints steps/s of each, the ratios, and the bound a CPU policy leaves: a step needs E core-seconds of env
+work (the in-process env-only run, one core) and P of policy work (the policy timed alone on one thread at the
+default layout's batch size), so two cores cannot beat 2 / (E + P) steps/s.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ torch = pytest.importorskip("torch")
 from torch import nn  # noqa: E402
 
 from gabril_bench.envs.atari import num_actions  # noqa: E402
-from gabril_bench.envs.vector_eval import auto_workers, evaluate_atari, evaluate_atari_sequential  # noqa: E402
+from gabril_bench.envs.vector_eval import auto_layout, evaluate_atari, evaluate_atari_sequential  # noqa: E402
 
 GAME = "MsPacman"
 EPISODES = int(os.environ.get("GABRIL_BENCH_EVAL_EPISODES", "16"))
@@ -61,6 +64,8 @@ def make_cnn(in_ch: int, num_actions: int) -> nn.Module:
 
 class TimedPolicy:
     """Greedy CNN policy on uint8 (B, k, 84, 84) that accumulates its own wall time and call count."""
+
+    device = torch.device("cpu")  # as the runner's policies declare: it may be forked
 
     def __init__(self, net: nn.Module):
         self.net = net
@@ -103,51 +108,61 @@ def test_bench_vector_eval_vs_sequential(benchmark):
     warm = TimedPolicy(net)
     for b in (1, 8, NUM_ENVS):
         warm(np.zeros((b, 1, 84, 84), np.uint8))
-    workers, policy_threads = auto_workers(EPISODES)
+    layout = auto_layout(warm, EPISODES)
+    batch = -(-NUM_ENVS // max(layout.processes, 1))
 
     seq_policy = TimedPolicy(net)
     seq, seq_s = _timed(lambda: evaluate_atari_sequential(seq_policy, GAME, **kw))
-    inp_policy = TimedPolicy(net)
-    inp, inp_s = _timed(lambda: evaluate_atari(inp_policy, GAME, num_envs=NUM_ENVS, num_workers=0, **kw))
-    _, inp_free_s = _timed(lambda: evaluate_atari(RandomPolicy(num_actions(GAME)), GAME, num_envs=NUM_ENVS,
-                                                  num_workers=0, **kw))
-    _, dflt_free_s = _timed(lambda: evaluate_atari(RandomPolicy(num_actions(GAME)), GAME, num_envs=NUM_ENVS,
-                                                   num_workers=workers, **kw))
-    dflt_policy = TimedPolicy(net)
+    inp, inp_s = _timed(lambda: evaluate_atari(TimedPolicy(net), GAME, num_envs=NUM_ENVS, num_workers=0, **kw))
+    wrk, wrk_s = _timed(lambda: evaluate_atari(TimedPolicy(net), GAME, num_envs=NUM_ENVS, num_workers=2, **kw))
+    free = RandomPolicy(num_actions(GAME))
+    _, inp_free_s = _timed(lambda: evaluate_atari(free, GAME, num_envs=NUM_ENVS, num_workers=0, **kw))
+    _, dflt_free_s = _timed(lambda: evaluate_atari(free, GAME, num_envs=NUM_ENVS, num_workers=layout.workers,
+                                                   processes=layout.processes, **kw))
     box: dict = {}
 
     def run_default():
-        box["results"], box["s"] = _timed(lambda: evaluate_atari(dflt_policy, GAME, num_envs=NUM_ENVS, **kw))
+        box["results"], box["s"] = _timed(lambda: evaluate_atari(TimedPolicy(net), GAME, num_envs=NUM_ENVS, **kw))
 
     benchmark.pedantic(run_default, rounds=1, iterations=1)
     dflt, dflt_s = box["results"], box["s"]
 
+    one = TimedPolicy(net)  # the policy alone, one thread, at the default layout's batch size
+    torch.set_num_threads(1)
+    x = np.random.default_rng(0).integers(0, 255, (batch, 1, 84, 84), dtype=np.uint8)
+    for _ in range(40):
+        one(x)
+    torch.set_num_threads(THREADS)
+
     steps = sum(r.length for r in seq)
     rate = lambda s: round(steps / s)  # noqa: E731
     env_cost = inp_free_s / steps  # core-seconds of env work per step (one core steps in-process)
-    policy_cost = dflt_policy.seconds / steps  # the one-thread policy's time per sample in the default run
-    same = sum((a.score, a.length) == (b.score, b.length) == (c.score, c.length) for a, b, c in zip(seq, inp, dflt))
+    policy_cost = one.seconds / one.samples
+    bound = 2 / (env_cost + policy_cost)
+    sig = lambda rs: [(r.score, r.length) for r in rs]  # noqa: E731
+    same = sum(a == b == c == d for a, b, c, d in zip(sig(seq), sig(inp), sig(wrk), sig(dflt)))
     info = {
         "game": GAME, "episodes": EPISODES, "max_episode_steps": MAX_STEPS, "num_envs": NUM_ENVS,
         "agent_steps": steps, "torch_threads": THREADS, "cpus": os.cpu_count(),
         "load_avg_1min_at_end": round(os.getloadavg()[0], 2),
-        "default_layout": f"{workers} env workers, policy on {policy_threads} thread(s)",
+        "default_layout": str(layout),
         "steps_per_s_sequential": rate(seq_s),
         "steps_per_s_in_process": rate(inp_s),
+        "steps_per_s_workers": rate(wrk_s),
         "steps_per_s_default": rate(dflt_s),
         "steps_per_s_in_process_env_only": rate(inp_free_s),
         "steps_per_s_default_env_only": rate(dflt_free_s),
         "default_vs_sequential": round(seq_s / dflt_s, 2),
+        "workers_vs_sequential": round(seq_s / wrk_s, 2),
         "in_process_vs_sequential": round(seq_s / inp_s, 2),
         "default_vs_its_env_only_limit": round(dflt_free_s / dflt_s, 2),
         "default_vs_in_process_env_only": round(inp_free_s / dflt_s, 2),
-        "in_process_vs_its_env_only_limit": round(inp_free_s / inp_s, 2),
         "env_ms_per_step_one_core": round(1e3 * env_cost, 3),
         "policy_ms_per_sample_one_thread": round(1e3 * policy_cost, 3),
         "policy_ms_per_call_batch1": round(1e3 * seq_policy.seconds / max(seq_policy.calls, 1), 3),
-        "two_core_bound_steps_per_s": round(2 / (env_cost + policy_cost)),
-        "default_vs_two_core_bound": round((steps / dflt_s) / (2 / (env_cost + policy_cost)), 2),
-        "episodes_identical_all_three": f"{same}/{len(seq)}",
+        "two_core_bound_steps_per_s": round(bound),
+        "default_vs_two_core_bound": round((steps / dflt_s) / bound, 2),
+        "episodes_identical_all_four": f"{same}/{len(seq)}",
     }
     benchmark.extra_info.update(info)
     print("\n" + "\n".join(f"  {k}: {v}" for k, v in info.items()))

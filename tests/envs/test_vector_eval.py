@@ -132,22 +132,47 @@ def test_one_worker_two_lanes_with_slots_grown_lazily():
     assert min(policy.batch_sizes) == 1  # a lane starts with one env
 
 
-def test_auto_workers_follow_the_policy_threads():
-    from gabril_bench.envs.vector_eval import auto_workers
+def test_auto_layout_follows_the_threads_and_the_device():
+    from gabril_bench.envs.vector_eval import EvalLayout, auto_layout
 
     torch = pytest.importorskip("torch")
+
+    def cpu_policy(obs):
+        return np.zeros(len(obs), np.int64)
+
+    cpu_policy.device = torch.device("cpu")
+    undeclared = HashPolicy(4)
     before = torch.get_num_threads()
     try:
         torch.set_num_threads(1)
-        assert auto_workers(16) == (0, None)  # one core: in-process
+        assert auto_layout(cpu_policy, 16) == EvalLayout()  # one core: in-process
         torch.set_num_threads(2)
-        assert auto_workers(16) == (2, 1)  # two env workers and a one-thread policy
-        assert auto_workers(1) == (0, None)
+        assert auto_layout(cpu_policy, 16) == EvalLayout(processes=2)  # a CPU policy: episode shares
+        assert auto_layout(undeclared, 16) == EvalLayout(workers=2, policy_threads=1)  # not known forkable
+        assert auto_layout(cpu_policy, 1) == EvalLayout()
         torch.set_num_threads(8)
-        assert auto_workers(16) == (4, 4)
-        assert auto_workers(3) == (3, 5)
+        assert auto_layout(undeclared, 16) == EvalLayout(workers=4, policy_threads=4)
+        assert auto_layout(cpu_policy, 3) == EvalLayout(processes=3)
+        cuda_like = lambda obs: obs  # noqa: E731
+        cuda_like.device = "cuda"
+        assert auto_layout(cuda_like, 16).processes == 1
     finally:
         torch.set_num_threads(before)
+
+
+def test_forked_shares_equal_sequential_and_report_failures():
+    kw = dict(episodes=5, seed=3, max_episode_steps=200, progress=False)
+    split = evaluate_atari(HashPolicy(6), "Qbert", num_envs=4, processes=2, **kw)
+    assert key(split) == key(evaluate_atari_sequential(HashPolicy(6), "Qbert", **kw))
+
+    def fails_in_child(obs, parent=__import__("os").getpid()):
+        if __import__("os").getpid() != parent:
+            raise ValueError("boom in the child")
+        return np.zeros(len(obs), np.int64)
+
+    with pytest.raises(RuntimeError, match="process 1 failed:(.|\n)*boom in the child"):
+        evaluate_atari(fails_in_child, "Pong", episodes=2, seed=0, max_episode_steps=5, processes=2,
+                       progress=False)
 
 
 def test_default_mode_restores_threads_and_matches_sequential():
@@ -155,7 +180,7 @@ def test_default_mode_restores_threads_and_matches_sequential():
     before = torch.get_num_threads()
     seen: list[int] = []
 
-    def policy(obs):
+    def policy(obs):  # undeclared device: env workers, not forks
         seen.append(torch.get_num_threads())
         return HashPolicy(4)(obs)
 

@@ -124,9 +124,10 @@ def test_policy_output_does_not_depend_on_the_batch(name):
 
 
 @pytest.mark.parametrize("name", ATARI_METHODS)
-def test_pipelined_evaluation_equals_sequential(name):
-    """The default on a policy with two or more threads: env workers stepping while the policy runs."""
+def test_parallel_layouts_equal_sequential(name):
+    """The layouts used with two or more threads: env workers, and episode shares in forked processes."""
     policy = policy_fn(_method(name), torch.device("cpu"))
     kw = {**KW, "episodes": 4}
-    piped = evaluate_atari(policy, GAME, num_envs=4, num_workers=2, **kw)
-    assert _key(piped) == _key(evaluate_atari_sequential(policy, GAME, **kw))
+    seq = _key(evaluate_atari_sequential(policy, GAME, **kw))
+    assert _key(evaluate_atari(policy, GAME, num_envs=4, num_workers=2, **kw)) == seq
+    assert _key(evaluate_atari(policy, GAME, num_envs=4, processes=2, **kw)) == seq  # forked episode shares
