@@ -295,9 +295,13 @@ class EvalLayout:
 def can_fork(policy) -> bool:
     """Whether ``policy`` declares itself safe to run in a forked copy of this process: its ``device``
     attribute (set by :func:`gabril_bench.training.engine.policy_fn`) is the CPU. A CUDA context does not
-    survive a fork, and an undeclared callable may hold anything, so neither is forked."""
+    survive a fork, an undeclared callable may hold anything, and a Ray worker's threads do not survive it
+    either, so none of those is forked (they get env workers instead)."""
     device = getattr(policy, "device", None)
-    return getattr(device, "type", device) == "cpu" and hasattr(os, "fork")
+    if getattr(device, "type", device) != "cpu" or not hasattr(os, "fork"):
+        return False
+    ray = sys.modules.get("ray")  # a Ray worker runs gRPC threads, which do not survive a fork
+    return not (ray is not None and getattr(ray, "is_initialized", lambda: False)())
 
 
 def auto_layout(policy, episodes: int) -> EvalLayout:
