@@ -2,6 +2,7 @@
 
     python scripts/bench_training.py                       # ours only
     python scripts/bench_training.py --official DIR        # and the official GABRIL-Atari loop
+    python scripts/bench_training.py --official DIR --device cuda --eval --project   # the GPU check
 
 ``DIR`` is your own checkout of the official code (github.com/HACkerrr121/GABRIL-Atari); its ``models`` and
 ``gaze`` modules are imported from there at run time, nothing of it is part of this project. Variants, all at
@@ -16,7 +17,11 @@ batch 512 on 84x84 single frames, rounds interleaved so machine noise hits them 
 
 It prints the cores, torch threads and load average, samples/s, the ratios to the official loop, and the FLOP
 rate each variant reaches (3 x the forward multiply-adds x 2, counted by hooks on every conv and linear layer)
-against fp32 and bf16 matmul peaks measured here (2048^3 GEMM).
+against fp32 and bf16 matmul peaks measured on the same device (2048^3 GEMM; 8192^3 on a GPU).
+``--eval`` adds the evaluation throughput of a BC policy on the device (16 MsPacman episodes x 300 steps,
+the evaluator's default layout); ``--project`` the wall time of one paper-budget cell from these rates
+(500 epochs over ``--frames`` training frames at the GABRIL rate, plus 100 evaluation episodes of at most
+5001 steps at the measured evaluation rate: an upper bound, episodes often end sooner).
 """
 
 from __future__ import annotations
@@ -41,14 +46,23 @@ from gabril_bench.training.engine import optimisation_step
 BATCH, ACTIONS = 512, 6
 
 
-def matmul_peak(dtype: torch.dtype, n: int = 2048, reps: int = 8) -> float:
-    """GFLOP/s of an n^3 GEMM in ``dtype`` with the current thread count."""
-    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def matmul_peak(dtype: torch.dtype, device: torch.device, reps: int = 8) -> float:
+    """GFLOP/s of an n^3 GEMM in ``dtype`` on ``device`` (CPU: with the current thread count)."""
+    n = 8192 if device.type == "cuda" else 2048
+    a = torch.randn(n, n, dtype=dtype, device=device)
+    b = torch.randn(n, n, dtype=dtype, device=device)
     for _ in range(2):
         a @ b
+    _sync(device)
     t = time.perf_counter()
     for _ in range(reps):
         a @ b
+    _sync(device)
     return 2 * n ** 3 * reps / (time.perf_counter() - t) / 1e9
 
 
@@ -71,11 +85,12 @@ def forward_macs(model: nn.Module, x: torch.Tensor) -> int:
     return total // x.shape[0]
 
 
-def _data():
+def _data(device: torch.device):
     info = TaskInfo("atari", (1, 84, 84), True, ACTIONS, drop_first=True, confounded=True, val_ratio=1.0)
     demo = tiny_demo("atari", episodes=4, length=2 * BATCH // 4 + 1, num_actions=ACTIONS)
     data = build_training_data(demo, info, seed=0)
     data.mask_frames()
+    data.to(device)
     return data
 
 
@@ -86,27 +101,33 @@ def _method(name: str, info, preset: str | None = None):
     return spec.load()(spec.params.resolve(values, domain="atari"), info)
 
 
-def ours(name: str, data, precision: str = "fp32", preset: str | None = None):
-    m = _method(name, data.info, preset).to(memory_format=torch.channels_last)
+def ours(name: str, data, device: torch.device, precision: str = "fp32", preset: str | None = None):
+    from gabril_bench.training.engine import use_channels_last
+
+    cl = use_channels_last(device)
+    m = _method(name, data.info, preset).to(device)
+    if cl:
+        m = m.to(memory_format=torch.channels_last)
     m.train()
     opt = torch.optim.Adam(m.parameters(), lr=1e-3)
     gen = torch.Generator().manual_seed(0)
 
     def step():
-        idx = data.train_idx[torch.randperm(len(data.train_idx), generator=gen)[:BATCH]]
-        optimisation_step(m, opt, Batch(data, idx, data.obs_uint8(idx), {}, channels_last=True),
-                          precision=precision, device=torch.device("cpu"))
+        perm = torch.randperm(len(data.train_idx), generator=gen)[:BATCH].to(data.train_idx.device)
+        idx = data.train_idx[perm]
+        optimisation_step(m, opt, Batch(data, idx, data.obs_uint8(idx), {}, channels_last=cl),
+                          precision=precision, device=device)
     return step, m
 
 
-def micro_batched_bc(data, micro: int = 64):
-    m = _method("bc", data.info).to(memory_format=torch.channels_last)
+def micro_batched_bc(data, device: torch.device, micro: int = 64):
+    m = _method("bc", data.info).to(device).to(memory_format=torch.channels_last)
     m.train()
     opt = torch.optim.Adam(m.parameters(), lr=1e-3)
     gen = torch.Generator().manual_seed(0)
 
     def step():
-        idx = data.train_idx[torch.randperm(len(data.train_idx), generator=gen)[:BATCH]]
+        idx = data.train_idx[torch.randperm(len(data.train_idx), generator=gen)[:BATCH].to(data.train_idx.device)]
         opt.zero_grad(set_to_none=True)
         for i in range(0, BATCH, micro):
             part = idx[i:i + micro]
@@ -117,19 +138,19 @@ def micro_batched_bc(data, micro: int = 64):
     return step
 
 
-def official(data, official_dir: str):
+def official(data, official_dir: str, device: torch.device):
     sys.path.insert(0, official_dir)
     from models.linear_models import Encoder, weight_init  # noqa: E402  (the user's own checkout)
 
     torch.manual_seed(0)
-    enc = Encoder(1, 64, 128, 2, 32)
-    pre = nn.Sequential(nn.Flatten(1), nn.Linear(8 * 8 * 64, 256))
+    enc = Encoder(1, 64, 128, 2, 32).to(device)
+    pre = nn.Sequential(nn.Flatten(1), nn.Linear(8 * 8 * 64, 256)).to(device)
     pre.apply(weight_init)
-    act = nn.Sequential(nn.Linear(256, 256), nn.ReLU(), nn.Linear(256, ACTIONS))
+    act = nn.Sequential(nn.Linear(256, 256), nn.ReLU(), nn.Linear(256, ACTIONS)).to(device)
     act.apply(weight_init)
     opt = torch.optim.Adam([*enc.parameters(), *pre.parameters(), *act.parameters()], lr=1e-3)
-    idx = torch.arange(2 * BATCH)
-    items = list(zip(data.obs_uint8(idx), data.actions[idx], data.gaze_masks(idx).float()))
+    idx = torch.arange(2 * BATCH, device=data.train_idx.device)
+    items = list(zip(data.obs_uint8(idx).cpu(), data.actions[idx].cpu(), data.gaze_masks(idx).float().cpu()))
     loader = torch.utils.data.DataLoader(items, batch_size=BATCH, shuffle=True)
     it = iter(loader)
 
@@ -140,48 +161,75 @@ def official(data, official_dir: str):
         except StopIteration:
             it = iter(loader)
             xx, aa, _ = next(it)
-        xx = torch.as_tensor(xx, dtype=torch.float32) / 255.0
+        xx = torch.as_tensor(xx, dtype=torch.float32).to(device) / 255.0  # its loop moves each batch over
         opt.zero_grad()
-        loss = F.cross_entropy(act(pre(enc(xx))), aa.long())
+        loss = F.cross_entropy(act(pre(enc(xx))), aa.long().to(device))
         loss.backward()
         opt.step()
     return step
 
 
+def eval_rate(device: torch.device, episodes: int = 16, max_steps: int = 300) -> float:
+    """Agent steps/s of a BC policy on ``device`` evaluating MsPacman with the evaluator's default layout."""
+    from gabril_bench.envs.atari import num_actions
+    from gabril_bench.envs.vector_eval import evaluate_atari
+    from gabril_bench.training.engine import policy_fn
+
+    info = TaskInfo("atari", (1, 84, 84), True, num_actions("MsPacman"), drop_first=True, confounded=False,
+                    val_ratio=1.0)
+    policy = policy_fn(_method("bc", info).to(device), device)
+    t = time.perf_counter()
+    results = evaluate_atari(policy, "MsPacman", episodes=episodes, seed=0, max_episode_steps=max_steps,
+                             progress=False)
+    return sum(r.length for r in results) / (time.perf_counter() - t)
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--official", metavar="DIR", help="a checkout of the official GABRIL-Atari code")
+    ap.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     ap.add_argument("--threads", type=int, default=len(os.sched_getaffinity(0)))
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--steps", type=int, default=2, help="timed steps per variant and round")
+    ap.add_argument("--eval", action="store_true", help="also measure evaluation throughput on the device")
+    ap.add_argument("--project", action="store_true", help="project the wall time of one paper-budget cell")
+    ap.add_argument("--frames", type=int, default=70_000, help="training frames of a paper cell (--project)")
     args = ap.parse_args(argv)
+    device = torch.device(args.device)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        sys.exit("--device cuda: torch sees no CUDA device here")
     torch.set_num_threads(args.threads)
     load = os.getloadavg()
-    print(f"cores {len(os.sched_getaffinity(0))}, torch threads {torch.get_num_threads()}, "
+    print(f"device {torch.cuda.get_device_name(device) if device.type == 'cuda' else 'cpu'}; "
+          f"cores {len(os.sched_getaffinity(0))}, torch threads {torch.get_num_threads()}, "
           f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     if load[0] > len(os.sched_getaffinity(0)) / 2:
         print("WARNING: load average above half the cores: these timings are not results")
-    peak32, peak16 = matmul_peak(torch.float32), matmul_peak(torch.bfloat16)
+    peak32, peak16 = matmul_peak(torch.float32, device), matmul_peak(torch.bfloat16, device)
     print(f"matmul peak: fp32 {peak32:.0f} GFLOP/s, bf16 {peak16:.0f} GFLOP/s")
 
-    data = _data()
-    bc_step, bc_model = ours("bc", data)
+    data = _data(device)
+    bc_step, bc_model = ours("bc", data, device)
     x = data.obs_uint8(data.train_idx[:8]).float().div_(255.0)
     train_flop = 3 * 2 * forward_macs(bc_model, x)  # forward, input gradient, weight gradient
     print(f"BC network: {train_flop / 6e6:.1f}M multiply-adds per sample forward; "
           f"{train_flop / 1e6:.0f} MFLOP per training sample")
-    variants = {"ours-bc": bc_step, "ours-gabril": ours("gabril", data, preset="reg")[0],
-                "ours-bc-bf16": ours("bc", data, "bf16")[0], "ours-bc-mb64": micro_batched_bc(data)}
+    variants = {"ours-bc": bc_step, "ours-gabril": ours("gabril", data, device, preset="reg")[0],
+                "ours-bc-bf16": ours("bc", data, device, "bf16")[0]}
+    if device.type == "cpu":
+        variants["ours-bc-mb64"] = micro_batched_bc(data, device)
     if args.official:
-        variants = {"official-bc": official(data, args.official), **variants}
+        variants = {"official-bc": official(data, args.official, device), **variants}
     for step in variants.values():
         step()  # warm-up
+    _sync(device)
     times: dict[str, list[float]] = {k: [] for k in variants}
     for _ in range(args.rounds):
         for name, step in variants.items():
             t = time.perf_counter()
             for _ in range(args.steps):
                 step()
+            _sync(device)
             times[name].append((time.perf_counter() - t) / args.steps)
     sps = {k: BATCH / statistics.median(v) for k, v in times.items()}
     for name, rate in sps.items():
@@ -192,6 +240,14 @@ def main(argv: list[str] | None = None) -> None:
               f"{'bf16' if 'bf16' in name else 'fp32'} peak{vs}")
     print(f"fp32 bound at the measured peak: {peak32 * 1e9 / train_flop:.0f} samples/s; "
           f"GABRIL/BC step time {sps['ours-bc'] / sps['ours-gabril']:.2f}")
+    if args.eval or args.project:
+        ev = eval_rate(device)
+        print(f"evaluation: {ev:.0f} agent steps/s (BC policy on {device.type}, default layout)")
+        if args.project:
+            train_h = 500 * args.frames / sps["ours-gabril"] / 3600
+            eval_h = 100 * 5001 / ev / 3600
+            print(f"paper-budget cell, projected: training {train_h:.2f} h (500 epochs x {args.frames} frames at "
+                  f"{sps['ours-gabril']:.0f} samples/s) + evaluation <= {eval_h:.2f} h (100 x 5001 steps)")
 
 
 if __name__ == "__main__":
