@@ -35,7 +35,9 @@ def register_synthesize(actions: argparse._SubParsersAction) -> None:
                    help=f"agent steps per episode at most; capped episodes are marked truncated (default "
                         f"{DEFAULT_MAX_STEPS})")
     p.add_argument("--out", required=True, metavar="DIR", help="output data root (files go to DIR/<Game>/)")
-    p.add_argument("--jobs", type=positive_int, default=1, metavar="J", help="games generated in parallel (default 1)")
+    p.add_argument("-j", "--jobs", type=positive_int, default=None, metavar="J",
+                   help="worker processes; the episodes of all games are spread over them (default: one per "
+                        "available core, at most the number of episodes). The bytes written do not depend on it")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_synthesize)
 
@@ -52,16 +54,13 @@ def parse_games(spec: str) -> list[str]:
     return list(dict.fromkeys(games))
 
 
-def _worker(game: str, episodes: int, seed: int, max_steps: int, out: str, queue: Any) -> tuple[str, str, dict]:
-    import json
-
+def _episode_worker(game: str, episode: int, settings: Any, queue: Any) -> Any:
+    """Record one episode in a worker process, reporting steps to ``queue`` in batches."""
     import ale_py
 
-    from ..data.gabril_atari import sidecar_path
-    from .generate import synthesize_game
+    from .generate import record_episode
 
     ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Error)  # no ALE banner per env (this process only)
-
     pending = [0]
 
     def tick(n: int) -> None:
@@ -70,63 +69,83 @@ def _worker(game: str, episodes: int, seed: int, max_steps: int, out: str, queue
             queue.put(pending[0])
             pending[0] = 0
 
-    path = synthesize_game(game, episodes=episodes, seed=seed, max_steps=max_steps, out_dir=out, progress=tick)
+    rec = record_episode(game, episode=episode, settings=settings, on_step=tick)
     if pending[0]:
         queue.put(pending[0])
-    meta = json.loads(sidecar_path(path).read_text(encoding="utf-8"))
-    return game, str(path), meta
+    return rec
 
 
 def run_synthesize(args: argparse.Namespace) -> int:
-    """Generate the requested games (in ``--jobs`` processes) and print one line per written file."""
+    """Generate the requested games (their episodes spread over ``--jobs`` processes); one line per file."""
+    import json
     import multiprocessing as mp
     import queue as queue_mod
     import threading
     from concurrent.futures import ProcessPoolExecutor
 
+    from ..data.gabril_atari import sidecar_path
     from ..progress import progress_bar
+    from .generate import _settings, available_cores, record_episode, write_records
 
     games = parse_games(args.games)
     if args.episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
     if args.max_steps < 1:
         raise ConfigError(f"--max-steps must be >= 1, got {args.max_steps}")
-    if args.jobs < 1:
+    if args.jobs is not None and args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
+    tasks = [(g, e) for g in games for e in range(args.episodes)]
+    jobs = min(args.jobs if args.jobs is not None else available_cores(), len(tasks))
+    settings = _settings(args.seed, args.max_steps, None, None)
     out = Path(args.out).expanduser()
     out.mkdir(parents=True, exist_ok=True)
-    total = len(games) * args.episodes * args.max_steps
+    total = len(tasks) * args.max_steps
     bar = progress_bar(total=total, unit="step", desc="synthesize", enabled=not args.no_progress, dynamic_ncols=True)
-    results: list[tuple[str, str, dict]] = []
-    ctx = mp.get_context("spawn")
-    with ctx.Manager() as manager:
-        q = manager.Queue()
-        stop = threading.Event()
+    paths: list[tuple[str, Path]] = []
 
-        def pump() -> None:
-            while not stop.is_set() or not q.empty():
-                try:
-                    bar.update(q.get(timeout=0.2))
-                except queue_mod.Empty:
-                    continue
-                except (EOFError, OSError):
-                    return
+    def finish(game: str, recs: list[Any]) -> None:
+        paths.append((game, write_records(game, recs, settings, out)))
 
-        thread = threading.Thread(target=pump, daemon=True)
-        thread.start()
+    if jobs == 1:
+        import ale_py
+
+        ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Error)
         try:
-            if args.jobs == 1:
-                for g in games:
-                    results.append(_worker(g, args.episodes, args.seed, args.max_steps, str(out), q))
-            else:
-                with ProcessPoolExecutor(max_workers=min(args.jobs, len(games)), mp_context=ctx) as pool:
-                    futs = [pool.submit(_worker, g, args.episodes, args.seed, args.max_steps, str(out), q)
-                            for g in games]
-                    results = [f.result() for f in futs]
+            for g in games:
+                finish(g, [record_episode(g, episode=e, settings=settings, on_step=bar.update)
+                           for e in range(args.episodes)])
         finally:
-            stop.set()
-            thread.join(timeout=5)
             bar.close()
+    else:
+        ctx = mp.get_context("spawn")  # the caller may hold torch's thread pools, which do not survive a fork
+        with ctx.Manager() as manager:
+            q = manager.Queue()
+            stop = threading.Event()
+
+            def pump() -> None:
+                while not stop.is_set() or not q.empty():
+                    try:
+                        bar.update(q.get(timeout=0.2))
+                    except queue_mod.Empty:
+                        continue
+                    except (EOFError, OSError):
+                        return
+
+            thread = threading.Thread(target=pump, daemon=True)
+            thread.start()
+            try:
+                # One pool over every (game, episode): with 3 games on 2 cores no worker idles while another
+                # still has a whole game to do. A game is written as soon as its last episode is in.
+                with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+                    futs = {g: [pool.submit(_episode_worker, g, e, settings, q) for e in range(args.episodes)]
+                            for g in games}
+                    for g in games:
+                        finish(g, [f.result() for f in futs[g]])
+            finally:
+                stop.set()
+                thread.join(timeout=5)
+                bar.close()
+    results = [(g, str(p), json.loads(sidecar_path(p).read_text(encoding="utf-8"))) for g, p in paths]
     for game, path, meta in results:
         rets = meta.get("episode_returns", [])
         mean = sum(rets) / len(rets) if rets else float("nan")

@@ -40,6 +40,8 @@ from typing import Any
 
 import numpy as np
 
+from .rollout_tree import RolloutTree
+
 __all__ = ["PlannerConfig", "LookaheadExpert", "movement_keys"]
 
 
@@ -82,7 +84,8 @@ class LookaheadExpert:
     step (it updates the novelty counts from the emulator's RAM).
     """
 
-    def __init__(self, ale: Any, action_set: Any, *, config: PlannerConfig | None = None, seed: int = 0) -> None:
+    def __init__(self, ale: Any, action_set: Any, *, config: PlannerConfig | None = None, seed: int = 0,
+                 reuse: bool = True) -> None:
         self.ale = ale
         self.action_set = list(action_set)
         self.n_actions = len(self.action_set)
@@ -94,6 +97,11 @@ class LookaheadExpert:
         self.frames_simulated = 0
         self.decisions = 0
         self.idle_decisions = 0
+        # reuse: read rollouts from a prefix tree of simulated steps (rollout_tree.py) instead of re-simulating
+        # each candidate from the root. Exact, so it changes no decision; False is the original code path.
+        self.tree: RolloutTree | None = (RolloutTree(ale, self.action_set, self.cfg.frame_skip,
+                                                     keep_depth=self.cfg.commit_max) if reuse else None)
+        self._taken: int | None = None  # action index of the real step observe() has not seen yet
         self.reset()
 
     # ------------------------------------------------------------------ episode state
@@ -110,6 +118,9 @@ class LookaheadExpert:
         lo, hi = self.cfg.idle_switch_range
         self.idle_switch = float(self.rng.uniform(lo, hi))
         self.idle_pref = self.rng.dirichlet(np.ones(len(self.movement_keys)))
+        self._taken = None
+        if self.tree is not None:
+            self.tree.reset()
         self.observe()
 
     def observe(self, reward: float = 0.0) -> None:
@@ -118,6 +129,9 @@ class LookaheadExpert:
         The memory holds the (RAM byte, value) pairs visited since the last reward or life loss: novelty then
         measures progress since the last success, which is what matters in reward-sparse games.
         """
+        if self.tree is not None:
+            self.tree.sync(self._taken)  # keep what the planner simulated beyond this real step, if still valid
+        self._taken = None
         lives = self.ale.lives()
         if (reward != 0 and self.cfg.novelty_reset_on_reward) or lives < self._lives:
             self.counts[:] = 0.0
@@ -205,6 +219,37 @@ class LookaheadExpert:
         self.frames_simulated += frames
         return ret, loss, rams
 
+    def _rollout_tree(self, plan: list[int]) -> tuple[float, float, list[np.ndarray]]:
+        """:meth:`_rollout` on the tree: the same arithmetic in the same order on the same per-step values."""
+        tree, cfg = self.tree, self.cfg
+        assert tree is not None and tree.root is not None
+        node = tree.root
+        lives0 = node.lives
+        ret = 0.0
+        disc = 1.0
+        loss = 0.0
+        rams: list[np.ndarray] = []
+        fs = cfg.frame_skip
+        every = cfg.novelty_every
+        frames = 0
+        for t, a in enumerate(plan):
+            node = tree.step(node, a)
+            r = node.reward
+            frames += fs
+            if r:
+                ret += disc * r
+                self._reward_seen += 1
+                self.reward_scale += (abs(r) - self.reward_scale) / min(self._reward_seen, 200)
+            if node.over or node.lives < lives0:
+                loss = disc
+                rams.append(node.ram)
+                break
+            if t % every == every - 1:
+                rams.append(node.ram)
+            disc *= cfg.gamma
+        self.frames_simulated += frames
+        return ret, loss, rams
+
     def _distance_table(self) -> np.ndarray:
         """(RAM size, 256) distance from each value to the nearest value visited since the last reset."""
         visited = (self.counts > 0).reshape(self.ram_size, 256)
@@ -228,11 +273,17 @@ class LookaheadExpert:
         return float(np.sum(np.minimum(dist.ravel()[idx], cap)) / cap)
 
     def _plan(self) -> None:
-        ale, cfg = self.ale, self.cfg
-        root = ale.cloneState()
-        cands = self._candidates()
-        raw = [self._rollout(root, p) for p in cands]
-        ale.restoreState(root)
+        ale, cfg, tree = self.ale, self.cfg, self.tree
+        if tree is None:
+            root = ale.cloneState()
+            cands = self._candidates()
+            raw = [self._rollout(root, p) for p in cands]
+            ale.restoreState(root)
+        else:
+            tree.sync()  # normally a no-op: observe() synced after the last real step
+            cands = self._candidates()
+            tree.mark(cands)  # where the candidates branch: only there are emulator states worth cloning
+            raw = [self._rollout_tree(p) for p in cands]
         scale = self.reward_scale if self.reward_scale > 0 else 1.0
         dist = self._distance_table()
         value = np.array([ret / scale - cfg.life_penalty * loss + cfg.novelty_weight * self._novelty(rams, dist)
@@ -253,6 +304,9 @@ class LookaheadExpert:
         self.commit = min(run, cfg.commit_max)
         self.plan = plan
         self.decisions += 1
+        if tree is not None:
+            tree.ensure_state(plan[: self.commit])  # the steps about to be taken: sync() compares with them
+            tree.restore_root()
 
     # ------------------------------------------------------------------ human-like idling
     def _idle_key(self) -> int:
@@ -293,11 +347,15 @@ class LookaheadExpert:
         a = self.plan.pop(0)
         self.commit -= 1
         self.current = a
+        self._taken = a
         return a
 
     def stats(self) -> dict[str, Any]:
-        return {"frames_simulated": self.frames_simulated, "decisions": self.decisions,
-                "idle_decisions": self.idle_decisions, "reward_scale": self.reward_scale}
+        out = {"frames_simulated": self.frames_simulated, "decisions": self.decisions,
+               "idle_decisions": self.idle_decisions, "reward_scale": self.reward_scale}
+        if self.tree is not None:
+            out.update(self.tree.stats())
+        return out
 
 
 _DIRECTIONS = ("UP", "DOWN", "LEFT", "RIGHT")

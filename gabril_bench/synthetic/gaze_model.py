@@ -123,14 +123,20 @@ def blobs(mask: np.ndarray, weight: np.ndarray | None = None, min_size: int = 2,
 
 
 def probe_controllable(ale: Any, action_set: Any, actions: list[int], *, steps: tuple[int, ...] = (1, 3),
-                       frame_skip: int = 4, threshold: int = 12) -> np.ndarray:
+                       frame_skip: int = 4, threshold: int = 12, tree: Any = None) -> np.ndarray:
     """Per-pixel range (84x84 uint8) over the screens reached by holding each of ``actions``.
 
     Tries the hold lengths in ``steps`` (agent steps) in order and returns the first map with a pixel above
     ``threshold``: one step keeps the differences next to the object's current position; longer holds catch
     games that react to input late. Each screen is the max of the last two raw grey frames (as the recorded
     observations are, which also removes sprite flicker). The emulator is restored to its state on entry.
+
+    ``tree``: the expert's :class:`~gabril_bench.synthetic.rollout_tree.RolloutTree` on the same ``ale`` (and
+    action set), to share the held steps with the planner's rollouts (the planner's per-action candidates start
+    with the same holds); the map is the same with or without it.
     """
+    if tree is not None and tree.frame_skip == frame_skip >= 2 and all(int(h) >= 1 for h in steps):
+        return _probe_on_tree(tree, actions, steps, threshold)
     root = ale.cloneState()
     rng_map = np.zeros((FRAME, FRAME), np.uint8)
     try:
@@ -159,6 +165,31 @@ def probe_controllable(ale: Any, action_set: Any, actions: list[int], *, steps: 
                 break
     finally:
         ale.restoreState(root)
+    return rng_map
+
+
+def _probe_on_tree(tree: Any, actions: list[int], steps: tuple[int, ...], threshold: int) -> np.ndarray:
+    """:func:`probe_controllable` reading (and adding) the held steps on the planner's tree."""
+    root = tree.sync()
+    rng_map = np.zeros((FRAME, FRAME), np.uint8)
+    try:
+        for hold in steps:
+            lo = hi = None
+            for a in actions:
+                node = root
+                for k in range(int(hold)):
+                    node = tree.step(node, int(a), screen=k == int(hold) - 1)
+                scr = _to_84(node.screen)
+                if lo is None:
+                    lo, hi = scr.copy(), scr.copy()
+                else:
+                    np.minimum(lo, scr, out=lo)
+                    np.maximum(hi, scr, out=hi)
+            rng_map = (hi - lo).astype(np.uint8)
+            if (rng_map > threshold).any():
+                break
+    finally:
+        tree.restore_root()
     return rng_map
 
 

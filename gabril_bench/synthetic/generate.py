@@ -38,7 +38,7 @@ from .gaze_model import GazeConfig, GazeModel, probe_controllable
 
 __all__ = [
     "GENERATOR_NAME", "GENERATOR_VERSION", "SynthSettings", "EpisodeRecord", "episode_seeds", "record_episode",
-    "synthesize_game", "ensure_synthetic_dataset", "synthetic_cache_dir", "settings_hash", "aux_path",
+    "synthesize_game", "ensure_synthetic_dataset", "episode_digest", "synthetic_cache_dir", "settings_hash", "aux_path",
     "is_complete",
 ]
 
@@ -102,6 +102,21 @@ class EpisodeRecord:
     env_seed: int
 
 
+def episode_digest(rec: EpisodeRecord) -> str:
+    """SHA-256 of everything a recorded episode writes (frames, actions, gaze, gaze diagnostics, outcome).
+
+    Two implementations of the generator are interchangeable for the data exactly when their digests agree.
+    """
+    h = hashlib.sha256()
+    for arr in (rec.frames, rec.final_frame, rec.actions, rec.gaze_xy, rec.gaze_valid, rec.control_xy,
+                rec.fixation, rec.kind):
+        a = np.ascontiguousarray(arr)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes())
+    h.update(json.dumps([float(rec.ret), bool(rec.terminated), bool(rec.truncated), int(rec.env_seed)]).encode())
+    return h.hexdigest()
+
+
 def _probe_actions(n_actions: int, current: int, k: int, rng: np.random.Generator) -> list[int]:
     if n_actions <= k:
         return list(range(n_actions))
@@ -134,7 +149,7 @@ def record_episode(game: str, *, episode: int, settings: SynthSettings,
         for _ in range(settings.max_steps):
             ctrl_map = probe_controllable(
                 ale, action_set, _probe_actions(n_actions, expert.current, settings.probe_actions, probe_rng),
-                steps=settings.probe_steps, threshold=settings.gaze.control_threshold,
+                steps=settings.probe_steps, threshold=settings.gaze.control_threshold, tree=expert.tree,
             )
             a = expert.act()
             g = gaze.step(frame, prev, ctrl_map)
@@ -253,7 +268,7 @@ def _settings(seed: int, max_steps: int, planner: PlannerConfig | None, gaze: Ga
 def synthesize_game(game: str, *, episodes: int, seed: int = 0, max_steps: int = DEFAULT_MAX_STEPS,
                     out_dir: str | os.PathLike, progress: ProgressArg = True,
                     planner: PlannerConfig | None = None, gaze: GazeConfig | None = None,
-                    jobs: int | None = 1) -> Path:
+                    jobs: int | None = None) -> Path:
     """Generate ``episodes`` synthetic expert episodes of ``game``; return the written ``.pt`` path.
 
     Writes ``out_dir/<Game>/num_episodes_<episodes>_fs4_human.pt`` (official layout, terminal frames
@@ -261,7 +276,8 @@ def synthesize_game(game: str, *, episodes: int, seed: int = 0, max_steps: int =
     Episodes stop at ``max_steps`` agent steps (then marked truncated). ``progress``: True for a tqdm bar,
     False for none, or a callable receiving step increments. ``planner``/``gaze`` override the defaults
     (:class:`PlannerConfig`, :class:`GazeConfig`); the defaults are what the docs measure. ``jobs``: episodes
-    recorded in parallel processes (None: one per core); the bytes written do not depend on it.
+    recorded in parallel processes (None: one per available core, at most ``episodes``); the bytes written do
+    not depend on it.
     """
     from ..envs.atari_games import canonical_game
 
@@ -271,9 +287,17 @@ def synthesize_game(game: str, *, episodes: int, seed: int = 0, max_steps: int =
     return _synthesize(game, episodes, _settings(seed, max_steps, planner, gaze), out_dir, progress, jobs)
 
 
+def available_cores() -> int:
+    """Cores this process may run on (its affinity mask, which containers and ``taskset`` narrow)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def default_jobs(episodes: int) -> int:
-    """Processes for generating ``episodes`` episodes: one per core (episodes are independent)."""
-    return max(1, min(episodes, os.cpu_count() or 1))
+    """Processes for generating ``episodes`` episodes: one per available core (episodes are independent)."""
+    return max(1, min(episodes, available_cores()))
 
 
 def _record_one(game: str, episode: int, settings: SynthSettings) -> EpisodeRecord:
@@ -316,11 +340,17 @@ def _record_episodes(game: str, episodes: int, settings: SynthSettings, progress
 
 def _synthesize(game: str, episodes: int, settings: SynthSettings, out_dir: str | os.PathLike,
                 progress: ProgressArg, jobs: int | None = None) -> Path:
+    recs = _record_episodes(game, episodes, settings, progress, jobs)
+    return write_records(game, recs, settings, out_dir)
+
+
+def write_records(game: str, recs: list[EpisodeRecord], settings: SynthSettings, out_dir: str | os.PathLike
+                  ) -> Path:
+    """Write recorded episodes ``0..len(recs)-1`` of ``game`` (data file, sidecar, gaze diagnostics); the path."""
     from ..data.demos import DemoSet
     from ..data.gabril_atari import gabril_atari_path, write_gabril_atari
 
-    recs = _record_episodes(game, episodes, settings, progress, jobs)
-
+    episodes = len(recs)
     lengths = np.array([len(r.actions) for r in recs], dtype=np.int64)
     term = np.zeros(int(lengths.sum()), bool)
     trunc = np.zeros(int(lengths.sum()), bool)
