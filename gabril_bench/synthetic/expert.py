@@ -99,8 +99,7 @@ class LookaheadExpert:
         self.idle_decisions = 0
         # reuse: read rollouts from a prefix tree of simulated steps (rollout_tree.py) instead of re-simulating
         # each candidate from the root. Exact, so it changes no decision; False is the original code path.
-        self.tree: RolloutTree | None = (RolloutTree(ale, self.action_set, self.cfg.frame_skip,
-                                                     keep_depth=self.cfg.commit_max) if reuse else None)
+        self.tree: RolloutTree | None = RolloutTree(ale, self.action_set, self.cfg.frame_skip) if reuse else None
         self._taken: int | None = None  # action index of the real step observe() has not seen yet
         self.reset()
 
@@ -233,8 +232,9 @@ class LookaheadExpert:
         every = cfg.novelty_every
         frames = 0
         for t, a in enumerate(plan):
-            node = tree.step(node, a)
-            r = node.reward
+            parent = node
+            node = tree.step(parent, a)
+            r = parent.rewards[a]
             frames += fs
             if r:
                 ret += disc * r
@@ -282,8 +282,8 @@ class LookaheadExpert:
         else:
             tree.sync()  # normally a no-op: observe() synced after the last real step
             cands = self._candidates()
-            tree.mark(cands)  # where the candidates branch: only there are emulator states worth cloning
             raw = [self._rollout_tree(p) for p in cands]
+            tree.restore_root()
         scale = self.reward_scale if self.reward_scale > 0 else 1.0
         dist = self._distance_table()
         value = np.array([ret / scale - cfg.life_penalty * loss + cfg.novelty_weight * self._novelty(rams, dist)
@@ -304,9 +304,7 @@ class LookaheadExpert:
         self.commit = min(run, cfg.commit_max)
         self.plan = plan
         self.decisions += 1
-        if tree is not None:
-            tree.ensure_state(plan[: self.commit])  # the steps about to be taken: sync() compares with them
-            tree.restore_root()
+
 
     # ------------------------------------------------------------------ human-like idling
     def _idle_key(self) -> int:

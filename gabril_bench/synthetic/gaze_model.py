@@ -176,10 +176,11 @@ def _probe_on_tree(tree: Any, actions: list[int], steps: tuple[int, ...], thresh
         for hold in steps:
             lo = hi = None
             for a in actions:
-                node = root
+                node = parent = root
                 for k in range(int(hold)):
-                    node = tree.step(node, int(a), screen=k == int(hold) - 1)
-                scr = _to_84(node.screen)
+                    parent = node
+                    node = tree.step(parent, int(a), screen=k == int(hold) - 1)
+                scr = _to_84(parent.screens[int(a)])
                 if lo is None:
                     lo, hi = scr.copy(), scr.copy()
                 else:

@@ -49,6 +49,12 @@ DEFAULT_MAX_STEPS = 1000
 
 ProgressArg = bool | Callable[[int], None]
 
+#: Games whose emulation reads ALE's random generator (Stella's undriven TIA bits), which every emulated frame
+#: advances: a rollout's outcome there depends on how many frames were emulated before it, so the rollout tree,
+#: which emulates fewer, would change the data. They keep the original code path (``reuse=False``). Found by
+#: ``scripts/synth_rng_check.py`` (the same emulator state continued with two RNG positions diverges).
+RNG_DEPENDENT_GAMES = frozenset({"Qbert"})
+
 
 @dataclass(frozen=True)
 class SynthSettings:
@@ -126,8 +132,13 @@ def _probe_actions(n_actions: int, current: int, k: int, rng: np.random.Generato
 
 
 def record_episode(game: str, *, episode: int, settings: SynthSettings,
-                   on_step: Callable[[int], None] | None = None) -> EpisodeRecord:
-    """Play one episode with the look-ahead expert through the protocol env and record it with gaze."""
+                   on_step: Callable[[int], None] | None = None, reuse: bool = True) -> EpisodeRecord:
+    """Play one episode with the look-ahead expert through the protocol env and record it with gaze.
+
+    ``reuse=False`` runs the original code path (every rollout and probe re-simulated from the root, no
+    :class:`~.rollout_tree.RolloutTree`): the same bytes, more emulation; kept for comparisons. Games in
+    :data:`RNG_DEPENDENT_GAMES` always run it.
+    """
     from ..envs.atari import make_atari_env
 
     env_seed, planner_seed, gaze_seed = episode_seeds(settings.seed, game, episode)
@@ -137,7 +148,8 @@ def record_episode(game: str, *, episode: int, settings: SynthSettings,
         ale = env.unwrapped.ale
         action_set = env.unwrapped._action_set
         n_actions = int(env.action_space.n)
-        expert = LookaheadExpert(ale, action_set, config=settings.planner, seed=planner_seed)
+        reuse = reuse and game not in RNG_DEPENDENT_GAMES
+        expert = LookaheadExpert(ale, action_set, config=settings.planner, seed=planner_seed, reuse=reuse)
         gaze = GazeModel(settings.gaze, seed=gaze_seed)
         probe_rng = np.random.default_rng(gaze_seed ^ 0x5EED)
         frames, actions, gxy, gvalid, cxy, fix, kinds = [], [], [], [], [], [], []
@@ -184,9 +196,10 @@ def record_episode(game: str, *, episode: int, settings: SynthSettings,
         env.close()
 
 
-def play_episode(game: str, *, episode: int, settings: SynthSettings, policy: str = "expert"
-                 ) -> dict[str, Any]:
-    """Play one episode without recording frames or gaze: ``{"return", "length", "actions", "seconds"}``.
+def play_episode(game: str, *, episode: int, settings: SynthSettings, policy: str = "expert",
+                 reuse: bool = True) -> dict[str, Any]:
+    """Play one episode without recording frames or gaze: ``{"return", "length", "actions", "seconds",
+    "cpu_seconds"}``.
 
     ``policy="expert"`` takes the same actions as :func:`record_episode` (the gaze probe never changes the
     emulator or any RNG the expert or env uses); ``policy="random"`` is uniform over the minimal action set,
@@ -205,10 +218,10 @@ def play_episode(game: str, *, episode: int, settings: SynthSettings, policy: st
         rng = np.random.default_rng(planner_seed)
         if policy == "expert":
             expert = LookaheadExpert(env.unwrapped.ale, env.unwrapped._action_set, config=settings.planner,
-                                     seed=planner_seed)
+                                     seed=planner_seed, reuse=reuse and game not in RNG_DEPENDENT_GAMES)
         actions: list[int] = []
         ret = 0.0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(settings.max_steps):
             a = expert.act() if expert is not None else int(rng.integers(n_actions))
             _, r, terminated, truncated, _ = env.step(a)
@@ -219,7 +232,7 @@ def play_episode(game: str, *, episode: int, settings: SynthSettings, policy: st
             if terminated or truncated:
                 break
         return {"return": ret, "length": len(actions), "actions": np.asarray(actions),
-                "seconds": time.perf_counter() - t0}
+                "seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0}
     finally:
         env.close()
 
