@@ -313,15 +313,15 @@ def default_jobs(episodes: int) -> int:
     return max(1, min(episodes, available_cores()))
 
 
-def _record_one(game: str, episode: int, settings: SynthSettings) -> EpisodeRecord:
+def _record_one(game: str, episode: int, settings: SynthSettings, reuse: bool = True) -> EpisodeRecord:
     import ale_py
 
     ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Error)  # no ALE banner per worker
-    return record_episode(game, episode=episode, settings=settings)
+    return record_episode(game, episode=episode, settings=settings, reuse=reuse)
 
 
 def _record_episodes(game: str, episodes: int, settings: SynthSettings, progress: ProgressArg,
-                     jobs: int | None) -> list[EpisodeRecord]:
+                     jobs: int | None, reuse: bool = True) -> list[EpisodeRecord]:
     """Record episodes ``0..episodes-1``, in ``jobs`` processes when more than one.
 
     Episodes draw their seeds from (seed, game, episode) only, so the result is the same for every ``jobs``.
@@ -333,13 +333,14 @@ def _record_episodes(game: str, episodes: int, settings: SynthSettings, progress
     on_step, bar = _progress_callback(progress, episodes * settings.max_steps, game)
     try:
         if jobs == 1 or episodes == 1:
-            return [record_episode(game, episode=e, settings=settings, on_step=on_step) for e in range(episodes)]
+            return [record_episode(game, episode=e, settings=settings, on_step=on_step, reuse=reuse)
+                    for e in range(episodes)]
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         # spawn: the caller may hold torch's thread pools, which do not survive a fork.
         with ProcessPoolExecutor(max_workers=min(jobs, episodes), mp_context=mp.get_context("spawn")) as pool:
-            futs = {pool.submit(_record_one, game, e, settings): e for e in range(episodes)}
+            futs = {pool.submit(_record_one, game, e, settings, reuse): e for e in range(episodes)}
             out: dict[int, EpisodeRecord] = {}
             for fut in as_completed(futs):
                 out[futs[fut]] = fut.result()

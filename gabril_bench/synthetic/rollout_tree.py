@@ -63,6 +63,9 @@ class RolloutTree:
         self.merge = bool(merge)
         self.root: Node | None = None
         self._at: Node | None = None  # the node whose state the emulator holds now (None: unknown)
+        # Transposition table: episode frame number -> RAM bytes -> nodes (equal states have equal frame numbers
+        # and RAM, so only those need the full comparison). Frames before the root's are pruned at sync().
+        self._table: dict[int, dict[bytes, list[Node]]] = {}
         self.steps_emulated = 0  # agent steps actually run on the emulator
         self.steps_served = 0  # agent steps asked for by rollouts and probes
         self.merged = 0  # steps whose state equalled a sibling's (their subtrees are shared from then on)
@@ -74,6 +77,7 @@ class RolloutTree:
         """Forget everything (episode start)."""
         self.root = None
         self._at = None
+        self._table.clear()
 
     def _node_here(self, state: Any) -> Node:
         ale = self.ale
@@ -91,11 +95,18 @@ class RolloutTree:
             if nxt is not None and nxt.state.equals(state):
                 if nxt is not root:
                     self.roots_kept += 1
+                    self._prune()
                 self.root = self._at = nxt  # the siblings are dropped with the old root
                 return nxt
+        self._table.clear()
         self.root = self._at = self._node_here(state)
         self.roots_new += 1
         return self.root
+
+    def _prune(self) -> None:
+        now = int(self.ale.getEpisodeFrameNumber())
+        for f in [f for f in self._table if f <= now]:
+            del self._table[f]
 
     def restore_root(self) -> None:
         """Put the emulator back in the root's state (what every rollout and probe leaves behind)."""
@@ -131,12 +142,19 @@ class RolloutTree:
         if c is None:
             state = ale.cloneState()
             if self.merge:
-                for sib in parent.children.values():
-                    if sib.state.equals(state):  # this input changed nothing the emulator keeps
-                        c = sib
+                # Another action sequence already reached this very state (an input that changed nothing the
+                # emulator keeps, or paths that converged): share its node and everything below it.
+                ram = ale.getRAM()
+                same = self._table.setdefault(int(ale.getEpisodeFrameNumber()), {}).setdefault(ram.tobytes(), [])
+                for other in same:
+                    if other.state.equals(state):
+                        c = other
                         self.merged += 1
                         break
-            if c is None:
+                if c is None:
+                    c = Node(state, int(ale.lives()), bool(ale.game_over()), ram)
+                    same.append(c)
+            else:
                 c = self._node_here(state)
             parent.children[action] = c
             parent.rewards[action] = r

@@ -1,0 +1,86 @@
+#!/usr/bin/env python
+"""Synthetic data generation speed: agent steps per CPU-second and wall steps/s, old path vs new, 1 vs 2 workers.
+
+Each row records ``--episodes`` episodes of each game (default settings, seed 0, ``--max-steps`` steps at most)
+and reports the steps, the CPU seconds of this process and its worker processes together
+(``resource.getrusage``; comparable on a loaded machine, unlike wall time), steps per CPU-second, wall seconds
+and wall steps/s. Rows: ``old`` = the original code path (``reuse=False``: every rollout and probe emulated from
+the root), ``new`` = the rollout tree (the default); both with 1 and 2 worker processes. All rows write the same
+episodes; the script checks their digests agree.
+
+    python scripts/synth_speed.py --games MsPacman,Breakout --episodes 2 --max-steps 300
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import sys
+import time
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and its reaped children."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def conditions() -> str:
+    """Cores, torch threads and the load average (every speed figure is quoted with them)."""
+    try:
+        import torch
+
+        threads = torch.get_num_threads()
+    except ImportError:
+        threads = "n/a"
+    from gabril_bench.synthetic.generate import available_cores
+
+    one, five, fifteen = os.getloadavg()
+    return (f"{available_cores()} cores available ({os.cpu_count()} online), torch threads {threads}, "
+            f"load average {one:.2f} {five:.2f} {fifteen:.2f}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--games", default="MsPacman,Breakout")
+    ap.add_argument("--episodes", type=int, default=2, help="per game (2 workers need >= 2 to overlap)")
+    ap.add_argument("--max-steps", type=int, default=300)
+    ap.add_argument("--modes", default="old:1,new:1,old:2,new:2", help="comma-separated path:workers rows")
+    args = ap.parse_args(argv)
+
+    import ale_py
+
+    from gabril_bench.synthetic.cli import parse_games
+    from gabril_bench.synthetic.generate import SynthSettings, _record_episodes, episode_digest
+
+    ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Error)
+    games = parse_games(args.games)
+    settings = SynthSettings(max_steps=args.max_steps)
+    print(f"[conditions] start: {conditions()}")
+    print(f"{len(games)} games ({', '.join(games)}) x {args.episodes} episodes, max {args.max_steps} steps\n")
+    print("| path | workers | steps | CPU s | steps per CPU-s | wall s | wall steps/s |")
+    print("|---|---|---|---|---|---|---|")
+    digests: dict[str, list[str]] = {}
+    rate: dict[str, float] = {}
+    for row in args.modes.split(","):
+        path, workers = row.split(":")
+        c0, t0 = _cpu(), time.perf_counter()
+        recs = [r for g in games for r in _record_episodes(g, args.episodes, settings, False, int(workers),
+                                                           reuse=path == "new")]
+        cpu, wall = _cpu() - c0, time.perf_counter() - t0
+        steps = sum(len(r.actions) for r in recs)
+        digests[row] = [episode_digest(r) for r in recs]
+        rate[row] = steps / cpu
+        print(f"| {path} | {workers} | {steps} | {cpu:.1f} | {steps / cpu:.1f} | {wall:.1f} | {steps / wall:.1f} |",
+              flush=True)
+    same = len({tuple(d) for d in digests.values()}) == 1
+    print(f"\nall rows recorded identical episodes: {same}")
+    if "old:1" in rate and "new:1" in rate:
+        print(f"steps per CPU-second, new / old (1 worker): {rate['new:1'] / rate['old:1']:.2f}x")
+    print(f"[conditions] end: {conditions()}")
+    return 0 if same else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
