@@ -2,7 +2,8 @@
 """Compare the synthetic look-ahead expert with a uniform-random policy, per game, on the same env seeds.
 
 Prints a markdown table: expert mean +- std vs random mean +- std over the same N episodes (env seeds from
-``gabril_bench.synthetic.generate.episode_seeds``), P(a_t == a_{t-1}) of both, and the expert's agent steps/s.
+``gabril_bench.synthetic.generate.episode_seeds``), P(a_t == a_{t-1}) of both, and the expert's agent steps/s
+(wall clock) and steps per CPU-second (its worker's CPU time: comparable on a loaded machine).
 
     /work/venv/bin/python scripts/expert_vs_random.py --games all --episodes 3 --max-steps 1000 --jobs 2
 """
@@ -59,8 +60,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{len(games)} games x {args.episodes} episodes, max {args.max_steps} agent steps per episode, "
           f"seed {args.seed}; {time.time() - t0:.0f} s wall with {args.jobs} jobs\n")
     print("| game | expert return | random return | expert − random | expert P(repeat) | random P(repeat) "
-          "| expert steps/s |")
-    print("|---|---|---|---|---|---|---|")
+          "| expert steps/s | expert steps per CPU-s |")
+    print("|---|---|---|---|---|---|---|---|")
     for g in games:
         ex = [r for r in rows if r["game"] == g and r["policy"] == "expert"]
         rd = [r for r in rows if r["game"] == g and r["policy"] == "random"]
@@ -68,8 +69,9 @@ def main(argv: list[str] | None = None) -> int:
         rep_e = sum(r["repeats"] for r in ex) / max(sum(r["pairs"] for r in ex), 1)
         rep_r = sum(r["repeats"] for r in rd) / max(sum(r["pairs"] for r in rd), 1)
         sps = sum(r["length"] for r in ex) / sum(r["seconds"] for r in ex)
+        cps = sum(r["length"] for r in ex) / sum(r["cpu_seconds"] for r in ex)
         print(f"| {g} | {_fmt(er)} | {_fmt(rr)} | {np.mean(er) - np.mean(rr):+.1f} | {rep_e:.2f} | {rep_r:.2f} "
-              f"| {sps:.0f} |")
+              f"| {sps:.0f} | {cps:.0f} |")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)

@@ -66,3 +66,43 @@ def test_tree_and_plain_planner_take_the_same_actions_and_the_tree_saves_emulati
     finally:
         for env in envs:
             env.close()
+
+
+def test_tree_reads_equal_fresh_emulation():
+    """Every step read from the tree (shared prefix, transposition or new) is what emulating it again gives."""
+    from gabril_bench.synthetic.rollout_tree import RolloutTree
+
+    env = make_atari_env("Seaquest")  # 18 actions: FIRE variants often reach the same state as their moves
+    try:
+        env.reset(seed=3)
+        ale, acts = env.unwrapped.ale, env.unwrapped._action_set
+        for _ in range(30):
+            env.step(1)  # leave the opening
+        tree = RolloutTree(ale, acts)
+        root = tree.sync()
+        start = ale.cloneState()
+        rng = np.random.default_rng(0)
+        plans = [rng.integers(len(acts), size=12).tolist() for _ in range(40)]
+        plans += [[p[0]] * 3 for p in plans[:5]]  # probe-like holds
+        for plan in plans:
+            node = root
+            ale.restoreState(start)
+            fresh = []
+            for a in plan:  # the reference: one continuous emulation from the root
+                r = 0
+                for i in range(4):
+                    r += ale.act(acts[a])
+                    if i == 2:
+                        prev = ale.getScreenGrayscale()
+                fresh.append((r, ale.lives(), ale.game_over(), ale.getRAM().copy(), ale.cloneState(),
+                              np.maximum(ale.getScreenGrayscale(), prev)))
+            tree.restore_root()  # the reference moved the emulator behind the tree's back
+            for a, (r, lives, over, ram, state, screen) in zip(plan, fresh):
+                parent, node = node, tree.step(node, a, screen=True)
+                assert parent.rewards[a] == r and node.lives == lives and node.over == over
+                assert np.array_equal(node.ram, ram) and node.state.equals(state)
+                assert np.array_equal(parent.screens[a], screen)
+        st = tree.stats()
+        assert st["merged"] > 0 and st["steps_emulated"] < st["steps_served"], st
+    finally:
+        env.close()

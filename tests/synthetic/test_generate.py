@@ -123,6 +123,26 @@ def test_cli_writes_official_layout(tmp_path, capsys):
     assert "Breakout" in capsys.readouterr().out
 
 
+def test_cli_jobs_spread_episodes_and_write_the_same_bytes(tmp_path, capsys):
+    """-j 2 spreads (game, episode) pairs over one pool; the files equal -j 1's byte for byte."""
+    from gabril_bench.cli.main import main
+
+    for j in ("1", "2"):
+        assert main(["data", "synthesize", "--games", "Breakout,Freeway", "--episodes", "2", "--max-steps", "8",
+                     "--out", str(tmp_path / j), "-j", j, "--no-progress"]) == 0
+    for g in ("Breakout", "Freeway"):
+        a, b = (gabril_atari_path(tmp_path / j, g, 2) for j in ("1", "2"))
+        assert a.read_bytes() == b.read_bytes()
+        assert aux_path(a).read_bytes() == aux_path(b).read_bytes()
+        _check_file(a, g, 8, episodes=2)
+
+
+def test_default_jobs_follow_the_affinity_mask(monkeypatch):
+    monkeypatch.setattr(generate.os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    assert generate.available_cores() == 3
+    assert generate.default_jobs(2) == 2 and generate.default_jobs(10) == 3
+
+
 def test_cli_rejects_unknown_game(tmp_path, capsys):
     from gabril_bench.cli.main import main
 
