@@ -41,12 +41,46 @@ def conditions() -> str:
             f"load average {one:.2f} {five:.2f} {fifteen:.2f}")
 
 
+def per_game(games: list[str], episodes: int, settings) -> int:
+    """Old and new path per game (1 worker, this process), with the ratio and whether the bytes agree."""
+    from gabril_bench.synthetic.generate import RNG_DEPENDENT_GAMES, episode_digest, record_episode
+
+    print("| game | steps | old steps per CPU-s | new steps per CPU-s | new / old | bit-identical |")
+    print("|---|---|---|---|---|---|")
+    tot = {"old": [0, 0.0], "new": [0, 0.0]}
+    same_all = True
+    for g in games:
+        out = {}
+        for path in ("old", "new"):
+            steps, cpu, dig = 0, 0.0, []
+            for e in range(episodes):
+                c0 = time.process_time()
+                rec = record_episode(g, episode=e, settings=settings, reuse=path == "new")
+                cpu += time.process_time() - c0
+                steps += len(rec.actions)
+                dig.append(episode_digest(rec))
+            out[path] = (steps, cpu, dig)
+            tot[path][0] += steps
+            tot[path][1] += cpu
+        (so, co, do), (sn, cn, dn) = out["old"], out["new"]
+        same_all &= do == dn
+        note = " (original path: RNG-dependent)" if g in RNG_DEPENDENT_GAMES else ""
+        print(f"| {g} | {sn} | {so / co:.1f} | {sn / cn:.1f} | {(sn / cn) / (so / co):.2f}{note} | {do == dn} |",
+              flush=True)
+    ro, rn = tot["old"][0] / tot["old"][1], tot["new"][0] / tot["new"][1]
+    print(f"| all | {tot['new'][0]} | {ro:.1f} | {rn:.1f} | {rn / ro:.2f} | {same_all} |")
+    print(f"[conditions] end: {conditions()}")
+    return 0 if same_all else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--games", default="MsPacman,Breakout")
     ap.add_argument("--episodes", type=int, default=2, help="per game (2 workers need >= 2 to overlap)")
     ap.add_argument("--max-steps", type=int, default=300)
     ap.add_argument("--modes", default="old:1,new:1,old:2,new:2", help="comma-separated path:workers rows")
+    ap.add_argument("--per-game", action="store_true",
+                    help="instead: one row per game, old and new path in this process one after the other")
     args = ap.parse_args(argv)
 
     import ale_py
@@ -59,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     settings = SynthSettings(max_steps=args.max_steps)
     print(f"[conditions] start: {conditions()}")
     print(f"{len(games)} games ({', '.join(games)}) x {args.episodes} episodes, max {args.max_steps} steps\n")
+    if args.per_game:
+        return per_game(games, args.episodes, settings)
     print("| path | workers | steps | CPU s | steps per CPU-s | wall s | wall steps/s |")
     print("|---|---|---|---|---|---|---|")
     digests: dict[str, list[str]] = {}
