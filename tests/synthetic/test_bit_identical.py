@@ -16,8 +16,8 @@ import pytest
 
 from gabril_bench.envs.atari import make_atari_env
 from gabril_bench.synthetic.expert import LookaheadExpert, PlannerConfig
-from gabril_bench.synthetic.generate import SynthSettings, episode_digest, record_episode
 from gabril_bench.synthetic.gaze_model import probe_controllable
+from gabril_bench.synthetic.generate import SynthSettings, episode_digest, record_episode
 
 FIXTURE = json.loads((Path(__file__).parents[1] / "fixtures" / "synthetic-digests.json").read_text())
 
