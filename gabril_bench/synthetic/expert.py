@@ -27,6 +27,11 @@ How it decides (no game-specific training, labels or RAM addresses):
   movement keys). Outside such pauses, NOOP (release every key) is chosen only when it beats the best
   non-NOOP candidate by more than ``noop_margin``: people rarely release the stick when any key would do as well.
 
+Rollouts are read from a :class:`~.rollout_tree.RolloutTree` (``reuse=True``, the default): each distinct agent
+step from the current real state is emulated once and shared by candidates with a common prefix, by the next
+decisions (while the real state matches) and by the gaze probe. It returns exactly what re-simulating would, so
+it changes no decision; ``reuse=False`` is the original path (every candidate simulated from the root).
+
 The caller records the *real* trajectory through the protocol env (sticky actions decided per raw frame by the
 env's own RNG); the expert only ever restores the emulator to the state it cloned, so planning never perturbs the
 recorded episode. ALE's sticky probability is 0 for ``<Game>NoFrameskip-v4`` (stickiness lives in the Python
