@@ -310,7 +310,6 @@ class LookaheadExpert:
         self.plan = plan
         self.decisions += 1
 
-
     # ------------------------------------------------------------------ human-like idling
     def _idle_key(self) -> int:
         """The movement key a person holds while nothing they press matters (see module docstring)."""

@@ -135,7 +135,8 @@ def probe_controllable(ale: Any, action_set: Any, actions: list[int], *, steps: 
     action set), to share the held steps with the planner's rollouts (the planner's per-action candidates start
     with the same holds); the map is the same with or without it.
     """
-    if tree is not None and tree.frame_skip == frame_skip >= 2 and all(int(h) >= 1 for h in steps):
+    if (tree is not None and tree.frame_skip == frame_skip >= 2 and all(int(h) >= 1 for h in steps)
+            and tree.ale is ale and tree.action_set == list(action_set)):
         return _probe_on_tree(tree, actions, steps, threshold)
     root = ale.cloneState()
     rng_map = np.zeros((FRAME, FRAME), np.uint8)

@@ -106,3 +106,14 @@ def test_tree_reads_equal_fresh_emulation():
         assert st["merged"] > 0 and st["steps_emulated"] < st["steps_served"], st
     finally:
         env.close()
+
+
+def test_recording_probes_on_the_planners_tree(monkeypatch):
+    """record_episode hands the expert's tree to the gaze probe (else the probe silently emulates on its own)."""
+    from gabril_bench.synthetic import gaze_model
+
+    calls = []
+    real = gaze_model._probe_on_tree
+    monkeypatch.setattr(gaze_model, "_probe_on_tree", lambda *a, **k: calls.append(1) or real(*a, **k))
+    rec = record_episode("Breakout", episode=0, settings=SynthSettings(max_steps=5, planner=PlannerConfig(horizon=4)))
+    assert len(calls) == len(rec.actions) == 5
