@@ -76,9 +76,17 @@ class PlannerConfig:
     idle_tol: float = 1e-6  # candidates scoring within this of each other are indistinguishable
     idle_switch_range: tuple[float, float] = (0.05, 0.3)  # per-episode P(switch the held key) per idle decision
     noop_margin: float = 0.1  # NOOP must beat the best non-NOOP candidate by this much to be chosen
+    # Opt-in speedup that changes the data (0 = off, the default): when the committed macro is used up and the
+    # real trajectory has stayed exactly on the simulated one since the decision (no sticky deviation, no
+    # reward, no life lost), commit to the plan's next macro without replanning, up to this many times in a
+    # row, while at least half the horizon of the plan is left. Needs the rollout tree (``reuse=True``).
+    extend_macros: int = 0
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(self)
+        if d["extend_macros"] == 0:
+            del d["extend_macros"]  # off: the settings hash (and so the cached and shipped data) stays as before
+        return d
 
 
 class LookaheadExpert:
@@ -106,6 +114,9 @@ class LookaheadExpert:
         # each candidate from the root. Exact, so it changes no decision; False is the original code path.
         self.tree: RolloutTree | None = RolloutTree(ale, self.action_set, self.cfg.frame_skip) if reuse else None
         self._taken: int | None = None  # action index of the real step observe() has not seen yet
+        self._on_track = False  # extend_macros: the real trajectory followed the simulation since the decision
+        self._extended = 0  # extend_macros: macros committed since the last decision without replanning
+        self.extensions = 0
         self.reset()
 
     # ------------------------------------------------------------------ episode state
@@ -134,9 +145,14 @@ class LookaheadExpert:
         measures progress since the last success, which is what matters in reward-sparse games.
         """
         if self.tree is not None:
+            fresh = self.tree.roots_new
             self.tree.sync(self._taken)  # keep what the planner simulated beyond this real step, if still valid
+            if self.tree.roots_new != fresh:
+                self._on_track = False
         self._taken = None
         lives = self.ale.lives()
+        if reward != 0 or lives < self._lives:
+            self._on_track = False
         if (reward != 0 and self.cfg.novelty_reset_on_reward) or lives < self._lives:
             self.counts[:] = 0.0
         self._lives = lives
@@ -309,6 +325,8 @@ class LookaheadExpert:
         self.commit = min(run, cfg.commit_max)
         self.plan = plan
         self.decisions += 1
+        self._on_track = tree is not None
+        self._extended = 0
 
     # ------------------------------------------------------------------ human-like idling
     def _idle_key(self) -> int:
@@ -345,16 +363,32 @@ class LookaheadExpert:
     def act(self) -> int:
         """Action index for the next real step (plans first if the committed macro is used up)."""
         if self.commit <= 0 or not self.plan:
-            self._plan()
+            if not self._extend():
+                self._plan()
         a = self.plan.pop(0)
         self.commit -= 1
         self.current = a
         self._taken = a
         return a
 
+    def _extend(self) -> bool:
+        """``extend_macros``: commit to the plan's next macro without replanning, when allowed (see the config)."""
+        cfg = self.cfg
+        if not (cfg.extend_macros and self._on_track and self._extended < cfg.extend_macros
+                and len(self.plan) >= cfg.horizon // 2):
+            return False
+        run = 1
+        while run < len(self.plan) and self.plan[run] == self.plan[0]:
+            run += 1
+        self.commit = min(run, cfg.commit_max)
+        self._extended += 1
+        self.extensions += 1
+        return True
+
     def stats(self) -> dict[str, Any]:
         out = {"frames_simulated": self.frames_simulated, "decisions": self.decisions,
-               "idle_decisions": self.idle_decisions, "reward_scale": self.reward_scale}
+               "idle_decisions": self.idle_decisions, "reward_scale": self.reward_scale,
+               "extensions": self.extensions}
         if self.tree is not None:
             out.update(self.tree.stats())
         return out

@@ -47,3 +47,28 @@ def test_probe_finds_the_breakout_paddle():
     m = probe_controllable(env.unwrapped.ale, env.unwrapped._action_set, [0, 2, 3])
     rows = np.flatnonzero((m > 12).any(axis=1))
     assert rows.size and rows.min() > 0.85 * 84  # the paddle sits at the bottom of the screen
+
+
+def test_extend_macros_is_opt_in_and_skips_decisions():
+    """extend_macros (changes the data) is off by default and then absent from the settings hash."""
+    from gabril_bench.synthetic.generate import SynthSettings, play_episode, settings_hash
+
+    assert "extend_macros" not in PlannerConfig().to_dict()
+    assert settings_hash(SynthSettings()) != settings_hash(SynthSettings(planner=PlannerConfig(extend_macros=2)))
+    env = make_atari_env("Breakout")
+    try:
+        env.reset(seed=4)
+        ex = LookaheadExpert(env.unwrapped.ale, env.unwrapped._action_set,
+                             config=PlannerConfig(extend_macros=2), seed=0)
+        for _ in range(40):
+            a = ex.act()
+            _, r, term, trunc, _ = env.step(a)
+            ex.observe(float(r))
+            if term or trunc:
+                break
+        assert ex.extensions > 0 and ex.decisions > 0
+    finally:
+        env.close()
+    out = play_episode("Breakout", episode=0, settings=SynthSettings(max_steps=20,
+                                                                      planner=PlannerConfig(extend_macros=1)))
+    assert out["length"] == 20
