@@ -27,6 +27,11 @@ How it decides (no game-specific training, labels or RAM addresses):
   movement keys). Outside such pauses, NOOP (release every key) is chosen only when it beats the best
   non-NOOP candidate by more than ``noop_margin``: people rarely release the stick when any key would do as well.
 
+Rollouts are read from a :class:`~.rollout_tree.RolloutTree` (``reuse=True``, the default): each distinct agent
+step from the current real state is emulated once and shared by candidates with a common prefix, by the next
+decisions (while the real state matches) and by the gaze probe. It returns exactly what re-simulating would, so
+it changes no decision; ``reuse=False`` is the original path (every candidate simulated from the root).
+
 The caller records the *real* trajectory through the protocol env (sticky actions decided per raw frame by the
 env's own RNG); the expert only ever restores the emulator to the state it cloned, so planning never perturbs the
 recorded episode. ALE's sticky probability is 0 for ``<Game>NoFrameskip-v4`` (stickiness lives in the Python
@@ -39,6 +44,8 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+
+from .rollout_tree import RolloutTree
 
 __all__ = ["PlannerConfig", "LookaheadExpert", "movement_keys"]
 
@@ -69,9 +76,17 @@ class PlannerConfig:
     idle_tol: float = 1e-6  # candidates scoring within this of each other are indistinguishable
     idle_switch_range: tuple[float, float] = (0.05, 0.3)  # per-episode P(switch the held key) per idle decision
     noop_margin: float = 0.1  # NOOP must beat the best non-NOOP candidate by this much to be chosen
+    # Opt-in speedup that changes the data (0 = off, the default): when the committed macro is used up and the
+    # real trajectory has stayed exactly on the simulated one since the decision (no sticky deviation, no
+    # reward, no life lost), commit to the plan's next macro without replanning, up to this many times in a
+    # row, while at least half the horizon of the plan is left. Needs the rollout tree (``reuse=True``).
+    extend_macros: int = 0
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(self)
+        if d["extend_macros"] == 0:
+            del d["extend_macros"]  # off: the settings hash (and so the cached and shipped data) stays as before
+        return d
 
 
 class LookaheadExpert:
@@ -82,7 +97,8 @@ class LookaheadExpert:
     step (it updates the novelty counts from the emulator's RAM).
     """
 
-    def __init__(self, ale: Any, action_set: Any, *, config: PlannerConfig | None = None, seed: int = 0) -> None:
+    def __init__(self, ale: Any, action_set: Any, *, config: PlannerConfig | None = None, seed: int = 0,
+                 reuse: bool = True) -> None:
         self.ale = ale
         self.action_set = list(action_set)
         self.n_actions = len(self.action_set)
@@ -94,6 +110,13 @@ class LookaheadExpert:
         self.frames_simulated = 0
         self.decisions = 0
         self.idle_decisions = 0
+        # reuse: read rollouts from a prefix tree of simulated steps (rollout_tree.py) instead of re-simulating
+        # each candidate from the root. Exact, so it changes no decision; False is the original code path.
+        self.tree: RolloutTree | None = RolloutTree(ale, self.action_set, self.cfg.frame_skip) if reuse else None
+        self._taken: int | None = None  # action index of the real step observe() has not seen yet
+        self._on_track = False  # extend_macros: the real trajectory followed the simulation since the decision
+        self._extended = 0  # extend_macros: macros committed since the last decision without replanning
+        self.extensions = 0
         self.reset()
 
     # ------------------------------------------------------------------ episode state
@@ -110,6 +133,9 @@ class LookaheadExpert:
         lo, hi = self.cfg.idle_switch_range
         self.idle_switch = float(self.rng.uniform(lo, hi))
         self.idle_pref = self.rng.dirichlet(np.ones(len(self.movement_keys)))
+        self._taken = None
+        if self.tree is not None:
+            self.tree.reset()
         self.observe()
 
     def observe(self, reward: float = 0.0) -> None:
@@ -118,7 +144,15 @@ class LookaheadExpert:
         The memory holds the (RAM byte, value) pairs visited since the last reward or life loss: novelty then
         measures progress since the last success, which is what matters in reward-sparse games.
         """
+        if self.tree is not None:
+            fresh = self.tree.roots_new
+            self.tree.sync(self._taken)  # keep what the planner simulated beyond this real step, if still valid
+            if self.tree.roots_new != fresh:
+                self._on_track = False
+        self._taken = None
         lives = self.ale.lives()
+        if reward != 0 or lives < self._lives:
+            self._on_track = False
         if (reward != 0 and self.cfg.novelty_reset_on_reward) or lives < self._lives:
             self.counts[:] = 0.0
         self._lives = lives
@@ -205,6 +239,38 @@ class LookaheadExpert:
         self.frames_simulated += frames
         return ret, loss, rams
 
+    def _rollout_tree(self, plan: list[int]) -> tuple[float, float, list[np.ndarray]]:
+        """:meth:`_rollout` on the tree: the same arithmetic in the same order on the same per-step values."""
+        tree, cfg = self.tree, self.cfg
+        assert tree is not None and tree.root is not None
+        node = tree.root
+        lives0 = node.lives
+        ret = 0.0
+        disc = 1.0
+        loss = 0.0
+        rams: list[np.ndarray] = []
+        fs = cfg.frame_skip
+        every = cfg.novelty_every
+        frames = 0
+        for t, a in enumerate(plan):
+            parent = node
+            node = tree.step(parent, a)
+            r = parent.rewards[a]
+            frames += fs
+            if r:
+                ret += disc * r
+                self._reward_seen += 1
+                self.reward_scale += (abs(r) - self.reward_scale) / min(self._reward_seen, 200)
+            if node.over or node.lives < lives0:
+                loss = disc
+                rams.append(node.ram)
+                break
+            if t % every == every - 1:
+                rams.append(node.ram)
+            disc *= cfg.gamma
+        self.frames_simulated += frames
+        return ret, loss, rams
+
     def _distance_table(self) -> np.ndarray:
         """(RAM size, 256) distance from each value to the nearest value visited since the last reset."""
         visited = (self.counts > 0).reshape(self.ram_size, 256)
@@ -228,11 +294,17 @@ class LookaheadExpert:
         return float(np.sum(np.minimum(dist.ravel()[idx], cap)) / cap)
 
     def _plan(self) -> None:
-        ale, cfg = self.ale, self.cfg
-        root = ale.cloneState()
-        cands = self._candidates()
-        raw = [self._rollout(root, p) for p in cands]
-        ale.restoreState(root)
+        ale, cfg, tree = self.ale, self.cfg, self.tree
+        if tree is None:
+            root = ale.cloneState()
+            cands = self._candidates()
+            raw = [self._rollout(root, p) for p in cands]
+            ale.restoreState(root)
+        else:
+            tree.sync()  # normally a no-op: observe() synced after the last real step
+            cands = self._candidates()
+            raw = [self._rollout_tree(p) for p in cands]
+            tree.restore_root()
         scale = self.reward_scale if self.reward_scale > 0 else 1.0
         dist = self._distance_table()
         value = np.array([ret / scale - cfg.life_penalty * loss + cfg.novelty_weight * self._novelty(rams, dist)
@@ -253,6 +325,8 @@ class LookaheadExpert:
         self.commit = min(run, cfg.commit_max)
         self.plan = plan
         self.decisions += 1
+        self._on_track = tree is not None
+        self._extended = 0
 
     # ------------------------------------------------------------------ human-like idling
     def _idle_key(self) -> int:
@@ -289,15 +363,35 @@ class LookaheadExpert:
     def act(self) -> int:
         """Action index for the next real step (plans first if the committed macro is used up)."""
         if self.commit <= 0 or not self.plan:
-            self._plan()
+            if not self._extend():
+                self._plan()
         a = self.plan.pop(0)
         self.commit -= 1
         self.current = a
+        self._taken = a
         return a
 
+    def _extend(self) -> bool:
+        """``extend_macros``: commit to the plan's next macro without replanning, when allowed (see the config)."""
+        cfg = self.cfg
+        if not (cfg.extend_macros and self._on_track and self._extended < cfg.extend_macros
+                and len(self.plan) >= cfg.horizon // 2):
+            return False
+        run = 1
+        while run < len(self.plan) and self.plan[run] == self.plan[0]:
+            run += 1
+        self.commit = min(run, cfg.commit_max)
+        self._extended += 1
+        self.extensions += 1
+        return True
+
     def stats(self) -> dict[str, Any]:
-        return {"frames_simulated": self.frames_simulated, "decisions": self.decisions,
-                "idle_decisions": self.idle_decisions, "reward_scale": self.reward_scale}
+        out = {"frames_simulated": self.frames_simulated, "decisions": self.decisions,
+               "idle_decisions": self.idle_decisions, "reward_scale": self.reward_scale,
+               "extensions": self.extensions}
+        if self.tree is not None:
+            out.update(self.tree.stats())
+        return out
 
 
 _DIRECTIONS = ("UP", "DOWN", "LEFT", "RIGHT")

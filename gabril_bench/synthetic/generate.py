@@ -38,7 +38,7 @@ from .gaze_model import GazeConfig, GazeModel, probe_controllable
 
 __all__ = [
     "GENERATOR_NAME", "GENERATOR_VERSION", "SynthSettings", "EpisodeRecord", "episode_seeds", "record_episode",
-    "synthesize_game", "ensure_synthetic_dataset", "synthetic_cache_dir", "settings_hash", "aux_path",
+    "synthesize_game", "ensure_synthetic_dataset", "episode_digest", "synthetic_cache_dir", "settings_hash", "aux_path",
     "is_complete",
 ]
 
@@ -48,6 +48,12 @@ GENERATOR_VERSION = "2"  # 2: human-like idling (expert.py), no NOOP resting
 DEFAULT_MAX_STEPS = 1000
 
 ProgressArg = bool | Callable[[int], None]
+
+#: Games whose emulation reads ALE's random generator (Stella's undriven TIA bits), which every emulated frame
+#: advances: a rollout's outcome there depends on how many frames were emulated before it, so the rollout tree,
+#: which emulates fewer, would change the data. They keep the original code path (``reuse=False``). Found by
+#: ``scripts/synth_rng_check.py`` (the same emulator state continued with two RNG positions diverges).
+RNG_DEPENDENT_GAMES = frozenset({"Qbert"})
 
 
 @dataclass(frozen=True)
@@ -102,6 +108,21 @@ class EpisodeRecord:
     env_seed: int
 
 
+def episode_digest(rec: EpisodeRecord) -> str:
+    """SHA-256 of everything a recorded episode writes (frames, actions, gaze, gaze diagnostics, outcome).
+
+    Two implementations of the generator are interchangeable for the data exactly when their digests agree.
+    """
+    h = hashlib.sha256()
+    for arr in (rec.frames, rec.final_frame, rec.actions, rec.gaze_xy, rec.gaze_valid, rec.control_xy,
+                rec.fixation, rec.kind):
+        a = np.ascontiguousarray(arr)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes())
+    h.update(json.dumps([float(rec.ret), bool(rec.terminated), bool(rec.truncated), int(rec.env_seed)]).encode())
+    return h.hexdigest()
+
+
 def _probe_actions(n_actions: int, current: int, k: int, rng: np.random.Generator) -> list[int]:
     if n_actions <= k:
         return list(range(n_actions))
@@ -111,8 +132,13 @@ def _probe_actions(n_actions: int, current: int, k: int, rng: np.random.Generato
 
 
 def record_episode(game: str, *, episode: int, settings: SynthSettings,
-                   on_step: Callable[[int], None] | None = None) -> EpisodeRecord:
-    """Play one episode with the look-ahead expert through the protocol env and record it with gaze."""
+                   on_step: Callable[[int], None] | None = None, reuse: bool = True) -> EpisodeRecord:
+    """Play one episode with the look-ahead expert through the protocol env and record it with gaze.
+
+    ``reuse=False`` runs the original code path (every rollout and probe re-simulated from the root, no
+    :class:`~.rollout_tree.RolloutTree`): the same bytes, more emulation; kept for comparisons. Games in
+    :data:`RNG_DEPENDENT_GAMES` always run it.
+    """
     from ..envs.atari import make_atari_env
 
     env_seed, planner_seed, gaze_seed = episode_seeds(settings.seed, game, episode)
@@ -122,7 +148,8 @@ def record_episode(game: str, *, episode: int, settings: SynthSettings,
         ale = env.unwrapped.ale
         action_set = env.unwrapped._action_set
         n_actions = int(env.action_space.n)
-        expert = LookaheadExpert(ale, action_set, config=settings.planner, seed=planner_seed)
+        reuse = reuse and game not in RNG_DEPENDENT_GAMES
+        expert = LookaheadExpert(ale, action_set, config=settings.planner, seed=planner_seed, reuse=reuse)
         gaze = GazeModel(settings.gaze, seed=gaze_seed)
         probe_rng = np.random.default_rng(gaze_seed ^ 0x5EED)
         frames, actions, gxy, gvalid, cxy, fix, kinds = [], [], [], [], [], [], []
@@ -134,7 +161,7 @@ def record_episode(game: str, *, episode: int, settings: SynthSettings,
         for _ in range(settings.max_steps):
             ctrl_map = probe_controllable(
                 ale, action_set, _probe_actions(n_actions, expert.current, settings.probe_actions, probe_rng),
-                steps=settings.probe_steps, threshold=settings.gaze.control_threshold,
+                steps=settings.probe_steps, threshold=settings.gaze.control_threshold, tree=expert.tree,
             )
             a = expert.act()
             g = gaze.step(frame, prev, ctrl_map)
@@ -169,9 +196,10 @@ def record_episode(game: str, *, episode: int, settings: SynthSettings,
         env.close()
 
 
-def play_episode(game: str, *, episode: int, settings: SynthSettings, policy: str = "expert"
-                 ) -> dict[str, Any]:
-    """Play one episode without recording frames or gaze: ``{"return", "length", "actions", "seconds"}``.
+def play_episode(game: str, *, episode: int, settings: SynthSettings, policy: str = "expert",
+                 reuse: bool = True) -> dict[str, Any]:
+    """Play one episode without recording frames or gaze: ``{"return", "length", "actions", "seconds",
+    "cpu_seconds"}``.
 
     ``policy="expert"`` takes the same actions as :func:`record_episode` (the gaze probe never changes the
     emulator or any RNG the expert or env uses); ``policy="random"`` is uniform over the minimal action set,
@@ -190,10 +218,10 @@ def play_episode(game: str, *, episode: int, settings: SynthSettings, policy: st
         rng = np.random.default_rng(planner_seed)
         if policy == "expert":
             expert = LookaheadExpert(env.unwrapped.ale, env.unwrapped._action_set, config=settings.planner,
-                                     seed=planner_seed)
+                                     seed=planner_seed, reuse=reuse and game not in RNG_DEPENDENT_GAMES)
         actions: list[int] = []
         ret = 0.0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(settings.max_steps):
             a = expert.act() if expert is not None else int(rng.integers(n_actions))
             _, r, terminated, truncated, _ = env.step(a)
@@ -204,7 +232,7 @@ def play_episode(game: str, *, episode: int, settings: SynthSettings, policy: st
             if terminated or truncated:
                 break
         return {"return": ret, "length": len(actions), "actions": np.asarray(actions),
-                "seconds": time.perf_counter() - t0}
+                "seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0}
     finally:
         env.close()
 
@@ -253,7 +281,7 @@ def _settings(seed: int, max_steps: int, planner: PlannerConfig | None, gaze: Ga
 def synthesize_game(game: str, *, episodes: int, seed: int = 0, max_steps: int = DEFAULT_MAX_STEPS,
                     out_dir: str | os.PathLike, progress: ProgressArg = True,
                     planner: PlannerConfig | None = None, gaze: GazeConfig | None = None,
-                    jobs: int | None = 1) -> Path:
+                    jobs: int | None = None) -> Path:
     """Generate ``episodes`` synthetic expert episodes of ``game``; return the written ``.pt`` path.
 
     Writes ``out_dir/<Game>/num_episodes_<episodes>_fs4_human.pt`` (official layout, terminal frames
@@ -261,7 +289,8 @@ def synthesize_game(game: str, *, episodes: int, seed: int = 0, max_steps: int =
     Episodes stop at ``max_steps`` agent steps (then marked truncated). ``progress``: True for a tqdm bar,
     False for none, or a callable receiving step increments. ``planner``/``gaze`` override the defaults
     (:class:`PlannerConfig`, :class:`GazeConfig`); the defaults are what the docs measure. ``jobs``: episodes
-    recorded in parallel processes (None: one per core); the bytes written do not depend on it.
+    recorded in parallel processes (None: one per available core, at most ``episodes``); the bytes written do
+    not depend on it.
     """
     from ..envs.atari_games import canonical_game
 
@@ -271,20 +300,28 @@ def synthesize_game(game: str, *, episodes: int, seed: int = 0, max_steps: int =
     return _synthesize(game, episodes, _settings(seed, max_steps, planner, gaze), out_dir, progress, jobs)
 
 
+def available_cores() -> int:
+    """Cores this process may run on (its affinity mask, which containers and ``taskset`` narrow)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def default_jobs(episodes: int) -> int:
-    """Processes for generating ``episodes`` episodes: one per core (episodes are independent)."""
-    return max(1, min(episodes, os.cpu_count() or 1))
+    """Processes for generating ``episodes`` episodes: one per available core (episodes are independent)."""
+    return max(1, min(episodes, available_cores()))
 
 
-def _record_one(game: str, episode: int, settings: SynthSettings) -> EpisodeRecord:
+def _record_one(game: str, episode: int, settings: SynthSettings, reuse: bool = True) -> EpisodeRecord:
     import ale_py
 
     ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Error)  # no ALE banner per worker
-    return record_episode(game, episode=episode, settings=settings)
+    return record_episode(game, episode=episode, settings=settings, reuse=reuse)
 
 
 def _record_episodes(game: str, episodes: int, settings: SynthSettings, progress: ProgressArg,
-                     jobs: int | None) -> list[EpisodeRecord]:
+                     jobs: int | None, reuse: bool = True) -> list[EpisodeRecord]:
     """Record episodes ``0..episodes-1``, in ``jobs`` processes when more than one.
 
     Episodes draw their seeds from (seed, game, episode) only, so the result is the same for every ``jobs``.
@@ -296,13 +333,14 @@ def _record_episodes(game: str, episodes: int, settings: SynthSettings, progress
     on_step, bar = _progress_callback(progress, episodes * settings.max_steps, game)
     try:
         if jobs == 1 or episodes == 1:
-            return [record_episode(game, episode=e, settings=settings, on_step=on_step) for e in range(episodes)]
+            return [record_episode(game, episode=e, settings=settings, on_step=on_step, reuse=reuse)
+                    for e in range(episodes)]
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         # spawn: the caller may hold torch's thread pools, which do not survive a fork.
         with ProcessPoolExecutor(max_workers=min(jobs, episodes), mp_context=mp.get_context("spawn")) as pool:
-            futs = {pool.submit(_record_one, game, e, settings): e for e in range(episodes)}
+            futs = {pool.submit(_record_one, game, e, settings, reuse): e for e in range(episodes)}
             out: dict[int, EpisodeRecord] = {}
             for fut in as_completed(futs):
                 out[futs[fut]] = fut.result()
@@ -316,11 +354,17 @@ def _record_episodes(game: str, episodes: int, settings: SynthSettings, progress
 
 def _synthesize(game: str, episodes: int, settings: SynthSettings, out_dir: str | os.PathLike,
                 progress: ProgressArg, jobs: int | None = None) -> Path:
+    recs = _record_episodes(game, episodes, settings, progress, jobs)
+    return write_records(game, recs, settings, out_dir)
+
+
+def write_records(game: str, recs: list[EpisodeRecord], settings: SynthSettings, out_dir: str | os.PathLike
+                  ) -> Path:
+    """Write recorded episodes ``0..len(recs)-1`` of ``game`` (data file, sidecar, gaze diagnostics); the path."""
     from ..data.demos import DemoSet
     from ..data.gabril_atari import gabril_atari_path, write_gabril_atari
 
-    recs = _record_episodes(game, episodes, settings, progress, jobs)
-
+    episodes = len(recs)
     lengths = np.array([len(r.actions) for r in recs], dtype=np.int64)
     term = np.zeros(int(lengths.sum()), bool)
     trunc = np.zeros(int(lengths.sum()), bool)
