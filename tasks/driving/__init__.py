@@ -67,6 +67,40 @@ TASKS.append(TaskSpec(
     tags=("driving", "embedded", "seen", "unseen", "mixed"),
 ))
 
+# The confounded variant (causal-confusion cue): every frame shows the ego's previous control (brake light,
+# throttle and steer gauges), in the demonstrations and in evaluation, like the Atari action digit. Per
+# scenario and split, and the mixed protocol task; suite ``driving-confounded`` pairs each with its normal task
+# for the BC-normal / BC-confounded / GABRIL-confounded comparison.
+def confounded_id(split: str, scenario: str) -> str:
+    return f"driving-{split}-{scenario}-confounded-{VERSION}"
+
+
+CONFOUNDED_PROTOCOL_TASK = f"driving-mixed-confounded-{VERSION}"
+TASKS += [
+    TaskSpec(
+        name=confounded_id(split, scenario),
+        version=VERSION,
+        summary=f"embedded driving ({split}), confounded (previous control drawn on the frame): "
+                f"{_SUMMARY[scenario]}",
+        factory="gabril_bench_tasks.driving.task:EmbeddedDrivingTask",
+        domain="driving",
+        options={"scenario": scenario, "split": split, "backend": "embedded", "confounded": True},
+        tags=("driving", "embedded", split, scenario, "confounded"),
+    )
+    for split in SPLITS
+    for scenario in (*SCENARIOS, "mixed")
+]
+TASKS.append(TaskSpec(
+    name=CONFOUNDED_PROTOCOL_TASK,
+    version=VERSION,
+    summary="embedded driving, the paper's protocol on the confounded variant (previous control drawn on the "
+            "frame): one model on all seen routes, evaluated on seen and unseen route runs",
+    factory="gabril_bench_tasks.driving.task:EmbeddedDrivingTask",
+    domain="driving",
+    options={"scenario": "mixed", "split": "seen+unseen", "backend": "embedded", "confounded": True},
+    tags=("driving", "embedded", "seen", "unseen", "mixed", "confounded"),
+))
+
 SUITES = [
     SuiteSpec(name="driving-seen", version=VERSION,
               summary="embedded driving, seen routes (training scenarios, new seeds from 400)",
@@ -79,4 +113,13 @@ SUITES = [
                         "seen routes, evaluated on seen and unseen route runs",
                 tasks=(PROTOCOL_TASK,), seeds=(0, 1, 2), budget="quick")
       for name in ("driving", "driving-mixed")),
+    SuiteSpec(name="driving-confounded", version=VERSION,
+              summary="embedded driving, causal confusion: BC on the normal seen routes vs BC and GABRIL on the "
+                      "confounded ones (previous control drawn on the frame)",
+              tasks=tuple(t for s in SCENARIOS for t in (task_id("seen", s), confounded_id("seen", s))),
+              seeds=(0, 1, 2), budget="quick",
+              pairs=("driving-seen-*-v0:bc", "*-confounded-v0:bc", "*-confounded-v0:gabril")),
+    SuiteSpec(name="driving-mixed-confounded", version=VERSION,
+              summary="embedded driving, the paper's protocol on the confounded variant",
+              tasks=(CONFOUNDED_PROTOCOL_TASK,), seeds=(0, 1, 2), budget="quick"),
 ]

@@ -22,7 +22,12 @@ class EmbeddedDrivingTask:
     Options: ``scenario`` (a scenario name or ``mixed``), ``split`` (``seen``, ``unseen`` or ``seen+unseen``),
     ``binary_brake`` (default True, the official decoder), ``held_gaze`` (``valid``, the official default, or
     ``invalid``; see :func:`gabril_bench.data.gabril_carla.read_gabril_carla`) and ``scoring`` (``official``,
-    the default: min-speed penalty applied; ``bench2drive``: dropped).
+    the default: min-speed penalty applied; ``bench2drive``: dropped) and ``confounded`` (default False: the
+    confounded variant, whose frames show the ego's previous control, in demonstrations and in evaluation; see
+    :func:`gabril_bench.driving.embedded.env.draw_control_indicator`).
+
+    ``TaskInfo.confounded`` stays False for the confounded variant: that flag makes the trainer draw the Atari
+    action digit, while here the environment itself draws the indicator (``info().extra["confounded"]``).
     """
 
     def __init__(self, spec):
@@ -36,6 +41,7 @@ class EmbeddedDrivingTask:
         self.binary_brake: bool = bool(spec.options.get("binary_brake", True))
         self.held_gaze: str = spec.options.get("held_gaze", DEFAULT_HELD_GAZE)
         self.scoring: str = spec.options.get("scoring", DEFAULT_SCORING)
+        self.confounded: bool = bool(spec.options.get("confounded", False))
         if self.split not in ("seen", "unseen", BOTH_SPLITS):
             raise ConfigError(f"task {spec.name}: split must be 'seen', 'unseen' or {BOTH_SPLITS!r}, "
                               f"got {self.split!r}")
@@ -95,7 +101,9 @@ class EmbeddedDrivingTask:
                    "train_routes": [s.route_id for s in self.train_scenarios()],
                    "action_names": list(ACTION_NAMES), "policy_hz": POLICY_HZ,
                    "eval_splits": list(self.eval_splits), "eval_start_seed": EVAL_START_SEED,
-                   "binary_brake": self.binary_brake, "held_gaze": self.held_gaze, "scoring": self.scoring},
+                   "binary_brake": self.binary_brake, "held_gaze": self.held_gaze, "scoring": self.scoring,
+                   "confounded": self.confounded,
+                   "confounder": "previous-control indicator" if self.confounded else None},
         )
 
     def availability(self) -> tuple[bool, str]:
@@ -120,10 +128,11 @@ class EmbeddedDrivingTask:
         from gabril_bench.driving.embedded.generate import cache_dir, cache_key
 
         episodes, cap = self._settings(request)
-        root = cache_dir("seen", seed=GENERATION_SEED, max_demo_steps=cap, out_dir=request.data_root)
+        root = cache_dir("seen", seed=GENERATION_SEED, max_demo_steps=cap, out_dir=request.data_root,
+                         confounded=self.confounded)
         return {"source": "synthetic", "format": "gabril-carla", "generator": "gabril_bench.driving.embedded",
                 "generator_version": GENERATOR_VERSION, "cache": root.name,
-                "key": cache_key("seen", GENERATION_SEED, cap),
+                "key": cache_key("seen", GENERATION_SEED, cap, self.confounded), "confounded": self.confounded,
                 "train_routes": [s.route_id for s in self.train_scenarios()], "episodes_per_route": episodes,
                 "max_demo_steps": cap, "gaze_fraction": request.gaze_fraction, "held_gaze": self.held_gaze,
                 # the evaluation rule, so that cells scored by another rule get other keys
@@ -140,7 +149,7 @@ class EmbeddedDrivingTask:
         route_ids = [s.route_id for s in self.train_scenarios()]
         root = synthesize_driving("seen", episodes_per_route=episodes, seed=GENERATION_SEED,
                                   out_dir=request.data_root, progress=progress, routes=route_ids,
-                                  max_demo_steps=cap)
+                                  max_demo_steps=cap, confounded=self.confounded)
         demo = load_synthetic_driving(root, route_ids, episodes, held_gaze=self.held_gaze)
         demo.meta.update(task=self.spec.name, train_split="seen", eval_split=self.split, budget=request.budget)
         return demo
@@ -159,5 +168,6 @@ class EmbeddedDrivingTask:
 
         runs = [run for split, n in self._split_counts(episodes)
                 for run in route_runs_for(self.split_scenarios(split), n, seed)]
-        results = run_policy(policy, runs, max_steps=max_steps, binary_brake=self.binary_brake, progress=progress)
+        results = run_policy(policy, runs, max_steps=max_steps, binary_brake=self.binary_brake, progress=progress,
+                             confounded=self.confounded)
         return to_episode_results(results, scoring=self.scoring)

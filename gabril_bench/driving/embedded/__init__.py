@@ -16,7 +16,7 @@ See ``docs/driving.md`` (embedded part) for the protocol and the differences fro
 from __future__ import annotations
 
 #: Bumped whenever scenarios, expert, gaze model or rendering change what the generator writes.
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 
 #: Agent (policy) steps per simulated second; the simulator integrates at SIMULATION_HZ.
 POLICY_HZ = 10

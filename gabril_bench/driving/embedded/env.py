@@ -298,6 +298,35 @@ def _post_process(img: np.ndarray, visual: str, ego_px: np.ndarray) -> np.ndarra
     return np.clip(f, 0, 255).astype(np.uint8)
 
 
+# ----------------------------------------------------------------------------- the confounder
+#: Dashboard panel of the confounded variant (rows, cols of the 180 x 320 frame; bottom-left corner).
+INDICATOR_BOX = (150, 174, 4, 72)
+_IND_ON = np.array([255, 235, 235], dtype=np.uint8)  # grayscale 241
+_IND_OFF = np.array([35, 0, 0], dtype=np.uint8)  # grayscale 11
+
+
+def draw_control_indicator(rgb: np.ndarray, control: np.ndarray) -> np.ndarray:
+    """Draw a decoded control on an RGB frame ``(180, 320, 3)`` in place and return it: the causal-confusion cue
+    of the confounded driving variant, the driving analogue of the Atari action digit.
+
+    A dashboard panel at :data:`INDICATOR_BOX`: a **brake light** (rows 152-172, cols 6-22; lit when brake or
+    hand brake > 0.5), a **throttle gauge** (rows 152-160, cols 28-68; lit length proportional to the throttle)
+    and a **steer gauge** (rows 164-172, cols 28-68; a 4-pixel marker at 48 + 18 x steer). Drawn after the visual
+    condition, so it reads the same in every weather and lighting.
+    """
+    r0, r1, c0, c1 = INDICATOR_BOX
+    rgb[r0:r1, c0:c1] = (20, 20, 20)
+    braking = float(control[2]) > 0.5 or float(control[3]) > 0.5
+    rgb[152:172, 6:22] = _IND_ON if braking else _IND_OFF
+    rgb[152:160, 28:68] = _IND_OFF
+    n = int(round(40 * float(np.clip(control[0], 0.0, 1.0))))
+    rgb[152:160, 28:28 + n] = _IND_ON
+    rgb[164:172, 28:68] = _IND_OFF
+    m = 48 + int(round(18 * float(np.clip(control[1], -1.0, 1.0))))
+    rgb[164:172, m - 2:m + 2] = _IND_ON
+    return rgb
+
+
 def to_gray(rgb: np.ndarray) -> np.ndarray:
     """Channel mean truncated to uint8 (the official CARLA loader's grayscale)."""
     c = rgb.astype(np.uint16)
@@ -333,9 +362,11 @@ class EmbeddedDrivingEnv:
     ``obs`` uint8 ``(2, 180, 320)``. :meth:`route_run` scores the run.
     """
 
-    def __init__(self, spec: ScenarioSpec, *, render: bool = True) -> None:
+    def __init__(self, spec: ScenarioSpec, *, render: bool = True, confounded: bool = False) -> None:
         self.spec = spec
         self.render_enabled = render
+        #: draw the previous control on every frame (:func:`draw_control_indicator`): the confounded variant
+        self.confounded = bool(confounded)
         self.scene = None
         self.renderer: Renderer | None = None
         self.seed: int | None = None
@@ -356,10 +387,10 @@ class EmbeddedDrivingEnv:
         self.road, self.ego = self.scene.road, self.scene.ego
         self.steps = 0
         self.done = False
+        self.last_control = np.zeros(ACTION_DIM, dtype=np.float32)
         self.stats = RouteStats()
         self._window = 0
         self._last_pos = np.array(self.ego.position, dtype=np.float64)
-        self.last_control = np.zeros(ACTION_DIM, dtype=np.float32)
         self.status = "Started"
         if self.render_enabled:
             self.renderer = self._make_renderer()
@@ -380,7 +411,10 @@ class EmbeddedDrivingEnv:
     def render_rgb(self) -> np.ndarray:
         if self.renderer is None:
             self.renderer = self._make_renderer()
-        self.last_rgb = self.renderer.render(self.road, self.ego, self.visual_rng)
+        rgb = self.renderer.render(self.road, self.ego, self.visual_rng)
+        if self.confounded:  # the control applied in the step that led to this frame (zeros after reset)
+            draw_control_indicator(rgb, self.last_control)
+        self.last_rgb = rgb
         return self.last_rgb
 
     @property

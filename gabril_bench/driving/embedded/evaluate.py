@@ -31,8 +31,11 @@ def route_runs_for(specs: Sequence[ScenarioSpec], episodes: int, seed: int = 0) 
 
 
 def run_policy(policy: PolicyFn, runs: Sequence[tuple[ScenarioSpec, int]], *, max_steps: int | None = None,
-               batch_size: int = 8, binary_brake: bool = True, progress: bool = False) -> list[dict[str, Any]]:
+               batch_size: int = 8, binary_brake: bool = True, progress: bool = False,
+               confounded: bool = False) -> list[dict[str, Any]]:
     """Drive every ``(scenario, seed)`` run with ``policy``; return one dict per run, in order.
+
+    ``confounded``: every frame shows the policy's own previous decoded control (the confounded variant).
 
     Each dict holds ``route_run`` (:class:`gabril_bench.driving.score.RouteRun`), ``steps`` and ``wall_s``.
     ``max_steps`` caps a run below its route timeout (it then ends with ``route_timeout``).
@@ -51,7 +54,7 @@ def run_policy(policy: PolicyFn, runs: Sequence[tuple[ScenarioSpec, int]], *, ma
         spec, env_seed = runs[k]
         env = envs.get((slot_id, spec.key))
         if env is None:
-            env = envs[(slot_id, spec.key)] = EmbeddedDrivingEnv(spec)
+            env = envs[(slot_id, spec.key)] = EmbeddedDrivingEnv(spec, confounded=confounded)
         obs = env.reset(env_seed)
         return {"k": k, "env": env, "obs": obs, "t0": time.time()}
 

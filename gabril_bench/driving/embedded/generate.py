@@ -50,19 +50,21 @@ def _select(split: str, routes: Sequence[int | str] | None) -> list[ScenarioSpec
     return out
 
 
-def cache_key(split: str, seed: int, max_demo_steps: int | None) -> dict[str, Any]:
-    """Everything that determines the generated data (hashed into the cache folder name)."""
+def cache_key(split: str, seed: int, max_demo_steps: int | None, confounded: bool = False) -> dict[str, Any]:
+    """Everything that determines the generated data (hashed into the cache folder name). ``confounded``: the
+    frames show the previous control (:func:`.env.draw_control_indicator`), a data set of its own."""
     return {"generator": "gabril_bench.driving.embedded", "version": GENERATOR_VERSION, "split": split,
             "seed": int(seed), "max_demo_steps": max_demo_steps, "policy_hz": POLICY_HZ,
+            "confounded": bool(confounded),
             "frame": [FRAME_H, FRAME_W], "scenarios": {s.key: s.fingerprint() for s in scenarios(split)}}
 
 
 def cache_dir(split: str, *, seed: int = 0, max_demo_steps: int | None = None,
-              out_dir: str | os.PathLike | None = None) -> Path:
+              out_dir: str | os.PathLike | None = None, confounded: bool = False) -> Path:
     """The dataset folder ``<root>/synthetic-driving/v<ver>/<hash>`` (root: ``out_dir`` or the data root)."""
     from gabril_bench.data.roots import data_root
 
-    key = cache_key(split, seed, max_demo_steps)
+    key = cache_key(split, seed, max_demo_steps, confounded)
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
     return data_root(out_dir) / CACHE_DIR / f"v{GENERATOR_VERSION}" / digest
 
@@ -101,13 +103,17 @@ def _clean_tmp(root: Path) -> None:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
-def generate_episode(spec: ScenarioSpec, env_seed: int, *, max_demo_steps: int | None = None) -> dict[str, Any]:
-    """One expert route run with synthetic gaze: frames (RGB), controls, CARLA gaze list, timestamps, stats."""
+def generate_episode(spec: ScenarioSpec, env_seed: int, *, max_demo_steps: int | None = None,
+                     confounded: bool = False) -> dict[str, Any]:
+    """One expert route run with synthetic gaze: frames (RGB), controls, CARLA gaze list, timestamps, stats.
+
+    With ``confounded`` frame t shows control t-1 (zeros at t = 0), drawn by the same environment code that
+    draws the agent's previous control in evaluation."""
     from .env import EmbeddedDrivingEnv
     from .expert import ExpertDriver
     from .gaze_model import SyntheticDrivingGaze, to_carla_gaze
 
-    env = EmbeddedDrivingEnv(spec)
+    env = EmbeddedDrivingEnv(spec, confounded=confounded)
     env.reset(env_seed)
     expert = ExpertDriver(env)
     gaze = SyntheticDrivingGaze(np.random.default_rng(np.random.SeedSequence([env_seed, spec.route_id, 7])))
@@ -135,7 +141,8 @@ def _acceptable(ep: dict[str, Any]) -> bool:
 
 def synthesize_driving(split: str = "seen", *, episodes_per_route: int = 20, seed: int = 0,
                        out_dir: str | os.PathLike | None = None, progress: bool = True,
-                       routes: Sequence[int | str] | None = None, max_demo_steps: int | None = None) -> Path:
+                       routes: Sequence[int | str] | None = None, max_demo_steps: int | None = None,
+                       confounded: bool = False) -> Path:
     """Generate (or reuse) expert demonstrations for the routes of ``split``; return the dataset folder.
 
     Args:
@@ -146,6 +153,8 @@ def synthesize_driving(split: str = "seen", *, episodes_per_route: int = 20, see
         progress: print one line per episode.
         routes: route ids or scenario names to generate (default: all routes of the split).
         max_demo_steps: cut demonstrations after this many steps (short smoke-budget demos); None = whole route.
+        confounded: frames show the previous control (the confounded variant; its own cache folder). The expert
+            does not read the frames, so its controls and gaze are those of the normal data set.
 
     Returns:
         The folder holding ``route_<id>/seed_<s>/`` (pass it to ``read_gabril_carla``) and ``metadata.json``.
@@ -156,7 +165,7 @@ def synthesize_driving(split: str = "seen", *, episodes_per_route: int = 20, see
     if episodes_per_route < 0:
         raise ValueError(f"episodes_per_route must be >= 0, got {episodes_per_route}")
     specs = _select(split, routes)
-    root = cache_dir(split, seed=seed, max_demo_steps=max_demo_steps, out_dir=out_dir)
+    root = cache_dir(split, seed=seed, max_demo_steps=max_demo_steps, out_dir=out_dir, confounded=confounded)
     root.mkdir(parents=True, exist_ok=True)
     _clean_tmp(root)
     have = existing_episodes(root)
@@ -169,7 +178,7 @@ def synthesize_driving(split: str = "seen", *, episodes_per_route: int = 20, see
             ep = None
             for attempt in range(MAX_RETRIES + 1):
                 env_seed = episode_seed(i, seed, attempt)
-                ep = generate_episode(spec, env_seed, max_demo_steps=max_demo_steps)
+                ep = generate_episode(spec, env_seed, max_demo_steps=max_demo_steps, confounded=confounded)
                 if _acceptable(ep):
                     break
                 if progress:
@@ -192,12 +201,13 @@ def synthesize_driving(split: str = "seen", *, episodes_per_route: int = 20, see
                 print(f"[synthetic-driving] {spec.key} episode {i + 1}/{episodes_per_route} seed {env_seed}: "
                       f"{len(ep['actions'])} steps, DS {r.driving_score:.1f}, RC {r.route_completion:.1f}, "
                       f"{r.status}", flush=True)
-        _write_metadata(root, split, seed, max_demo_steps, atomic_write_text)
-    _write_metadata(root, split, seed, max_demo_steps, atomic_write_text)
+        _write_metadata(root, split, seed, max_demo_steps, atomic_write_text, confounded)
+    _write_metadata(root, split, seed, max_demo_steps, atomic_write_text, confounded)
     return root
 
 
-def _write_metadata(root: Path, split: str, seed: int, max_demo_steps: int | None, write) -> None:
+def _write_metadata(root: Path, split: str, seed: int, max_demo_steps: int | None, write,
+                    confounded: bool = False) -> None:
     have = existing_episodes(root)
     routes = {}
     for rid in sorted(have):
@@ -211,7 +221,8 @@ def _write_metadata(root: Path, split: str, seed: int, max_demo_steps: int | Non
         }
     meta = {"source": "synthetic", "format": "gabril-carla", "domain": "driving",
             "generator": "gabril_bench.driving.embedded", "generator_version": GENERATOR_VERSION,
-            "key": cache_key(split, seed, max_demo_steps), "frame_rate": POLICY_HZ, "routes": routes}
+            "key": cache_key(split, seed, max_demo_steps, confounded), "frame_rate": POLICY_HZ, "routes": routes,
+            "confounded": bool(confounded)}
     write(json.dumps(meta, indent=1, sort_keys=True) + "\n", root / "metadata.json")
 
 

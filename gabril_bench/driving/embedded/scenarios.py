@@ -74,6 +74,10 @@ class ScenarioSpec:
         visual: rendering condition, one of :data:`VISUALS` (stand-ins for weather and lighting).
         scaling: rendering scale [px/m].
         time_limit_s: route timeout [s of simulated time].
+        start_jitter: the ego starts up to this many metres before or after its nominal start (seed-drawn), and
+            at 50-100 % of its nominal speed, so that open-loop steering or speed profiles miss the route.
+        leader_stops: emergency stops of a leader placed ahead of the ego on its route, at seed-drawn times
+            (0: no such leader). Driving blind into it is a rear-end collision.
     """
 
     name: str
@@ -91,6 +95,8 @@ class ScenarioSpec:
     visual: str = "clear"
     scaling: float = 4.0
     time_limit_s: float = 40.0
+    start_jitter: float = 15.0
+    leader_stops: int = 0
 
     @property
     def key(self) -> str:
@@ -114,32 +120,33 @@ _SEEN = (
     ScenarioSpec("intersection", "seen", 101, 201,
                  "unsignalised junction, straight on from the minor road, yield to crossing traffic",
                  "VanillaNonSignalizedTurnEncounterStopsign / BlockedIntersection / CrossingBicycleFlow",
-                 maneuver="straight", density=1.0, traffic_speed=(8.0, 10.0), cruise_speed=9.0, time_limit_s=45.0),
+                 maneuver="straight", density=1.2, traffic_speed=(8.0, 10.0), cruise_speed=9.0, time_limit_s=50.0,
+                 leader_stops=2),
     ScenarioSpec("merge", "seen", 102, 202,
                  "on-ramp merge into slow two-lane traffic before the ramp ends",
-                 "MergerIntoSlowTrafficV2", lanes=2, density=1.0, traffic_speed=(11.0, 15.0), cruise_speed=14.0,
-                 time_limit_s=40.0),
+                 "MergerIntoSlowTrafficV2", lanes=2, density=1.3, traffic_speed=(11.0, 15.0), cruise_speed=14.0,
+                 time_limit_s=45.0, leader_stops=3),
     ScenarioSpec("highway", "seen", 103, 203,
                  "three-lane road: follow, overtake slow traffic, pass a broken-down car in the ego lane",
                  "HazardAtSideLane / AccidentTwoWays / ParkingCutIn", lanes=3, density=1.0,
-                 traffic_speed=(13.0, 19.0), cruise_speed=22.0, hazards=1, time_limit_s=40.0),
+                 traffic_speed=(13.0, 19.0), cruise_speed=22.0, hazards=2, time_limit_s=40.0, leader_stops=3),
     ScenarioSpec("roundabout", "seen", 104, 204,
                  "two-lane roundabout: yield to circulating traffic, second exit (north)",
                  "junction yielding / turn encounters", maneuver="north", density=1.0, traffic_speed=(8.0, 10.0),
-                 cruise_speed=9.0, time_limit_s=40.0),
+                 cruise_speed=9.0, time_limit_s=45.0, leader_stops=3),
 )
 
 _UNSEEN = (
-    dataclasses.replace(_SEEN[0], split="unseen", route_id=201, paired_with=101, maneuver="left", density=1.0,
+    dataclasses.replace(_SEEN[0], split="unseen", route_id=201, paired_with=101, maneuver="left", density=0.5, time_limit_s=65.0,
                         visual="night",
                         summary="unsignalised junction, left turn across oncoming traffic, night"),
-    dataclasses.replace(_SEEN[1], split="unseen", route_id=202, paired_with=102, lanes=3, density=1.4,
+    dataclasses.replace(_SEEN[1], split="unseen", route_id=202, paired_with=102, lanes=3, density=1.6,
                         traffic_speed=(13.0, 17.0), cruise_speed=16.0, visual="rain",
                         summary="on-ramp merge into denser, faster three-lane traffic, rain"),
     dataclasses.replace(_SEEN[2], split="unseen", route_id=203, paired_with=103, lanes=4, density=1.4, hazards=2,
                         visual="fog", scaling=3.2,
                         summary="four-lane road, denser traffic, two broken-down cars, fog, zoomed-out view"),
-    dataclasses.replace(_SEEN[3], split="unseen", route_id=204, paired_with=104, maneuver="west", density=1.5,
+    dataclasses.replace(_SEEN[3], split="unseen", route_id=204, paired_with=104, maneuver="west", density=1.2, time_limit_s=50.0,
                         visual="dusk", summary="roundabout, third exit (west), denser circulating traffic, dusk"),
 )
 
@@ -333,6 +340,23 @@ def _vehicle_classes():
             if self.speed < 0.0:  # IDM braking can overshoot below zero
                 self.speed = 0.0
 
+    class BrakingLeader(NPCVehicle):
+        """An NPC that drives like the others but brakes hard to a halt in seed-drawn windows ``stops``
+        (``[(t_start, t_end), ...]`` in seconds since the ego's start): a leader that must be watched."""
+
+        stops: tuple = ()
+        BRAKE = 4.5
+        clock = 0.0
+
+        def act(self, action=None) -> None:
+            super().act(action)
+            if any(t0 <= self.clock < t1 for t0, t1 in self.stops):
+                self.action["acceleration"] = -self.BRAKE if self.speed > 0.05 else 0.0
+
+        def step(self, dt: float) -> None:
+            super().step(dt)
+            self.clock += dt
+
     class HazardVehicle(Vehicle):
         """A broken-down car: never moves."""
 
@@ -419,7 +443,8 @@ def _vehicle_classes():
                 for i, j in zip(ii.tolist(), jj.tolist()):
                     vs[i].handle_collisions(self.objects[j], dt)
 
-    _CLASSES = {"npc": NPCVehicle, "hazard": HazardVehicle, "ego": EgoVehicle, "road": Road}
+    _CLASSES = {"npc": NPCVehicle, "hazard": HazardVehicle, "ego": EgoVehicle, "road": Road,
+                "leader": BrakingLeader}
     return _CLASSES
 
 
@@ -464,6 +489,41 @@ def _polyline(road, lanes: list[LaneIndex], s_begin: float, s_end: float) -> tup
         prev = seg
     allp = np.concatenate(pts)
     return allp[:, :2].copy(), allp[:, 2].copy(), starts
+
+
+def _start(spec: ScenarioSpec, rng: np.random.Generator, nominal: float, speed_factor: float) -> tuple[float, float]:
+    """(start position along the first lane, start speed) of the ego: nominal +- ``spec.start_jitter`` metres,
+    50-100 % of ``speed_factor * cruise_speed``."""
+    s0 = nominal + rng.uniform(-spec.start_jitter, spec.start_jitter)
+    return s0, spec.cruise_speed * speed_factor * rng.uniform(0.5, 1.0)
+
+
+def _add_leader(spec: ScenarioSpec, road, rng: np.random.Generator, ego, lane_index: LaneIndex, s_ego: float,
+                destination: str | None, yield_rule: Callable | None = None, route: list | None = None):
+    """Put a :class:`BrakingLeader` 18-30 m ahead of the ego on ``lane_index`` with ``spec.leader_stops``
+    emergency stops of 1-3 s, the first within 1.5-8 s, the next 4-12 s after the previous one ends.
+    ``route`` (lane indices) overrides the planned route to ``destination``."""
+    if spec.leader_stops <= 0:
+        return None
+    cls = _vehicle_classes()["leader"]
+    lead = cls.make_on_lane(road, lane_index, longitudinal=s_ego + rng.uniform(18.0, 30.0),
+                            speed=max(float(ego.speed), 3.0))
+    lead.target_speed = spec.cruise_speed * rng.uniform(0.85, 1.05)
+    stops, t = [], rng.uniform(1.5, 8.0)
+    for _ in range(spec.leader_stops):
+        d = rng.uniform(1.0, 3.0)
+        stops.append((t, t + d))
+        t += d + rng.uniform(4.0, 12.0)
+    lead.stops = tuple(stops)
+    if yield_rule is not None:
+        lead.yield_rule = yield_rule
+    if destination is not None:
+        lead.plan_route_to(destination)
+    if route is not None:
+        lead.route = list(route)
+    road.vehicles = [v for v in road.vehicles if v is ego or np.linalg.norm(v.position - lead.position) >= 10.0]
+    road.vehicles.append(lead)
+    return lead
 
 
 def _remove_near(road, ego, radius: float) -> None:
@@ -551,7 +611,7 @@ def _intersection_yield_rule(road) -> Callable:
                 lo = net.get_lane(ol)
                 if lo.length - lo.local_coordinates(o.position)[0] < 5.0 + 3.0 * max(o.speed, 0.0):
                     return d  # priority traffic less than ~3 s away
-            elif ol[:2] in minor and isinstance(o, ego_cls):
+            elif ol[:2] in minor and ol[:2] != li[:2] and isinstance(o, ego_cls):
                 lo = net.get_lane(ol)
                 if lo.length - lo.local_coordinates(o.position)[0] < 15.0 + 3.0 * max(o.speed, 0.0):
                     return d  # the ego is at the opposite line: let it go first (no two-way standoff)
@@ -584,13 +644,15 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     exit_corner = _INTERSECTION_EXITS[spec.maneuver]
     route_lanes = [("o0", "ir0", 0), ("ir0", f"il{exit_corner}", 0), (f"il{exit_corner}", f"o{exit_corner}", 0)]
     first = road.network.get_lane(route_lanes[0])
-    s0 = 55.0 + rng.uniform(-3, 3)  # 45 m before the junction
-    ego = cls["ego"](road, first.position(s0, 0.0), heading=first.heading_at(s0), speed=spec.cruise_speed * 0.8)
+    s0, v0 = _start(spec, rng, 55.0, 0.8)  # 45 m before the junction (+- jitter)
+    ego = cls["ego"](road, first.position(s0, 0.0), heading=first.heading_at(s0), speed=v0)
     road.vehicles.append(ego)
     _remove_near(road, ego, 22.0)
     # no traffic behind the ego on its own approach (it would only queue behind it)
     road.vehicles = [v for v in road.vehicles if v is ego or v.lane_index[:2] != ("o0", "ir0")]
-    poly, arc, starts = _polyline(road, route_lanes, s0, 45.0)
+    _add_leader(spec, road, rng, ego, route_lanes[0], s0, route_lanes[-1][1], yield_rule=rule)
+    # a long exit: a collision in the junction costs most of the route
+    poly, arc, starts = _polyline(road, route_lanes, s0, 90.0)
     zones = [{"enter": starts[1], "exit": starts[2], "stop": True}]  # stop sign on the minor road
 
     def step_spawner(road_, rng_) -> None:
@@ -618,8 +680,8 @@ _RING = {("se", "ex"), ("ex", "ee"), ("ee", "nx"), ("nx", "ne"), ("ne", "wx"), (
 _ROUNDABOUT_ENTRIES = {("ees", "ee"), ("nes", "ne"), ("wes", "we"), ("ses", "se")}
 
 
-def _roundabout_yield_rule(road) -> Callable:
-    """Entering NPCs give way to circulating traffic approaching their merge point."""
+def _roundabout_yield_rule(road, headway: float = 3.0) -> Callable:
+    """Entering NPCs give way to circulating traffic less than ``headway`` seconds from their merge point."""
     net = road.network
 
     def rule(v) -> float | None:
@@ -640,7 +702,7 @@ def _roundabout_yield_rule(road) -> Callable:
             if dist < 8.0:
                 return d
             vel = np.array([np.cos(o.heading), np.sin(o.heading)]) * o.speed
-            if dist < 6.0 + 3.0 * max(o.speed, 0.0) and float(rel @ vel) > 0:
+            if dist < 6.0 + headway * max(o.speed, 0.0) and float(rel @ vel) > 0:
                 return d
         return None
 
@@ -683,13 +745,17 @@ def _build_roundabout(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     ring_lanes, exit_lanes = _ROUNDABOUT_EXITS[spec.maneuver]
     route_lanes = [("ser", "ses", 0), ("ses", "se", 0)] + ring_lanes + exit_lanes
     first = road.network.get_lane(route_lanes[0])
-    s0 = 88.0 + rng.uniform(-3, 3)
-    ego = cls["ego"](road, first.position(s0, 0.0), heading=first.heading_at(s0), speed=spec.cruise_speed * 0.8)
+    s0, v0 = _start(spec, rng, 88.0, 0.8)
+    ego = cls["ego"](road, first.position(s0, 0.0), heading=first.heading_at(s0), speed=v0)
     road.vehicles.append(ego)
     _remove_near(road, ego, 22.0)
     road.vehicles = [v for v in road.vehicles if v is ego or v.lane_index[:2] not in {("ser", "ses"), ("ses", "se")}]
-    poly, arc, starts = _polyline(road, route_lanes, s0, 30.0)
-    enter = starts[2] - 4.0  # give-way line: before the circulating lane, not on it
+    # the leader accepts shorter gaps than other NPCs: with the 3 s rule it can wait at the entry for most of
+    # the run, and the ego behind it with it
+    _add_leader(spec, road, rng, ego, route_lanes[0], s0, exit_lanes[-1][1],
+                yield_rule=_roundabout_yield_rule(road, headway=1.6))
+    poly, arc, starts = _polyline(road, route_lanes, s0, 60.0)
+    enter = starts[2] - 6.0  # give-way line: before the circulating lane, with room for a creeping front bumper
     zones = [{"enter": enter, "exit": enter + 18.0}]
 
     def step_spawner(road_, rng_) -> None:
@@ -770,7 +836,7 @@ def _build_merge(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     barrier = Obstacle(road, lbc.position(lbc.length, 0))
     road.objects.append(barrier)
     right = spec.lanes - 1
-    s0 = 90.0 + rng.uniform(-3, 3)
+    s0, v0 = _start(spec, rng, 120.0, 0.9)
     first = net.get_lane(("j", "k", 0))
     lo, hi = spec.traffic_speed
     ego_x = first.position(s0, 0)[0]
@@ -784,11 +850,15 @@ def _build_merge(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
             _spawn_npc(road, rng, (*edge, lane_id), lane.local_coordinates(np.array([x, 0.0]))[0],
                        rng.uniform(lo, hi) * slow, "d", min_gap=10.0, yield_rule=courtesy)
             x += rng.uniform(24.0, 40.0) / spec.density
-    ego = cls["ego"](road, first.position(s0, 0.0), heading=first.heading_at(s0), speed=spec.cruise_speed * 0.9)
+    ego = cls["ego"](road, first.position(s0, 0.0), heading=first.heading_at(s0), speed=v0)
     road.vehicles.append(ego)
     courtesy.ego_holder["ego"] = ego
+    # on the ramp: it merges first (at the start of the acceleration lane, traffic brakes for it), braking on the way
+    _add_leader(spec, road, rng, ego, ("j", "k", 0), s0, None,
+                route=[("k", "b", 0), ("b", "c", right), ("c", "d", right)])
     route_lanes = [("j", "k", 0), ("k", "b", 0), ("b", "c", right), ("c", "d", right)]
-    poly, arc, starts = _polyline(road, route_lanes, s0, 70.0)
+    # a long run-out after the merge: a collision while merging costs most of the route
+    poly, arc, starts = _polyline(road, route_lanes, s0, 140.0)
     plan = [("j", "k", 0), ("k", "b", 0), ramp_lane]
 
     def step_spawner(road_, rng_) -> None:
@@ -814,7 +884,7 @@ def _build_highway(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
                                             nodes_str=("0", "1"))
     road = cls["road"](network=net, np_random=rng, record_history=False)
     ego_lane_id = 1
-    x0 = 100.0 + rng.uniform(-3, 3)
+    x0, v0 = _start(spec, rng, 100.0, 0.75)
     lo, hi = spec.traffic_speed
     hazard_x = []
     for h in range(spec.hazards):
@@ -839,8 +909,9 @@ def _build_highway(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
 
     fill(road, rng, x0)
     lane = net.get_lane(("0", "1", ego_lane_id))
-    ego = cls["ego"](road, lane.position(x0, 0.0), heading=0.0, speed=spec.cruise_speed * 0.75)
+    ego = cls["ego"](road, lane.position(x0, 0.0), heading=0.0, speed=v0)
     road.vehicles.append(ego)
+    _add_leader(spec, road, rng, ego, ("0", "1", ego_lane_id), x0, None)
     route_lanes = [("0", "1", ego_lane_id)]
     poly, arc, starts = _polyline(road, route_lanes, x0, x0 + 360.0)
 

@@ -1,0 +1,183 @@
+"""The trivial-policy floor of the embedded driving backend: what policies that ignore the observation score.
+
+A scenario can only tell methods apart if driving it well needs the frames. This module drives every
+scenario with the expert and with *blind* policies (their controls depend only on the step index and their own
+random generator, never on the observation), all on the evaluation seeds (400, 401, ...), and scores them with
+the task's driving score. ``scripts/driving_floor.py`` prints the table kept in ``docs/driving.md``, and
+``tests/driving/test_embedded_floor.py`` checks the floor (blind <= :data:`FLOOR_MAX`, expert >=
+:data:`EXPERT_MIN`) at a few runs.
+
+Blind policies are simulated without rendering (frames do not change the dynamics), so the table is cheap.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from . import EVAL_START_SEED
+from .env import ACTION_DIM, EmbeddedDrivingEnv, decode_policy_output
+from .scenarios import ScenarioSpec
+
+#: The most a blind policy may score (mean driving score over the runs of a scenario).
+FLOOR_MAX = 30.0
+#: The least the expert must score on every scenario.
+EXPERT_MIN = 90.0
+#: Seed offset of the demonstration whose actions the open-loop replay plays back (another seed's run).
+REPLAY_SEED_OFFSET = 1000
+
+#: A blind controller: (step index, generator) -> raw 7-vector (decoded like a policy output).
+BlindFn = Callable[[int, np.random.Generator], np.ndarray]
+
+
+def _ctl(throttle: float = 0.0, steer: float = 0.0, brake: float = 0.0) -> np.ndarray:
+    a = np.zeros(ACTION_DIM, dtype=np.float32)
+    a[0], a[1], a[2] = throttle, steer, brake
+    return a
+
+
+def constant(throttle: float, steer: float = 0.0) -> BlindFn:
+    """Constant throttle and steer, no brake."""
+    return lambda t, rng: _ctl(throttle, steer)
+
+
+def uniform_random() -> BlindFn:
+    """Uniform raw outputs: throttle U[0,1], steer U[-1,1], brake U[0,1] (full brake 20 % of the steps)."""
+    return lambda t, rng: _ctl(rng.uniform(0, 1), rng.uniform(-1, 1), rng.uniform(0, 1))
+
+
+def always_brake() -> BlindFn:
+    return lambda t, rng: _ctl(0.0, 0.0, 1.0)
+
+
+def pulses(throttle: float = 0.7, on_steps: int = 10, off_steps: int = 10) -> BlindFn:
+    """Throttle for ``on_steps``, then full brake for ``off_steps``, repeated (stop-and-go without looking)."""
+    period = on_steps + off_steps
+    return lambda t, rng: _ctl(throttle) if t % period < on_steps else _ctl(0.0, 0.0, 1.0)
+
+
+def go_stop_go(throttle: float = 0.5, stop_at: int = 40, stop_for: int = 40) -> BlindFn:
+    """Throttle, a full-brake halt at a fixed time (a blind 'stop at the line'), then throttle again."""
+    return lambda t, rng: _ctl(0.0, 0.0, 1.0) if stop_at <= t < stop_at + stop_for else _ctl(throttle)
+
+
+def random_constant_steer(throttle: float = 0.5, max_steer: float = 0.05) -> BlindFn:
+    """A constant throttle and a constant small steer drawn once per run (the first call's draw is kept)."""
+    state: dict[str, float] = {}
+
+    def fn(t: int, rng: np.random.Generator) -> np.ndarray:
+        if t == 0 or "s" not in state:
+            state["s"] = float(rng.uniform(-max_steer, max_steer))
+        return _ctl(throttle, state["s"])
+
+    return fn
+
+
+@dataclass(frozen=True)
+class FloorPolicy:
+    """A named policy of the floor table: ``kind`` is ``expert``, ``replay`` (open-loop expert actions of
+    seed + :data:`REPLAY_SEED_OFFSET`), ``route-steer`` (the expert's steering with a constant throttle: blind
+    only longitudinally, shown for reference) or ``blind`` (``make()`` gives a fresh :data:`BlindFn`)."""
+
+    name: str
+    kind: str
+    make: Callable[[], BlindFn] | None = None
+    throttle: float = 0.0
+
+    @property
+    def blind(self) -> bool:
+        """Whether the policy ignores the observation and the state entirely (the floor applies)."""
+        return self.kind in ("blind", "replay")
+
+
+def default_policies() -> list[FloorPolicy]:
+    """The policies of the committed floor table."""
+    return [
+        FloorPolicy("expert", "expert"),
+        FloorPolicy("throttle 0.3", "blind", lambda: constant(0.3)),
+        FloorPolicy("throttle 0.6", "blind", lambda: constant(0.6)),
+        FloorPolicy("throttle 1.0", "blind", lambda: constant(1.0)),
+        FloorPolicy("uniform random", "blind", uniform_random),
+        FloorPolicy("always brake", "blind", always_brake),
+        FloorPolicy("expert replay (other seed)", "replay"),
+        FloorPolicy("throttle pulses 1 s on / 1 s brake", "blind", lambda: pulses(0.7, 10, 10)),
+        FloorPolicy("go 4 s, brake 4 s, go", "blind", lambda: go_stop_go(0.5, 40, 40)),
+        FloorPolicy("throttle 0.5, random constant steer", "blind", lambda: random_constant_steer(0.5, 0.05)),
+        FloorPolicy("route steer, throttle 0.4 (reference)", "route-steer", throttle=0.4),
+    ]
+
+
+def expert_controls(spec: ScenarioSpec, seed: int) -> np.ndarray:
+    """The expert's controls ``(T, 7)`` on ``spec`` with environment seed ``seed`` (no rendering)."""
+    from .expert import ExpertDriver
+
+    env = EmbeddedDrivingEnv(spec, render=False)
+    env.reset(seed)
+    expert = ExpertDriver(env)
+    out = []
+    while not env.done:
+        c = expert.act()
+        out.append(c)
+        env.step(c)
+    return np.stack(out)
+
+
+def run_floor_policy(policy: FloorPolicy, spec: ScenarioSpec, seed: int) -> dict[str, Any]:
+    """One route run of ``policy`` on ``spec`` with environment seed ``seed``: the RouteRun, steps, wall time."""
+    from .expert import ExpertDriver
+
+    t0 = time.perf_counter()
+    env = EmbeddedDrivingEnv(spec, render=False)
+    env.reset(seed)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, spec.route_id, 99]))
+    if policy.kind == "replay":
+        tape = expert_controls(spec, seed + REPLAY_SEED_OFFSET)
+    expert = ExpertDriver(env) if policy.kind in ("expert", "route-steer") else None
+    fn = policy.make() if policy.make is not None else None
+    while not env.done:
+        t = env.steps
+        if policy.kind == "expert":
+            control = expert.act()
+        elif policy.kind == "route-steer":
+            control = _ctl(policy.throttle, float(expert.act()[1]))
+        elif policy.kind == "replay":
+            control = tape[t] if t < len(tape) else _ctl(0.0, 0.0, 1.0)
+        else:
+            control = decode_policy_output(fn(t, rng))
+        env.step(control)
+    return {"route_run": env.route_run(), "steps": env.steps, "wall_s": time.perf_counter() - t0}
+
+
+def floor_table(specs: Sequence[ScenarioSpec], policies: Sequence[FloorPolicy], runs: int,
+                start_seed: int = EVAL_START_SEED, progress: bool = False) -> dict[str, dict[str, list[float]]]:
+    """policy name -> scenario key -> driving scores of ``runs`` runs (seeds ``start_seed`` + r)."""
+    out: dict[str, dict[str, list[float]]] = {}
+    for pol in policies:
+        for spec in specs:
+            scores = []
+            for r in range(runs):
+                res = run_floor_policy(pol, spec, start_seed + r)
+                scores.append(float(res["route_run"].driving_score))
+            out.setdefault(pol.name, {})[spec.key] = scores
+            if progress:
+                print(f"[floor] {pol.name:40s} {spec.key:20s} DS {np.mean(scores):6.1f} "
+                      f"({', '.join(f'{s:.0f}' for s in scores)})", flush=True)
+    return out
+
+
+def floor_violations(table: dict[str, dict[str, list[float]]], policies: Sequence[FloorPolicy]) -> list[str]:
+    """Cells that break the floor: a blind policy's mean above :data:`FLOOR_MAX`, or the expert's below
+    :data:`EXPERT_MIN` (reference rows are not checked). Empty when the floor holds."""
+    out = []
+    for pol in policies:
+        for key, scores in table.get(pol.name, {}).items():
+            m = float(np.mean(scores))
+            if pol.kind == "expert" and m < EXPERT_MIN:
+                out.append(f"expert scores {m:.1f} < {EXPERT_MIN:g} on {key}")
+            elif pol.blind and m > FLOOR_MAX:
+                out.append(f"blind policy {pol.name!r} scores {m:.1f} > {FLOOR_MAX:g} on {key}")
+    return out

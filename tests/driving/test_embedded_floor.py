@@ -1,0 +1,70 @@
+"""The trivial-policy floor of the embedded driving backend: blind policies score low, the expert high.
+
+The default test drives every scenario (seen and unseen) with a few blind policies at 2 runs each; the slow one
+runs the committed table's policies (``scripts/driving_floor.py``) at 3 runs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gabril_bench.driving.embedded.floor import (
+    EXPERT_MIN,
+    FLOOR_MAX,
+    FloorPolicy,
+    constant,
+    default_policies,
+    floor_table,
+    floor_violations,
+    go_stop_go,
+)
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+
+def _all_specs():
+    from gabril_bench.driving.embedded.scenarios import scenarios
+
+    return list(scenarios("seen")) + list(scenarios("unseen"))
+
+
+def test_violations_are_reported():
+    """The check itself can fail: a blind policy above the floor and an expert below its minimum are named."""
+    pols = [FloorPolicy("expert", "expert"), FloorPolicy("throttle 0.6", "blind", lambda: constant(0.6)),
+            FloorPolicy("route steer", "route-steer", throttle=0.4)]
+    table = {"expert": {"seen-merge": [95.0, 80.0]}, "throttle 0.6": {"seen-merge": [40.0, 30.0]},
+             "route steer": {"seen-merge": [99.0, 99.0]}}
+    bad = floor_violations(table, pols)
+    assert len(bad) == 2
+    assert any("throttle 0.6" in b and "35.0" in b for b in bad)
+    assert any("expert" in b and "87.5" in b for b in bad)
+    table["expert"]["seen-merge"] = [95.0, 95.0]
+    table["throttle 0.6"]["seen-merge"] = [20.0, 30.0]
+    assert floor_violations(table, pols) == []  # the reference row (route steer) is not held to the floor
+
+
+def test_blind_policies_stay_below_the_floor():
+    pytest.importorskip("highway_env")
+    import torch
+
+    torch.set_num_threads(1)
+    pols = [FloorPolicy("throttle 0.6", "blind", lambda: constant(0.6)),
+            FloorPolicy("go 4 s, brake 4 s, go", "blind", lambda: go_stop_go(0.5, 40, 40)),
+            FloorPolicy("expert replay (other seed)", "replay")]
+    table = floor_table(_all_specs(), pols, runs=2)
+    assert floor_violations(table, pols) == []
+    for name, cells in table.items():
+        assert max(np.mean(v) for v in cells.values()) <= FLOOR_MAX, name
+
+
+@pytest.mark.slow
+def test_committed_floor_at_three_runs():
+    pytest.importorskip("highway_env")
+    import torch
+
+    torch.set_num_threads(1)
+    pols = default_policies()
+    table = floor_table(_all_specs(), pols, runs=3)
+    assert floor_violations(table, pols) == []
+    assert min(np.mean(v) for v in table["expert"].values()) >= EXPERT_MIN
