@@ -156,7 +156,13 @@ def training_samples(ident: dict[str, Any], budget) -> float | None:
     if ident.get("source") == "synthetic" and "max_steps" in ident:  # Atari
         return 0.95 * ident["episodes"] * ident["max_steps"]
     if ident.get("source") == "synthetic" and "episodes_per_route" in ident:  # embedded driving
-        return 0.95 * ident["episodes_per_route"] * len(ident.get("train_routes", [1])) * ident["max_demo_steps"]
+        cap = ident.get("max_demo_steps")
+        if cap is None:  # whole routes (quick and paper budgets): at most each route's step limit
+            from ..driving.embedded.scenarios import BY_ROUTE_ID
+
+            cap = max((BY_ROUTE_ID[r].max_steps for r in ident.get("train_routes", []) if r in BY_ROUTE_ID),
+                      default=500)
+        return 0.95 * ident["episodes_per_route"] * len(ident.get("train_routes", [1])) * cap
     if ident.get("source") == "real" and ident.get("bytes"):
         return 0.95 * ident["bytes"] / (84 * 84)  # uint8 84x84 frames dominate a GABRIL Atari file
     return None

@@ -78,6 +78,7 @@ class ScenarioSpec:
             at 50-100 % of its nominal speed, so that open-loop steering or speed profiles miss the route.
         leader_stops: emergency stops of a leader placed ahead of the ego on its route, at seed-drawn times
             (0: no such leader). Driving blind into it is a rear-end collision.
+        leader_gap: (low, high) metres between the ego and that leader at the start.
     """
 
     name: str
@@ -97,6 +98,7 @@ class ScenarioSpec:
     time_limit_s: float = 40.0
     start_jitter: float = 15.0
     leader_stops: int = 0
+    leader_gap: tuple[float, float] = (18.0, 30.0)
 
     @property
     def key(self) -> str:
@@ -105,6 +107,7 @@ class ScenarioSpec:
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["traffic_speed"] = list(self.traffic_speed)
+        d["leader_gap"] = list(self.leader_gap)
         return d
 
     def fingerprint(self) -> str:
@@ -124,12 +127,12 @@ _SEEN = (
                  leader_stops=2),
     ScenarioSpec("merge", "seen", 102, 202,
                  "on-ramp merge into slow two-lane traffic before the ramp ends",
-                 "MergerIntoSlowTrafficV2", lanes=2, density=1.3, traffic_speed=(11.0, 15.0), cruise_speed=14.0,
-                 time_limit_s=45.0, leader_stops=3),
+                 "MergerIntoSlowTrafficV2", lanes=2, density=1.6, traffic_speed=(11.0, 15.0), cruise_speed=15.0,
+                 time_limit_s=45.0, leader_stops=2),
     ScenarioSpec("highway", "seen", 103, 203,
                  "three-lane road: follow, overtake slow traffic, pass a broken-down car in the ego lane",
                  "HazardAtSideLane / AccidentTwoWays / ParkingCutIn", lanes=3, density=1.0,
-                 traffic_speed=(13.0, 19.0), cruise_speed=22.0, hazards=2, time_limit_s=40.0, leader_stops=3),
+                 traffic_speed=(13.0, 19.0), cruise_speed=22.0, hazards=2, time_limit_s=40.0),
     ScenarioSpec("roundabout", "seen", 104, 204,
                  "two-lane roundabout: yield to circulating traffic, second exit (north)",
                  "junction yielding / turn encounters", maneuver="north", density=1.0, traffic_speed=(8.0, 10.0),
@@ -140,8 +143,8 @@ _UNSEEN = (
     dataclasses.replace(_SEEN[0], split="unseen", route_id=201, paired_with=101, maneuver="left", density=0.5, time_limit_s=65.0,
                         visual="night",
                         summary="unsignalised junction, left turn across oncoming traffic, night"),
-    dataclasses.replace(_SEEN[1], split="unseen", route_id=202, paired_with=102, lanes=3, density=1.6,
-                        traffic_speed=(13.0, 17.0), cruise_speed=16.0, visual="rain",
+    dataclasses.replace(_SEEN[1], split="unseen", route_id=202, paired_with=102, lanes=3, density=2.0,
+                        traffic_speed=(13.0, 17.0), cruise_speed=18.0, visual="rain",
                         summary="on-ramp merge into denser, faster three-lane traffic, rain"),
     dataclasses.replace(_SEEN[2], split="unseen", route_id=203, paired_with=103, lanes=4, density=1.4, hazards=2,
                         visual="fog", scaling=3.2,
@@ -500,13 +503,13 @@ def _start(spec: ScenarioSpec, rng: np.random.Generator, nominal: float, speed_f
 
 def _add_leader(spec: ScenarioSpec, road, rng: np.random.Generator, ego, lane_index: LaneIndex, s_ego: float,
                 destination: str | None, yield_rule: Callable | None = None, route: list | None = None):
-    """Put a :class:`BrakingLeader` 18-30 m ahead of the ego on ``lane_index`` with ``spec.leader_stops``
+    """Put a :class:`BrakingLeader` ``spec.leader_gap`` m ahead of the ego on ``lane_index`` with ``spec.leader_stops``
     emergency stops of 1-3 s, the first within 1.5-8 s, the next 4-12 s after the previous one ends.
     ``route`` (lane indices) overrides the planned route to ``destination``."""
     if spec.leader_stops <= 0:
         return None
     cls = _vehicle_classes()["leader"]
-    lead = cls.make_on_lane(road, lane_index, longitudinal=s_ego + rng.uniform(18.0, 30.0),
+    lead = cls.make_on_lane(road, lane_index, longitudinal=s_ego + rng.uniform(*spec.leader_gap),
                             speed=max(float(ego.speed), 3.0))
     lead.target_speed = spec.cruise_speed * rng.uniform(0.85, 1.05)
     stops, t = [], rng.uniform(1.5, 8.0)
@@ -887,9 +890,13 @@ def _build_highway(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     x0, v0 = _start(spec, rng, 100.0, 0.75)
     lo, hi = spec.traffic_speed
     hazard_x = []
+    # broken-down cars at seed-drawn places: the first in the ego lane 70-170 m ahead, each next one 70-120 m
+    # further in another lane (so that no fixed lane-change plan passes them all)
+    hx, lane_id = x0, ego_lane_id
     for h in range(spec.hazards):
-        lane_id = ego_lane_id if h == 0 else int((ego_lane_id + 1 + rng.integers(spec.lanes - 1)) % spec.lanes)
-        hx = x0 + (115.0 if h == 0 else 230.0) + rng.uniform(0, 30)
+        if h > 0:
+            lane_id = int((lane_id + 1 + rng.integers(spec.lanes - 1)) % spec.lanes)
+        hx = hx + (rng.uniform(70.0, 170.0) if h == 0 else rng.uniform(70.0, 120.0))
         lane = net.get_lane(("0", "1", lane_id))
         hv = cls["hazard"](road, lane.position(hx, 0.0), heading=0.0, speed=0.0)
         road.vehicles.append(hv)
