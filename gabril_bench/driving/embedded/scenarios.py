@@ -123,7 +123,7 @@ _SEEN = (
     ScenarioSpec("intersection", "seen", 101, 201,
                  "unsignalised junction, straight on from the minor road, yield to crossing traffic",
                  "VanillaNonSignalizedTurnEncounterStopsign / BlockedIntersection / CrossingBicycleFlow",
-                 maneuver="straight", density=1.2, traffic_speed=(8.0, 10.0), cruise_speed=9.0, time_limit_s=50.0,
+                 maneuver="straight", density=1.2, traffic_speed=(8.0, 10.0), cruise_speed=9.0, time_limit_s=55.0,
                  leader_stops=2),
     ScenarioSpec("merge", "seen", 102, 202,
                  "on-ramp merge into slow two-lane traffic before the ramp ends",
@@ -146,7 +146,7 @@ _UNSEEN = (
     dataclasses.replace(_SEEN[1], split="unseen", route_id=202, paired_with=102, lanes=3, density=2.0,
                         traffic_speed=(13.0, 17.0), cruise_speed=18.0, visual="rain",
                         summary="on-ramp merge into denser, faster three-lane traffic, rain"),
-    dataclasses.replace(_SEEN[2], split="unseen", route_id=203, paired_with=103, lanes=4, density=1.4, hazards=2,
+    dataclasses.replace(_SEEN[2], split="unseen", route_id=203, paired_with=103, lanes=4, density=1.2, hazards=2,
                         visual="fog", scaling=3.2,
                         summary="four-lane road, denser traffic, two broken-down cars, fog, zoomed-out view"),
     dataclasses.replace(_SEEN[3], split="unseen", route_id=204, paired_with=104, maneuver="west", density=1.2, time_limit_s=50.0,
@@ -589,8 +589,9 @@ def _stop_distance(v, lane) -> float:
     return lane.length - s - v.LENGTH / 2
 
 
-def _intersection_yield_rule(road) -> Callable:
-    """Minor-road NPCs (south/north approaches) give way to priority (west-east) traffic and to the junction."""
+def _intersection_yield_rule(road, headway: float = 3.0, junction_radius: float = 30.0) -> Callable:
+    """Minor-road NPCs (south/north approaches) give way to priority (west-east) traffic less than ``headway``
+    seconds from the junction and to vehicles in the junction within ``junction_radius`` metres."""
     net = road.network
     minor = {("o0", "ir0"), ("o2", "ir2")}
     major = {("o1", "ir1"), ("o3", "ir3")}
@@ -608,11 +609,11 @@ def _intersection_yield_rule(road) -> Callable:
             ol = getattr(o, "lane_index", None)
             if o is v or ol is None:
                 continue
-            if ol[0].startswith("ir") and np.linalg.norm(o.position - v.position) < 30.0:
+            if ol[0].startswith("ir") and np.linalg.norm(o.position - v.position) < junction_radius:
                 return d  # someone is in the junction
             if ol[:2] in major:
                 lo = net.get_lane(ol)
-                if lo.length - lo.local_coordinates(o.position)[0] < 5.0 + 3.0 * max(o.speed, 0.0):
+                if lo.length - lo.local_coordinates(o.position)[0] < 5.0 + headway * max(o.speed, 0.0):
                     return d  # priority traffic less than ~3 s away
             elif ol[:2] in minor and ol[:2] != li[:2] and isinstance(o, ego_cls):
                 lo = net.get_lane(ol)
@@ -653,7 +654,9 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     _remove_near(road, ego, 22.0)
     # no traffic behind the ego on its own approach (it would only queue behind it)
     road.vehicles = [v for v in road.vehicles if v is ego or v.lane_index[:2] != ("o0", "ir0")]
-    _add_leader(spec, road, rng, ego, route_lanes[0], s0, route_lanes[-1][1], yield_rule=rule)
+    # the leader accepts shorter gaps than other NPCs: with their rule it can wait at the line for most of the run
+    _add_leader(spec, road, rng, ego, route_lanes[0], s0, route_lanes[-1][1],
+                yield_rule=_intersection_yield_rule(road, headway=2.0, junction_radius=15.0))
     # a long exit: a collision in the junction costs most of the route
     poly, arc, starts = _polyline(road, route_lanes, s0, 90.0)
     zones = [{"enter": starts[1], "exit": starts[2], "stop": True}]  # stop sign on the minor road
