@@ -25,8 +25,8 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from gabril_bench.driving.embedded.floor import (EXPERT_MIN, FLOOR_MAX, default_policies, floor_table,
-                                                     floor_violations)
+    from gabril_bench.driving.embedded.floor import (EXPERT_MIN, FLOOR_MAX, KNOWN_VIOLATIONS, default_policies,
+                                                     floor_table, floor_violations)
     from gabril_bench.driving.embedded.scenarios import SCENARIOS, scenarios
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -54,8 +54,9 @@ def main(argv: list[str] | None = None) -> int:
         label = pol.name if pol.blind or pol.kind == "expert" else f"*{pol.name}*"
         print(f"| {label} | " + " | ".join(cells) + f" | {'min ' if pol.kind == 'expert' else ''}{worst:.1f} |")
     bad = floor_violations(table, policies)
+    new = floor_violations(table, policies, skip=KNOWN_VIOLATIONS)
     print(f"\nFloor (blind <= {FLOOR_MAX:g}, expert >= {EXPERT_MIN:g}): {'holds' if not bad else 'VIOLATED'}"
-          + "".join(f"\n- {b}" for b in bad))
+          + "".join(f"\n- {b}{'' if b in new else ' (known: floor.KNOWN_VIOLATIONS)'}" for b in bad))
     return 0 if not bad else 1
 
 

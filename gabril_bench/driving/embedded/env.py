@@ -272,23 +272,38 @@ def _rain_streaks(surf, rng: np.random.Generator) -> None:
 _FOG_BLEND: dict[tuple[int, int], np.ndarray] = {}
 
 
+_PP_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _post_factors(visual: str, ego_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel (gain, offset) of the night and fog conditions; they depend only on the frame geometry, so
+    they are computed once, not per frame (the same float32 arithmetic as before)."""
+    key = (visual, float(ego_px[0]), float(ego_px[1]))
+    if key not in _PP_CACHE:
+        yy, xx = np.mgrid[0:FRAME_H, 0:FRAME_W]
+        if visual == "night":  # dark scene, brighter pool in front of the ego (headlights)
+            d2 = ((xx - ego_px[0]) / 90.0) ** 2 + ((yy - ego_px[1]) / 70.0) ** 2
+            gain = 0.28 + 0.35 * np.exp(-d2)[..., None]
+            _PP_CACHE[key] = (gain, np.array([0.9, 0.95, 1.15], dtype=np.float32))
+        else:  # fog: contrast falls off with the distance from the ego
+            d = np.sqrt((xx - ego_px[0]) ** 2 + (yy - ego_px[1]) ** 2) / 160.0
+            a = np.clip(0.25 + 0.55 * d, 0.0, 0.85)[..., None]
+            _PP_CACHE[key] = ((1 - a), 205.0 * a)
+    return _PP_CACHE[key]
+
+
 def _post_process(img: np.ndarray, visual: str, ego_px: np.ndarray) -> np.ndarray:
     if visual == "clear":
         return img
     f = img.astype(np.float32)
     if visual == "night":
-        # dark scene, brighter pool in front of the ego (headlights)
-        yy, xx = np.mgrid[0:FRAME_H, 0:FRAME_W]
-        d2 = ((xx - ego_px[0]) / 90.0) ** 2 + ((yy - ego_px[1]) / 70.0) ** 2
-        gain = 0.28 + 0.35 * np.exp(-d2)[..., None]
-        f = f * gain * np.array([0.9, 0.95, 1.15], dtype=np.float32)
+        gain, tint = _post_factors(visual, ego_px)
+        f = f * gain * tint
     elif visual == "rain":
         f = f * 0.82 + 12.0
     elif visual == "fog":
-        yy, xx = np.mgrid[0:FRAME_H, 0:FRAME_W]
-        d = np.sqrt((xx - ego_px[0]) ** 2 + (yy - ego_px[1]) ** 2) / 160.0
-        a = np.clip(0.25 + 0.55 * d, 0.0, 0.85)[..., None]
-        f = f * (1 - a) + 205.0 * a
+        keep, add = _post_factors(visual, ego_px)
+        f = f * keep + add
     elif visual == "dusk":
         f = f * np.array([0.95, 0.78, 0.62], dtype=np.float32) + np.array([18.0, 6.0, 0.0], dtype=np.float32)
     elif visual == "inverted":

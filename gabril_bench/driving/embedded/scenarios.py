@@ -146,7 +146,7 @@ _UNSEEN = (
     dataclasses.replace(_SEEN[1], split="unseen", route_id=202, paired_with=102, lanes=3, density=2.0,
                         traffic_speed=(13.0, 17.0), cruise_speed=18.0, visual="rain",
                         summary="on-ramp merge into denser, faster three-lane traffic, rain"),
-    dataclasses.replace(_SEEN[2], split="unseen", route_id=203, paired_with=103, lanes=4, density=1.2, hazards=2,
+    dataclasses.replace(_SEEN[2], split="unseen", route_id=203, paired_with=103, lanes=4, density=1.4, hazards=2,
                         visual="fog", scaling=3.2,
                         summary="four-lane road, denser traffic, two broken-down cars, fog, zoomed-out view"),
     dataclasses.replace(_SEEN[3], split="unseen", route_id=204, paired_with=104, maneuver="west", density=1.2, time_limit_s=50.0,
