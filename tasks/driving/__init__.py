@@ -21,16 +21,16 @@ SCENARIOS = ("intersection", "merge", "highway", "roundabout")
 SPLITS = ("seen", "unseen")
 
 _SUMMARY = {
-    "intersection": "unsignalised junction from the minor road: stop sign, then yield to crossing traffic",
+    "intersection": "unsignalised junction from the minor road behind a braking leader: stop sign, then yield",
     "merge": "on-ramp merge into slow traffic before the ramp ends",
-    "highway": "multi-lane road: follow, overtake, pass a broken-down car",
+    "highway": "multi-lane road: follow, overtake, pass broken-down cars placed per seed",
     "roundabout": "enter a roundabout yielding to circulating traffic, take the assigned exit",
     "mixed": "all four scenarios (one model trained on every seen route)",
 }
 _UNSEEN_NOTE = {
     "intersection": "left turn across oncoming traffic, night",
     "merge": "three-lane main road, denser faster traffic, rain",
-    "highway": "four lanes, denser traffic, two broken-down cars, fog, zoomed-out view",
+    "highway": "four lanes, denser traffic, fog, zoomed-out view",
     "roundabout": "third exit, denser traffic, dusk",
     "mixed": "held-out layouts, densities and visual conditions",
 }

@@ -162,7 +162,7 @@ class EmbeddedDrivingTask:
         budget's count (:meth:`eval_rows`), so each split gets the budget's episodes.
 
         One batched policy call per step over up to 8 simultaneous runs. ``max_steps`` caps each run (default:
-        the route's own timeout, 35-45 s of simulated time at 10 Hz).
+        the route's own timeout, 40-65 s of simulated time at 10 Hz).
         """
         from gabril_bench.driving.embedded.evaluate import route_runs_for, run_policy, to_episode_results
 

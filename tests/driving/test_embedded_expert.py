@@ -53,7 +53,10 @@ def test_expert_stops_and_yields_at_the_junction():
 
 
 def test_running_the_stop_sign_is_an_infraction():
-    spec = get_scenario("intersection", "seen")
+    import dataclasses
+
+    # without the braking leader, which a blind throttle rear-ends before the line
+    spec = dataclasses.replace(get_scenario("intersection", "seen"), leader_stops=0)
     env = EmbeddedDrivingEnv(spec, render=False)
     env.reset(400)
     while not env.done and env.stats.progress < 70:

@@ -44,7 +44,8 @@ def test_unseen_variants_differ_as_documented():
     s, u = get_scenario("merge", "seen"), get_scenario("merge", "unseen")
     assert (s.lanes, u.lanes) == (2, 3) and u.density > s.density and u.visual == "rain"
     s, u = get_scenario("highway", "seen"), get_scenario("highway", "unseen")
-    assert (s.lanes, u.lanes) == (3, 4) and (s.hazards, u.hazards) == (1, 2) and u.scaling < s.scaling
+    assert (s.lanes, u.lanes) == (3, 4) and (s.hazards, u.hazards) == (2, 2) and u.scaling < s.scaling
+    assert u.density > s.density and u.visual == "fog"
     s, u = get_scenario("roundabout", "seen"), get_scenario("roundabout", "unseen")
     assert (s.maneuver, u.maneuver) == ("north", "west") and u.visual == "dusk"
     with pytest.raises(ValueError, match="scenarios"):

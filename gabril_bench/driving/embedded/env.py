@@ -13,7 +13,7 @@ then mapped onto highway-env's kinematic bicycle model (``Vehicle.action = {acce
 * ``manual_gear_shift`` and ``gear`` have no effect (the official agent forces manual shifting off).
 
 **Time.** The policy acts at ``POLICY_HZ`` = 10 Hz; traffic and ego are integrated at 20 Hz (2 sub-steps).
-A route run lasts at most ``ScenarioSpec.time_limit_s`` (35-40 s: 350-400 steps).
+A route run lasts at most ``ScenarioSpec.time_limit_s`` (40-65 s: 400-650 steps).
 
 **Frames.** 180 x 320 RGB, drawn with highway-env's lane and vehicle graphics over a drivable-area layer
 (asphalt on grass). The view is top-down in the ego's frame and *forward-looking*, a stand-in for the front

@@ -20,14 +20,19 @@ The **seen** split is the setting of the training demonstrations (evaluated on n
 official "start seed for test"). The **unseen** split pairs every seen scenario with a held-out variant, as the
 paper pairs every seen route with an unseen route of the same scenario type in another town and weather:
 
-* ``intersection``: a left turn across oncoming traffic instead of straight on (gaps needed in both directions), ``night``.
+* ``intersection``: a left turn across oncoming traffic instead of straight on (gaps needed in both directions),
+  sparser traffic and 65 s, ``night``.
 * ``merge``: a three-lane main road (two in the seen variant), denser and faster traffic, ``rain``.
-* ``highway``: four lanes (three seen), denser traffic, two broken-down cars, ``fog`` and a zoomed-out
+* ``highway``: four lanes (three seen), denser traffic, ``fog`` and a zoomed-out
   rendering (3.2 px/m instead of 4.0).
-* ``roundabout``: the third exit (west, three quarters round) instead of the second (north), denser
+* ``roundabout``: the third exit (west, three quarters round) instead of the second (north), 20 % denser
   circulating traffic, ``dusk`` (another road palette and a warm tint).
 
 Route ids are ours (Bench2Drive ids belong to CARLA towns): 101-104 seen, 201-204 unseen.
+
+Every scenario needs the observation (the trivial-policy floor, :mod:`.floor`): the ego's start is jittered
+per seed, braking leaders (intersection, merge, roundabout) halt at seed-drawn times, the highway's broken-down
+cars are placed per seed, and routes run on well past the conflict.
 """
 
 from __future__ import annotations
