@@ -25,8 +25,14 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from gabril_bench.driving.embedded.floor import (EXPERT_MIN, FLOOR_MAX, KNOWN_VIOLATIONS, default_policies,
-                                                     floor_table, floor_violations)
+    from gabril_bench.driving.embedded.floor import (
+        EXPERT_MIN,
+        FLOOR_MAX,
+        KNOWN_VIOLATIONS,
+        default_policies,
+        floor_table,
+        floor_violations,
+    )
     from gabril_bench.driving.embedded.scenarios import SCENARIOS, scenarios
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
