@@ -13,7 +13,7 @@ then mapped onto highway-env's kinematic bicycle model (``Vehicle.action = {acce
 * ``manual_gear_shift`` and ``gear`` have no effect (the official agent forces manual shifting off).
 
 **Time.** The policy acts at ``POLICY_HZ`` = 10 Hz; traffic and ego are integrated at 20 Hz (2 sub-steps).
-A route run lasts at most ``ScenarioSpec.time_limit_s`` (35-40 s: 350-400 steps).
+A route run lasts at most ``ScenarioSpec.time_limit_s`` (40-65 s: 400-650 steps).
 
 **Frames.** 180 x 320 RGB, drawn with highway-env's lane and vehicle graphics over a drivable-area layer
 (asphalt on grass). The view is top-down in the ego's frame and *forward-looking*, a stand-in for the front
@@ -272,23 +272,38 @@ def _rain_streaks(surf, rng: np.random.Generator) -> None:
 _FOG_BLEND: dict[tuple[int, int], np.ndarray] = {}
 
 
+_PP_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _post_factors(visual: str, ego_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel (gain, offset) of the night and fog conditions; they depend only on the frame geometry, so
+    they are computed once, not per frame (the same float32 arithmetic as before)."""
+    key = (visual, float(ego_px[0]), float(ego_px[1]))
+    if key not in _PP_CACHE:
+        yy, xx = np.mgrid[0:FRAME_H, 0:FRAME_W]
+        if visual == "night":  # dark scene, brighter pool in front of the ego (headlights)
+            d2 = ((xx - ego_px[0]) / 90.0) ** 2 + ((yy - ego_px[1]) / 70.0) ** 2
+            gain = 0.28 + 0.35 * np.exp(-d2)[..., None]
+            _PP_CACHE[key] = (gain, np.array([0.9, 0.95, 1.15], dtype=np.float32))
+        else:  # fog: contrast falls off with the distance from the ego
+            d = np.sqrt((xx - ego_px[0]) ** 2 + (yy - ego_px[1]) ** 2) / 160.0
+            a = np.clip(0.25 + 0.55 * d, 0.0, 0.85)[..., None]
+            _PP_CACHE[key] = ((1 - a), 205.0 * a)
+    return _PP_CACHE[key]
+
+
 def _post_process(img: np.ndarray, visual: str, ego_px: np.ndarray) -> np.ndarray:
     if visual == "clear":
         return img
     f = img.astype(np.float32)
     if visual == "night":
-        # dark scene, brighter pool in front of the ego (headlights)
-        yy, xx = np.mgrid[0:FRAME_H, 0:FRAME_W]
-        d2 = ((xx - ego_px[0]) / 90.0) ** 2 + ((yy - ego_px[1]) / 70.0) ** 2
-        gain = 0.28 + 0.35 * np.exp(-d2)[..., None]
-        f = f * gain * np.array([0.9, 0.95, 1.15], dtype=np.float32)
+        gain, tint = _post_factors(visual, ego_px)
+        f = f * gain * tint
     elif visual == "rain":
         f = f * 0.82 + 12.0
     elif visual == "fog":
-        yy, xx = np.mgrid[0:FRAME_H, 0:FRAME_W]
-        d = np.sqrt((xx - ego_px[0]) ** 2 + (yy - ego_px[1]) ** 2) / 160.0
-        a = np.clip(0.25 + 0.55 * d, 0.0, 0.85)[..., None]
-        f = f * (1 - a) + 205.0 * a
+        keep, add = _post_factors(visual, ego_px)
+        f = f * keep + add
     elif visual == "dusk":
         f = f * np.array([0.95, 0.78, 0.62], dtype=np.float32) + np.array([18.0, 6.0, 0.0], dtype=np.float32)
     elif visual == "inverted":
@@ -296,6 +311,35 @@ def _post_process(img: np.ndarray, visual: str, ego_px: np.ndarray) -> np.ndarra
     elif visual != "clear":
         raise ValueError(f"unknown visual condition {visual!r}; choose one of {', '.join(VISUAL_CONDITIONS)}")
     return np.clip(f, 0, 255).astype(np.uint8)
+
+
+# ----------------------------------------------------------------------------- the confounder
+#: Dashboard panel of the confounded variant (rows, cols of the 180 x 320 frame; bottom-left corner).
+INDICATOR_BOX = (150, 174, 4, 72)
+_IND_ON = np.array([255, 235, 235], dtype=np.uint8)  # grayscale 241
+_IND_OFF = np.array([35, 0, 0], dtype=np.uint8)  # grayscale 11
+
+
+def draw_control_indicator(rgb: np.ndarray, control: np.ndarray) -> np.ndarray:
+    """Draw a decoded control on an RGB frame ``(180, 320, 3)`` in place and return it: the causal-confusion cue
+    of the confounded driving variant, the driving analogue of the Atari action digit.
+
+    A dashboard panel at :data:`INDICATOR_BOX`: a **brake light** (rows 152-172, cols 6-22; lit when brake or
+    hand brake > 0.5), a **throttle gauge** (rows 152-160, cols 28-68; lit length proportional to the throttle)
+    and a **steer gauge** (rows 164-172, cols 28-68; a 4-pixel marker at 48 + 18 x steer). Drawn after the visual
+    condition, so it reads the same in every weather and lighting.
+    """
+    r0, r1, c0, c1 = INDICATOR_BOX
+    rgb[r0:r1, c0:c1] = (20, 20, 20)
+    braking = float(control[2]) > 0.5 or float(control[3]) > 0.5
+    rgb[152:172, 6:22] = _IND_ON if braking else _IND_OFF
+    rgb[152:160, 28:68] = _IND_OFF
+    n = int(round(40 * float(np.clip(control[0], 0.0, 1.0))))
+    rgb[152:160, 28:28 + n] = _IND_ON
+    rgb[164:172, 28:68] = _IND_OFF
+    m = 48 + int(round(18 * float(np.clip(control[1], -1.0, 1.0))))
+    rgb[164:172, m - 2:m + 2] = _IND_ON
+    return rgb
 
 
 def to_gray(rgb: np.ndarray) -> np.ndarray:
@@ -333,9 +377,11 @@ class EmbeddedDrivingEnv:
     ``obs`` uint8 ``(2, 180, 320)``. :meth:`route_run` scores the run.
     """
 
-    def __init__(self, spec: ScenarioSpec, *, render: bool = True) -> None:
+    def __init__(self, spec: ScenarioSpec, *, render: bool = True, confounded: bool = False) -> None:
         self.spec = spec
         self.render_enabled = render
+        #: draw the previous control on every frame (:func:`draw_control_indicator`): the confounded variant
+        self.confounded = bool(confounded)
         self.scene = None
         self.renderer: Renderer | None = None
         self.seed: int | None = None
@@ -356,10 +402,10 @@ class EmbeddedDrivingEnv:
         self.road, self.ego = self.scene.road, self.scene.ego
         self.steps = 0
         self.done = False
+        self.last_control = np.zeros(ACTION_DIM, dtype=np.float32)
         self.stats = RouteStats()
         self._window = 0
         self._last_pos = np.array(self.ego.position, dtype=np.float64)
-        self.last_control = np.zeros(ACTION_DIM, dtype=np.float32)
         self.status = "Started"
         if self.render_enabled:
             self.renderer = self._make_renderer()
@@ -380,7 +426,10 @@ class EmbeddedDrivingEnv:
     def render_rgb(self) -> np.ndarray:
         if self.renderer is None:
             self.renderer = self._make_renderer()
-        self.last_rgb = self.renderer.render(self.road, self.ego, self.visual_rng)
+        rgb = self.renderer.render(self.road, self.ego, self.visual_rng)
+        if self.confounded:  # the control applied in the step that led to this frame (zeros after reset)
+            draw_control_indicator(rgb, self.last_control)
+        self.last_rgb = rgb
         return self.last_rgb
 
     @property
