@@ -15,7 +15,7 @@ from collections import Counter
 
 from .. import registry
 
-_MIN_SHARED = 3  # a tag on fewer tasks than this names one task (a scenario), not a family
+_MIN_SHARED = 5  # a tag on fewer tasks than this names a scenario (each has up to 4 variants), not a family
 
 
 def register(sub: argparse._SubParsersAction) -> None:

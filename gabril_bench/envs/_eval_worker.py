@@ -27,11 +27,11 @@ def serve(read_fd: int, write_fd: int) -> None:
         import cv2
 
         cv2.setNumThreads(1)  # one core per worker: no nested thread pools (the results do not depend on it)
-        from gabril_bench.envs.vector_eval import _EnvGroup
+        from gabril_bench.envs.env_group import EnvGroup
 
         game, lanes, seed, n_slots, env_kwargs = rx.recv()
         for lane, episodes in enumerate(lanes):  # one env per lane first: the parent can start at once
-            groups.append(_EnvGroup(game, episodes, seed, n_slots, env_kwargs, built=1))
+            groups.append(EnvGroup(game, episodes, seed, n_slots, env_kwargs, built=1))
             tx.send(("ok", lane, groups[lane].start(), []))
         while True:
             growing = [g for g in groups if g.can_grow]

@@ -1,6 +1,6 @@
 """Pipelined evaluation: env stepping in worker processes overlaps the policy in this process.
 
-Each worker (:mod:`._eval_worker`) holds its envs in *lanes*, each an :class:`~.vector_eval._EnvGroup` (two
+Each worker (:mod:`._eval_worker`) holds its envs in *lanes*, each an :class:`~.env_group.EnvGroup` (two
 lanes for a lone worker, one each when there are several). The parent visits the lanes in a fixed cycle,
 ``(w0, lane 0), (w1, lane 0), ..., (w0, lane 1), ...``: it receives a lane's observations, runs the policy on
 them and sends the actions back; a worker steps its lane while the parent computes another lane's actions. So
@@ -85,7 +85,7 @@ def run_pipeline(policy: PolicyFn, game: str, episodes: int, seed: int, num_envs
     ``num_envs`` envs in all are split evenly over the lanes; ``collect`` receives the finished episodes as
     they end. Raises RuntimeError naming the worker when one fails or exits.
     """
-    from .vector_eval import _to_actions
+    from .env_group import to_actions
 
     plan = [p for p in lane_episodes(episodes, workers) if p]
     slots = max(1, -(-num_envs // sum(len(p) for p in plan)))
@@ -109,7 +109,7 @@ def run_pipeline(policy: PolicyFn, game: str, episodes: int, seed: int, num_envs
                     raise RuntimeError(f"Atari eval worker {w} answered for lane {got_lane}, expected {lane}")
                 collect(finished)
                 if len(batch):
-                    procs[w].tx.send((lane, _to_actions(policy(batch), len(batch))))
+                    procs[w].tx.send((lane, to_actions(policy(batch), len(batch))))
                     still.append((w, lane))
                 else:
                     live_lanes[w] -= 1

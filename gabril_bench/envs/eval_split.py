@@ -1,7 +1,7 @@
 """Episode-parallel evaluation: the episodes split over this process and forked copies of it.
 
 Process k of K evaluates episodes k, k + K, k + 2K, ... with its own envs in-process
-(:func:`~.vector_eval.run_in_process`) and its own copy of the policy on one torch thread, so every core
+(:func:`~.env_group.run_in_process`) and its own copy of the policy on one torch thread, so every core
 steps envs and runs policy calls with no per-step messages. Each episode still starts from
 ``reset(seed + 1000 e)`` and sees only its own observations, so the results are the in-process ones.
 
@@ -34,7 +34,7 @@ def _one_thread() -> None:
 
 def _child(policy: PolicyFn, game: str, episodes: list[int], seed: int, num_envs: int, env_kwargs: dict,
            write_fd: int) -> None:
-    from .vector_eval import run_in_process
+    from .env_group import run_in_process
 
     tx = Connection(write_fd, readable=False)
     try:
@@ -56,7 +56,7 @@ def run_split(policy: PolicyFn, game: str, episodes: int, seed: int, num_envs: i
 
     Raises RuntimeError naming the process when a child fails or dies; children still running then are killed.
     """
-    from .vector_eval import policy_threads, run_in_process
+    from .env_group import policy_threads, run_in_process
 
     shares = [list(range(k, episodes, processes)) for k in range(processes)]
     slots = max(1, -(-num_envs // processes))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import zlib
 
 import numpy as np
@@ -165,8 +166,10 @@ def test_forked_shares_equal_sequential_and_report_failures():
     split = evaluate_atari(HashPolicy(6), "Qbert", num_envs=4, processes=2, **kw)
     assert key(split) == key(evaluate_atari_sequential(HashPolicy(6), "Qbert", **kw))
 
-    def fails_in_child(obs, parent=__import__("os").getpid()):
-        if __import__("os").getpid() != parent:
+    parent = os.getpid()
+
+    def fails_in_child(obs):
+        if os.getpid() != parent:
             raise ValueError("boom in the child")
         return np.zeros(len(obs), np.int64)
 

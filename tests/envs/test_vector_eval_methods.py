@@ -70,7 +70,7 @@ class _EnvPool:
 
 @pytest.fixture(scope="module", autouse=True)
 def env_pool():
-    import gabril_bench.envs.vector_eval as vector_eval
+    import gabril_bench.envs.env_group as vector_eval  # where the env groups make their envs
 
     pool = _EnvPool(vector_eval.make_atari_env)
     mp = pytest.MonkeyPatch()
