@@ -155,18 +155,22 @@ def probe_controllable(ale: Any, action_set: Any, actions: list[int], *, steps: 
                 scr = ale.getScreenGrayscale()
                 if prev is not None:
                     scr = np.maximum(scr, prev)
-                scr = _to_84(scr)
-                if lo is None:
-                    lo, hi = scr.copy(), scr.copy()
-                else:
-                    np.minimum(lo, scr, out=lo)
-                    np.maximum(hi, scr, out=hi)
+                lo, hi = _widen(lo, hi, _to_84(scr))
             rng_map = (hi - lo).astype(np.uint8)
             if (rng_map > threshold).any():
                 break
     finally:
         ale.restoreState(root)
     return rng_map
+
+
+def _widen(lo: np.ndarray | None, hi: np.ndarray | None, scr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel min and max so far, extended by the screen ``scr`` (in place after the first)."""
+    if lo is None or hi is None:
+        return scr.copy(), scr.copy()
+    np.minimum(lo, scr, out=lo)
+    np.maximum(hi, scr, out=hi)
+    return lo, hi
 
 
 def _probe_on_tree(tree: Any, actions: list[int], steps: tuple[int, ...], threshold: int) -> np.ndarray:
@@ -181,12 +185,7 @@ def _probe_on_tree(tree: Any, actions: list[int], steps: tuple[int, ...], thresh
                 for k in range(int(hold)):
                     parent = node
                     node = tree.step(parent, int(a), screen=k == int(hold) - 1)
-                scr = _to_84(parent.screens[int(a)])
-                if lo is None:
-                    lo, hi = scr.copy(), scr.copy()
-                else:
-                    np.minimum(lo, scr, out=lo)
-                    np.maximum(hi, scr, out=hi)
+                lo, hi = _widen(lo, hi, _to_84(parent.screens[int(a)]))
             rng_map = (hi - lo).astype(np.uint8)
             if (rng_map > threshold).any():
                 break
