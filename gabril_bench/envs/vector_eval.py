@@ -105,7 +105,7 @@ def evaluate_atari(
         layout = auto_layout(policy, episodes)
     else:
         workers = int(num_workers or 0)
-        threads = sys.modules["torch"].get_num_threads() if "torch" in sys.modules else 1
+        threads = _torch_threads()
         # the workers take cores from the policy: without this a 2-thread policy and 2 workers oversubscribe
         layout = EvalLayout(workers=workers, processes=int(processes or 1),
                             policy_threads=max(1, threads - workers) if workers and threads > 1 else None)
@@ -150,6 +150,12 @@ def can_fork(policy) -> bool:
     return not (ray is not None and getattr(ray, "is_initialized", lambda: False)())
 
 
+def _torch_threads() -> int:
+    """The policy's intra-op torch threads (1 when torch is not loaded: a numpy policy uses one core)."""
+    torch = sys.modules.get("torch")
+    return torch.get_num_threads() if torch is not None else 1
+
+
 def auto_layout(policy, episodes: int) -> EvalLayout:
     """The default layout for ``policy`` with the current torch thread count T.
 
@@ -162,8 +168,7 @@ def auto_layout(policy, episodes: int) -> EvalLayout:
 
     The number of busy cores stays about T, which keeps a runner's core split valid.
     """
-    torch = sys.modules.get("torch")
-    threads = torch.get_num_threads() if torch is not None else 1
+    threads = _torch_threads()
     if threads < 2 or episodes < 2:
         return EvalLayout()
     if can_fork(policy):
