@@ -195,6 +195,7 @@ def _execute_cell(spec: dict[str, Any], store: ResultStore, budget: Budget, *, p
     from ..training.budgets import optim_for
     from ..training.data import build_training_data
     from ..training.engine import check_finite_weights, default_device, policy_fn, train_method
+    from ..training.precision import effective_precision
     from ..training.train_state import STATE_FILE
     from ..training.validation import finite_or_none
 
@@ -250,6 +251,8 @@ def _execute_cell(spec: dict[str, Any], store: ResultStore, budget: Budget, *, p
              "data_source": demo.meta.get("source", "unknown"), "device": str(dev),
              "resumed_from_epoch": result.resumed_from_epoch, "epochs": budget.epochs,
              "precision": budget.precision,
+             # bf16 runs fp32 on hardware without native bf16 kernels (training/precision.py)
+             "precision_used": effective_precision(dev, budget.precision),
              # the final epoch's held-out metrics (NaN -> null: status.json stays standard JSON)
              "validation": finite_or_none(result.validation), "validation_seconds": result.validation_seconds,
              # degenerate results (constant action/score), so status.json shows them without recomputing

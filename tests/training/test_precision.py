@@ -12,6 +12,7 @@ from gabril_bench.runner.grid import expand_grid
 from gabril_bench.testing import tiny_demo, tiny_info
 from gabril_bench.training.budgets import OptimConfig, get_budget
 from gabril_bench.training.data import build_training_data
+from gabril_bench.training import precision
 from gabril_bench.training.engine import autocast_for, train_method
 
 OPTIM = OptimConfig(lr=1e-3, batch_size=16, lr_step_epochs=100)
@@ -34,13 +35,35 @@ def _train(name: str, precision: str):
 
 
 @pytest.mark.parametrize("name", ["bc", "gabril"])
-def test_bf16_trains_with_finite_losses_and_fp32_weights(name):
+def test_bf16_trains_with_finite_losses_and_fp32_weights(name, monkeypatch):
+    monkeypatch.setenv(precision.FORCE_BF16_ENV, "1")  # really bf16, also on a CPU without native bf16
     method, result = _train(name, "bf16")
     assert result.updates > 0 and all(torch.isfinite(torch.tensor(v)) for v in result.final_logs.values())
     assert all(p.dtype == torch.float32 for p in method.parameters())  # autocast keeps the master weights fp32
     reference, _ = _train(name, "fp32")
     # different arithmetic, so different weights: the option really changes what runs
     assert any(not torch.equal(a, b) for a, b in zip(method.state_dict().values(), reference.state_dict().values()))
+
+
+def test_bf16_falls_back_to_fp32_without_native_kernels(monkeypatch):
+    """On an AVX2-only CPU bf16 autocast runs reference kernels (about 10x slower than fp32): train fp32."""
+    monkeypatch.setattr(precision, "native_bf16", lambda device_type: False)
+    monkeypatch.delenv(precision.FORCE_BF16_ENV, raising=False)
+    precision._warn_fallback.cache_clear()
+    cpu = torch.device("cpu")
+    with pytest.warns(RuntimeWarning, match="no native bfloat16"):
+        assert precision.effective_precision(cpu, "bf16") == "fp32"
+    assert precision.effective_precision(cpu, "fp32") == "fp32"
+    precision._warn_fallback.cache_clear()  # the warning is given once per process
+    with pytest.warns(RuntimeWarning):
+        method, _ = _train("bc", "bf16")
+    reference, _ = _train("bc", "fp32")
+    assert all(torch.equal(a, b) for a, b in zip(method.state_dict().values(), reference.state_dict().values()))
+    monkeypatch.setenv(precision.FORCE_BF16_ENV, "1")
+    assert precision.effective_precision(cpu, "bf16") == "bf16"
+    monkeypatch.setattr(precision, "native_bf16", lambda device_type: True)
+    monkeypatch.delenv(precision.FORCE_BF16_ENV)
+    assert precision.effective_precision(cpu, "bf16") == "bf16"
 
 
 def test_unknown_precision_is_a_clear_error():
