@@ -160,7 +160,7 @@ class EncoderPolicy(Method):
         # init=False, then weight_init after the head exists: the policy's draw order is unchanged by the
         # encoder's own constructor init (a fixed seed gives the same policy as before).
         self.encoder = Encoder(in_channels or k, domain=info.domain, init=False)
-        c, h, w = latent_shape(info.domain)
+        c, h, w = latent_shape(info.domain, tuple(info.obs_shape[1:]))
         self.head = PolicyHead(c * h * w, info.num_actions)
         self.encoder.apply(weight_init)
         self.head.apply(weight_init)

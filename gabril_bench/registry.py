@@ -112,8 +112,13 @@ class TaskSpec:
     tags: tuple[str, ...] = ()
     distribution: str = ""
 
-    def load(self):
-        return load_object(self.factory)(self)
+    def load(self, budget: Any = None):
+        """The task object; with ``budget`` (a :class:`~gabril_bench.training.budgets.Budget` or its name),
+        configured for it when the task has a ``for_budget(name)`` hook (see :class:`gabril_bench.task.Task`)."""
+        task = load_object(self.factory)(self)
+        if budget is not None and hasattr(task, "for_budget"):
+            task = task.for_budget(str(getattr(budget, "name", budget)))
+        return task
 
     def __hash__(self) -> int:  # options is a dict; identity is the name
         return hash(self.name)

@@ -74,6 +74,10 @@ class Task(Protocol):
     def data_identity(self, request: DataRequest) -> dict[str, Any]:
         """Identity of the data a cell would train on (path, checksum or generator settings, source)."""
 
+    # Optional: ``for_budget(name) -> Task``, the task configured for a compute budget (e.g. the embedded
+    # driving task's frame resolution). ``TaskSpec.load(budget)`` calls it; every runner path loads tasks that
+    # way, so info(), data and evaluation agree.
+
     def load_demos(self, request: DataRequest, progress: bool = True):
         """Return the task's :class:`gabril_bench.data.demos.DemoSet` (raises DataNotFoundError).
 

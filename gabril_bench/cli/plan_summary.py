@@ -31,8 +31,8 @@ def _data_sources(cells: list, data_root: str | None) -> dict[str, str]:
             continue
         tspec = registry.tasks.get(cell.task)
         try:
-            ident = tspec.load().data_identity(data_request_for(tspec, resolve_budget(cell.budget, cell.train),
-                                                                data_root))
+            budget = resolve_budget(cell.budget, cell.train)
+            ident = tspec.load(budget).data_identity(data_request_for(tspec, budget, data_root))
         except Exception as exc:  # noqa: BLE001 - a task that cannot say is reported as such
             out[cell.task] = f"unknown ({type(exc).__name__})"
             continue

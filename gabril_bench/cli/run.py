@@ -128,7 +128,7 @@ def prepare_data(cells: list, *, data_root: str | None, progress: bool) -> None:
         tspec = registry.tasks.get(cell.task)
         budget = resolve_budget(cell.budget, cell.train)
         request = data_request_for(tspec, budget, data_root)
-        task = tspec.load()
+        task = tspec.load(budget)
         ident = (tspec.domain, json.dumps(task.data_identity(request), sort_keys=True, default=str))
         if ident in seen or not task.availability()[0]:
             continue

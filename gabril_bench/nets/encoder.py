@@ -1,6 +1,7 @@
 """The OREO-style convolutional encoder and decoder used by every method (notes 3.1-3.4).
 
-Atari: (k, 84, 84) -> z (64, 8, 8). Driving: (k, 180, 320) -> z (64, 20, 38). ``z`` has no final
+Atari: (k, 84, 84) -> z (64, 8, 8). Driving: (k, 180, 320) -> z (64, 20, 38); a downscaled driving frame
+(a CPU budget's, see ``tasks/driving``) gives a smaller map, e.g. (k, 45, 80) -> (64, 3, 8). ``z`` has no final
 activation. Inputs are uint8/255 in [0, 1]; no normalisation or augmentation (as the official code).
 """
 
@@ -90,8 +91,28 @@ class Encoder(nn.Module):
         return self.tail(self.residual(x))
 
 
-def latent_shape(domain: str) -> tuple[int, int, int]:
-    return (64, 8, 8) if domain == "atari" else (64, 20, 38)
+#: The frame size each domain's networks are built for by default (the official one).
+NATIVE_FRAME = {"atari": (84, 84), "driving": (180, 320)}
+
+
+def frame_of(domain: str, obs_shape: tuple[int, ...]) -> tuple[int, int] | None:
+    """``(H, W)`` of ``obs_shape`` when it is not the domain's native frame, else None (the default networks)."""
+    frame = (int(obs_shape[-2]), int(obs_shape[-1]))
+    return None if frame == NATIVE_FRAME[domain] else frame
+
+
+def _conv_out(n: int, kernel: int, stride: int, padding: int) -> int:
+    return (n + 2 * padding - kernel) // stride + 1
+
+
+def latent_shape(domain: str, frame: tuple[int, int] | None = None) -> tuple[int, int, int]:
+    """``z``'s shape for frames of ``frame = (H, W)`` (default: the domain's native size)."""
+    h, w = frame or NATIVE_FRAME[domain]
+    for kernel, stride, padding in ((4, 2, 1), (4, 2, 1), (4, 2, 1), (3, 1, 0)):  # conv1-conv4; the tail keeps it
+        h, w = _conv_out(h, kernel, stride, padding), _conv_out(w, kernel, stride, padding)
+    if h < 1 or w < 1:
+        raise ValueError(f"frames of {frame} are too small for the {domain} encoder")
+    return (64, h, w)
 
 
 class Decoder(nn.Module):
@@ -100,22 +121,43 @@ class Decoder(nn.Module):
     Orthogonally initialised by its constructor (:func:`weight_init`), as the official Decoder is."""
 
     def __init__(self, out_channels: int, domain: str = "atari", embedding_dim: int = 64,
-                 num_hiddens: int = 128, num_residual_hiddens: int = 32, num_residual_layers: int = 2):
+                 num_hiddens: int = 128, num_residual_hiddens: int = 32, num_residual_layers: int = 2,
+                 frame: tuple[int, int] | None = None):
         super().__init__()
         self.conv = nn.Conv2d(embedding_dim, num_hiddens, 3, padding=1)
         self.residual = ResidualStack(num_hiddens, num_residual_hiddens, num_residual_layers)
-        pad2 = 1 if domain == "atari" else (1, 0)
+        frame = tuple(frame) if frame is not None else NATIVE_FRAME[domain]
+        self.frame = (int(frame[0]), int(frame[1]))
+        pads = decoder_output_paddings(domain, self.frame)
         self.up = nn.Sequential(
             nn.ConvTranspose2d(num_hiddens, num_hiddens, 3, stride=1), nn.ReLU(),
-            nn.ConvTranspose2d(num_hiddens, num_hiddens // 2, 4, stride=2, padding=1, output_padding=pad2),
+            nn.ConvTranspose2d(num_hiddens, num_hiddens // 2, 4, stride=2, padding=1, output_padding=pads[0]),
             nn.ReLU(),
-            nn.ConvTranspose2d(num_hiddens // 2, num_hiddens // 4, 4, stride=2, padding=1), nn.ReLU(),
-            nn.ConvTranspose2d(num_hiddens // 4, out_channels, 4, stride=2, padding=1),
+            nn.ConvTranspose2d(num_hiddens // 2, num_hiddens // 4, 4, stride=2, padding=1, output_padding=pads[1]),
+            nn.ReLU(),
+            nn.ConvTranspose2d(num_hiddens // 4, out_channels, 4, stride=2, padding=1, output_padding=pads[2]),
         )
         self.apply(weight_init)
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         return self.up(self.residual(self.conv(z)))
+
+
+def decoder_output_paddings(domain: str, frame: tuple[int, int]) -> list[tuple[int, int]]:
+    """Output paddings of the decoder's three stride-2 layers that make it return exactly ``frame``.
+
+    z (h, w) -> +2 (the 3x3 transposed conv) -> 2n + p1 -> 2n + p2 -> 2n + p3, i.e. 8 (h + 2) + 4 p1 + 2 p2 + p3:
+    the shortfall ``frame - 8 (h + 2)`` (0-7) in binary. For the native frames this is the official padding, 1 on
+    the first stride-2 layer's height (Atari: both sides; driving 180 x 320: the height only).
+    """
+    _, h, w = latent_shape(domain, frame)
+    bits = []
+    for n, size in ((h, frame[0]), (w, frame[1])):
+        short = size - 8 * (n + 2)
+        if not 0 <= short <= 7:
+            raise ValueError(f"the {domain} decoder cannot produce frames of {frame}")
+        bits.append(((short >> 2) & 1, (short >> 1) & 1, short & 1))
+    return [(bits[0][i], bits[1][i]) for i in range(3)]
 
 
 class PolicyHead(nn.Module):

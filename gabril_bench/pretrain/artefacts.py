@@ -127,10 +127,17 @@ def _model_from_config(kind: str, config: dict[str, Any]) -> nn.Module:
     if kind == GAZE_PREDICTOR:
         from .predictor import GazePredictor
 
-        return GazePredictor(config["in_channels"], domain=config["domain"], out_channels=config["out_channels"])
+        return GazePredictor(config["in_channels"], domain=config["domain"], out_channels=config["out_channels"],
+                             frame=_frame(config))
     from .vqvae import VQVAE as VQVAEModel
 
-    return VQVAEModel(config["in_channels"], domain=config["domain"], num_embeddings=config["num_embeddings"])
+    return VQVAEModel(config["in_channels"], domain=config["domain"], num_embeddings=config["num_embeddings"],
+                      frame=_frame(config))
+
+
+def _frame(config: dict[str, Any]) -> tuple[int, int] | None:
+    frame = config.get("frame")
+    return (int(frame[0]), int(frame[1])) if frame else None
 
 
 def save_model(path: Path, kind: str, model: nn.Module) -> None:

@@ -26,23 +26,28 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ..nets.encoder import Decoder, Encoder
+from ..nets.encoder import Decoder, Encoder, frame_of
 from .fit import FitConfig, fit, mean_over
 
 
 class GazePredictor(nn.Module):
     """Encoder + Decoder mapping ``(B, k, H, W)`` observations in [0, 1] to ``k`` gaze masks."""
 
-    def __init__(self, in_channels: int, domain: str = "atari", out_channels: int | None = None):
+    def __init__(self, in_channels: int, domain: str = "atari", out_channels: int | None = None,
+                 frame: tuple[int, int] | None = None):
         super().__init__()
         self.in_channels = in_channels
         self.out_channels = out_channels or in_channels
         self.domain = domain
+        self.frame = frame  # None: the domain's native frame size
         self.encoder = Encoder(in_channels, domain=domain)
-        self.decoder = Decoder(self.out_channels, domain=domain)
+        self.decoder = Decoder(self.out_channels, domain=domain, frame=frame)
 
     def config(self) -> dict[str, Any]:
-        return {"in_channels": self.in_channels, "out_channels": self.out_channels, "domain": self.domain}
+        out = {"in_channels": self.in_channels, "out_channels": self.out_channels, "domain": self.domain}
+        if self.frame is not None:  # only then: artefacts saved before frame sizes varied keep their config
+            out["frame"] = list(self.frame)
+        return out
 
     def raw(self, x: torch.Tensor) -> torch.Tensor:
         """Unclamped (linear) decoder output: what the MSE training sees."""
@@ -65,7 +70,7 @@ def train_gaze_predictor(data, config: FitConfig, *, device: torch.device | str 
     device = torch.device(device)
     torch.manual_seed(config.seed)
     k = data.stack
-    model = GazePredictor(k, domain=data.info.domain)
+    model = GazePredictor(k, domain=data.info.domain, frame=frame_of(data.info.domain, data.info.obs_shape))
     if output_bias is not None:
         with torch.no_grad():
             model.decoder.up[-1].bias.fill_(output_bias)

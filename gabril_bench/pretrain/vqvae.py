@@ -22,7 +22,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ..nets.encoder import Decoder, Encoder
+from ..nets.encoder import Decoder, Encoder, frame_of
 from .fit import FitConfig, fit, mean_over
 
 NUM_CODES = 512
@@ -64,17 +64,22 @@ class VectorQuantizer(nn.Module):
 class VQVAE(nn.Module):
     """``encoder`` (the policy encoder's architecture), ``quantizer``, ``decoder`` (k output channels)."""
 
-    def __init__(self, in_channels: int, domain: str = "atari", num_embeddings: int = NUM_CODES):
+    def __init__(self, in_channels: int, domain: str = "atari", num_embeddings: int = NUM_CODES,
+                 frame: tuple[int, int] | None = None):
         super().__init__()
         self.in_channels = in_channels
         self.domain = domain
+        self.frame = frame  # None: the domain's native frame size
         self.encoder = Encoder(in_channels, domain=domain)
-        self.decoder = Decoder(in_channels, domain=domain)
+        self.decoder = Decoder(in_channels, domain=domain, frame=frame)
         self.quantizer = VectorQuantizer(num_embeddings, self.encoder.embedding_dim)
 
     def config(self) -> dict[str, Any]:
-        return {"in_channels": self.in_channels, "domain": self.domain,
-                "num_embeddings": self.quantizer.num_embeddings}
+        out = {"in_channels": self.in_channels, "domain": self.domain,
+               "num_embeddings": self.quantizer.num_embeddings}
+        if self.frame is not None:  # only then: artefacts saved before frame sizes varied keep their config
+            out["frame"] = list(self.frame)
+        return out
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """``(x_hat, per-sample quantiser loss, codes)``."""
@@ -110,7 +115,8 @@ def train_vqvae(data, config: FitConfig, *, device: torch.device | str = "cpu", 
 
     device = torch.device(device)
     torch.manual_seed(config.seed)
-    model = VQVAE(data.stack, domain=data.info.domain).to(device)
+    frame = frame_of(data.info.domain, data.info.obs_shape)
+    model = VQVAE(data.stack, domain=data.info.domain, frame=frame).to(device)
     channels_last = use_channels_last(device)
     if channels_last:
         model.to(memory_format=torch.channels_last)

@@ -201,7 +201,7 @@ def _execute_cell(spec: dict[str, Any], store: ResultStore, budget: Budget, *, p
 
     tspec = registry.tasks.get(spec["task"])
     mspec = registry.methods.get(spec["method"])
-    task = tspec.load()
+    task = tspec.load(budget)
     ok, reason = task.availability()
     if not ok:
         raise UnavailableError(reason)

@@ -200,7 +200,7 @@ def _cell_seconds(tspec, budget, cell, data_root, device, optim_for) -> float | 
 
     if tspec.domain not in ("atari", "driving") or "carla" in tspec.name.lower():
         return None
-    task = tspec.load()
+    task = tspec.load(budget)
     request = data_request_for(tspec, budget, data_root)
     try:
         ident = task.data_identity(request)

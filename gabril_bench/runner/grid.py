@@ -305,7 +305,7 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
         if with_data_identity:
             from .data_request import data_request_for
 
-            task = tspec.load()
+            task = tspec.load(b)
             data_identity = task.data_identity(data_request_for(tspec, b, data_root))
         for name, values in method_items:
             mspec = registry.methods.get(name)

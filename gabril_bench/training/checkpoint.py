@@ -50,7 +50,9 @@ def load_method(path: str | Path, *, store_root: str | Path | None = None, devic
     if needs.gaze_predictor or needs.vqvae:
         # Artefact-dependent methods need the task's data to find their artefacts: the explain loader does that.
         return restore_policy(path, store_root=store_root, device=device).method
-    info = registry.tasks.get(spec["task"]).load().info()
+    from ..runner.data_request import cell_budget
+
+    info = registry.tasks.get(spec["task"]).load(cell_budget(spec)).info()
     method = cls(params, info)
     method.load_state_dict(ckpt.state_dict)
     return method.to(device).eval()
@@ -123,9 +125,10 @@ def load_demo_for_spec(spec: dict, progress: bool = False):
     from ..runner.data_request import cell_budget, data_request_for
 
     tspec = registry.tasks.get(spec["task"])
-    task = tspec.load()
+    budget = cell_budget(spec)
+    task = tspec.load(budget)
     info = task.info()
-    request = data_request_for(tspec, cell_budget(spec), spec.get("data_root"))
+    request = data_request_for(tspec, budget, spec.get("data_root"))
     demo = task.load_demos(request, progress=progress)
     return tspec, task, info, request, demo
 

@@ -284,8 +284,12 @@ def build_training_data(demo: DemoSet, info: TaskInfo, *, seed: int, gaze_fracti
         glyphs = torch.from_numpy(load_glyphs().copy())
 
     params = dict(DEFAULTS[info.domain]) if mask_params is None else dict(mask_params)
+    native_w = params.pop("width", None)
     params.pop("height", None)
-    params.pop("width", None)
+    if mask_params is None and native_w and frames.shape[-1] != native_w:
+        # The default sigma is in pixels of the domain's native frame: a downscaled frame (a CPU budget's driving
+        # frames) gets the same mask relative to the scene.
+        params["sigma"] = params["sigma"] * frames.shape[-1] / native_w
     act = torch.from_numpy(np.asarray(actions)[keep_idx])
     act = act.long() if demo.discrete else act.float()
     return TrainingData(

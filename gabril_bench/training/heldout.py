@@ -32,7 +32,7 @@ def heldout_metrics(checkpoint: str | Path, *, store_root: str | Path | None = N
     spec = read_checkpoint(path).spec
     budget = cell_budget(spec)  # with the cell's overrides, as execute_cell resolves it
     tspec = registry.tasks.get(spec["task"])
-    task = tspec.load()
+    task = tspec.load(budget)
     info = task.info()
     request = data_request_for(tspec, budget, spec.get("data_root"))
     demo = task.load_demos(request, progress=False)

@@ -10,6 +10,11 @@ from gabril_bench.task import DataRequest, EpisodeResult, PolicyFn, TaskInfo
 #: Demonstrations per training route and a per-demonstration step cap, per budget. Smoke demos are short
 #: (first 150 steps = 15 s of driving); the paper budget matches the official 20 episodes per route.
 DEMO_SETTINGS: dict[str, tuple[int, int | None]] = {"smoke": (1, 150), "quick": (5, None), "paper": (20, None)}
+#: Frame downscale factor per budget (1 = the official 180 x 320). At 180 x 320 the official encoder trains at
+#: 7-45 samples/s on a 2-core CPU; 45 x 80 frames train about 20x faster (docs/driving.md, "Learning at a CPU
+#: budget"). Budgets not listed, ``paper`` among them, keep the official frames. A task option
+#: ``frame_downscale`` overrides it.
+FRAME_DOWNSCALE: dict[str, int] = {"smoke": 4, "quick": 4}
 GENERATION_SEED = 0
 ACTION_NAMES = ("throttle", "steer", "brake", "hand_brake", "reverse", "manual_gear_shift", "gear")
 #: The ``split`` option of a task evaluated on both splits (the paper's protocol: one model, seen + unseen runs).
@@ -24,7 +29,9 @@ class EmbeddedDrivingTask:
     ``invalid``; see :func:`gabril_bench.data.gabril_carla.read_gabril_carla`) and ``scoring`` (``official``,
     the default: min-speed penalty applied; ``bench2drive``: dropped) and ``confounded`` (default False: the
     confounded variant, whose frames show the ego's previous control, in demonstrations and in evaluation; see
-    :func:`gabril_bench.driving.embedded.env.draw_control_indicator`).
+    :func:`gabril_bench.driving.embedded.env.draw_control_indicator`) and ``frame_downscale`` (1, 2 or 4: frames
+    averaged over blocks of that size in training and evaluation; default: the budget's, :data:`FRAME_DOWNSCALE`,
+    once :meth:`for_budget` is called, else 1).
 
     ``TaskInfo.confounded`` stays False for the confounded variant: that flag makes the trainer draw the Atari
     action digit, while here the environment itself draws the indicator (``info().extra["confounded"]``).
@@ -42,6 +49,9 @@ class EmbeddedDrivingTask:
         self.held_gaze: str = spec.options.get("held_gaze", DEFAULT_HELD_GAZE)
         self.scoring: str = spec.options.get("scoring", DEFAULT_SCORING)
         self.confounded: bool = bool(spec.options.get("confounded", False))
+        from gabril_bench.driving.embedded.resolution import check_factor
+
+        self.downscale: int = check_factor(spec.options.get("frame_downscale", 1), f"task {spec.name}")
         if self.split not in ("seen", "unseen", BOTH_SPLITS):
             raise ConfigError(f"task {spec.name}: split must be 'seen', 'unseen' or {BOTH_SPLITS!r}, "
                               f"got {self.split!r}")
@@ -52,6 +62,12 @@ class EmbeddedDrivingTask:
             raise ConfigError(f"task {spec.name}: held_gaze must be one of {', '.join(HELD_GAZE)}")
         if self.scoring not in SCORINGS:
             raise ConfigError(f"task {spec.name}: scoring must be one of {', '.join(SCORINGS)}")
+
+    def for_budget(self, budget: str) -> EmbeddedDrivingTask:
+        """This task at ``budget``'s frame resolution (:data:`FRAME_DOWNSCALE`), unless its options fix one."""
+        if "frame_downscale" not in self.spec.options:
+            self.downscale = FRAME_DOWNSCALE.get(budget, 1)
+        return self
 
     @property
     def eval_splits(self) -> tuple[str, ...]:
@@ -93,8 +109,11 @@ class EmbeddedDrivingTask:
     def info(self) -> TaskInfo:
         from gabril_bench.driving.embedded import EVAL_START_SEED, FRAME_H, FRAME_STACK, FRAME_W, POLICY_HZ
 
+        from gabril_bench.driving.embedded.resolution import downscaled_size
+
+        h, w = downscaled_size(self.downscale)
         return TaskInfo(
-            domain="driving", obs_shape=(FRAME_STACK, FRAME_H, FRAME_W), discrete=False, num_actions=7,
+            domain="driving", obs_shape=(FRAME_STACK, h, w), discrete=False, num_actions=7,
             name=self.spec.name, drop_first=False, confounded=False, val_ratio=0.9999,
             extra={"backend": "embedded", "split": self.split, "scenario": self.scenario,
                    "eval_routes": [s.route_id for s in self.eval_scenarios()],
@@ -102,7 +121,7 @@ class EmbeddedDrivingTask:
                    "action_names": list(ACTION_NAMES), "policy_hz": POLICY_HZ,
                    "eval_splits": list(self.eval_splits), "eval_start_seed": EVAL_START_SEED,
                    "binary_brake": self.binary_brake, "held_gaze": self.held_gaze, "scoring": self.scoring,
-                   "confounded": self.confounded,
+                   "confounded": self.confounded, "frame_downscale": self.downscale,
                    "confounder": "previous-control indicator" if self.confounded else None},
         )
 
@@ -136,7 +155,9 @@ class EmbeddedDrivingTask:
                 "train_routes": [s.route_id for s in self.train_scenarios()], "episodes_per_route": episodes,
                 "max_demo_steps": cap, "gaze_fraction": request.gaze_fraction, "held_gaze": self.held_gaze,
                 # the evaluation rule, so that cells scored by another rule get other keys
-                "scoring": self.scoring}
+                "scoring": self.scoring,
+                # only when not the official frames: cells made before frame sizes varied keep their keys
+                **({"frame_downscale": self.downscale} if self.downscale != 1 else {})}
 
     def load_demos(self, request: DataRequest, progress: bool = True):
         """Demonstrations of the training routes (generated on first use, then cached), route-major."""
@@ -151,6 +172,11 @@ class EmbeddedDrivingTask:
                                   out_dir=request.data_root, progress=progress, routes=route_ids,
                                   max_demo_steps=cap, confounded=self.confounded)
         demo = load_synthetic_driving(root, route_ids, episodes, held_gaze=self.held_gaze)
+        if self.downscale != 1:
+            from gabril_bench.driving.embedded.resolution import downscale
+
+            demo.frames = downscale(demo.frames, self.downscale)
+            demo.meta["frame_downscale"] = self.downscale
         demo.meta.update(task=self.spec.name, train_split="seen", eval_split=self.split, budget=request.budget)
         return demo
 
@@ -166,6 +192,10 @@ class EmbeddedDrivingTask:
         """
         from gabril_bench.driving.embedded.evaluate import route_runs_for, run_policy, to_episode_results
 
+        if self.downscale != 1:
+            from gabril_bench.driving.embedded.resolution import DownscaledPolicy
+
+            policy = DownscaledPolicy(policy, self.downscale)
         runs = [run for split, n in self._split_counts(episodes)
                 for run in route_runs_for(self.split_scenarios(split), n, seed)]
         results = run_policy(policy, runs, max_steps=max_steps, binary_brake=self.binary_brake, progress=progress,
