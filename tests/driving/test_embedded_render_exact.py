@@ -102,3 +102,16 @@ def test_frames_match_the_reference_renderer(name: str, split: str, confounded: 
         assert np.array_equal(fast, ref), f"{spec.key} step {t}: {int((fast != ref).any(-1).sum())} pixels differ"
         compared += 1
     assert compared == 45
+
+
+@pytest.mark.parametrize("visual", sorted(env_mod.VISUAL_CONDITIONS))
+def test_post_processing_matches_the_float_arithmetic(visual: str) -> None:
+    """Every condition (``inverted`` too, which no scenario uses) on random frames and on every value."""
+    rng = np.random.default_rng(3)
+    ego_px = np.array([env_mod.EGO_X * FRAME_W, 0.5 * FRAME_H])
+    frames = [rng.integers(0, 256, (FRAME_H, FRAME_W, 3), dtype=np.uint8),
+              np.broadcast_to(np.arange(256, dtype=np.uint8).repeat(225)[:FRAME_H * FRAME_W].reshape(
+                  FRAME_H, FRAME_W)[..., None], (FRAME_H, FRAME_W, 3)).copy()]
+    for img in frames:
+        assert np.array_equal(env_mod._post_process(img.copy(), visual, ego_px),
+                              _reference_post_process(img.copy(), visual, ego_px))

@@ -122,11 +122,28 @@ VISUAL_CONDITIONS: dict[str, Palette] = {
 _LAYER_CACHE: dict[tuple, tuple[Any, np.ndarray]] = {}
 
 
-def _pygame():
-    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-    import pygame
+_MODULES: dict[str, Any] = {}
 
-    return pygame
+
+def _pygame():
+    """pygame, imported on first use (without its banner)."""
+    if "pygame" not in _MODULES:
+        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+        import pygame
+
+        _MODULES["pygame"] = pygame
+    return _MODULES["pygame"]
+
+
+def _graphics():
+    """(VehicleGraphics, the classes highway-env draws with tyres), imported on first use."""
+    if "graphics" not in _MODULES:
+        from highway_env.vehicle.dynamics import BicycleVehicle
+        from highway_env.vehicle.graphics import VehicleGraphics
+        from highway_env.vehicle.kinematics import Vehicle
+
+        _MODULES["graphics"] = (VehicleGraphics, (Vehicle, BicycleVehicle))
+    return _MODULES["graphics"]
 
 
 EGO_X = 0.18  # the ego's horizontal position in the frame (fraction of the width), vertically centred
@@ -161,7 +178,6 @@ class Renderer:
 
         self.canvas = _Surface((_SQUARE, _SQUARE), 0, pygame.Surface((_SQUARE, _SQUARE)))
         self.canvas.scaling = self.scaling
-        self.frame = pygame.Surface(self.size)
         self.center = np.zeros(2)
         self.heading = 0.0
         self.ego_px = np.array([EGO_X * FRAME_W, 0.5 * FRAME_H])
@@ -211,9 +227,14 @@ class Renderer:
         self.center = np.asarray(ego.position, dtype=np.float64) + u * ((0.5 - EGO_X) * FRAME_W / self.scaling)
 
     def render(self, road, ego, rng: np.random.Generator | None = None) -> np.ndarray:
-        """RGB ``(180, 320, 3)`` uint8 frame of the current state (visual condition applied)."""
+        """RGB ``(180, 320, 3)`` uint8 frame of the current state (visual condition applied), a new array.
+
+        Bitwise the frame of drawing every vehicle with highway-env's ``VehicleGraphics.display`` and copying
+        the frame out with ``surfarray`` (tests/driving/test_embedded_render_exact.py), with less work: vehicles
+        whose sprite cannot reach the frame are skipped, sprites are drawn once per look (:func:`_sprite`), the
+        frame is read as one RGB byte string from the rotated canvas, and colour-only conditions are a lookup.
+        """
         pygame = _pygame()
-        from highway_env.vehicle.graphics import VehicleGraphics
 
         self.set_view(ego)
         canvas = self.canvas
@@ -223,17 +244,21 @@ class Renderer:
         canvas.blit(self.layer, (int(dest[0]), int(dest[1])))
         for obj in road.objects:
             _draw_object(canvas, obj)
-        for v in road.vehicles:
-            if v is not ego:
-                VehicleGraphics.display(v, canvas, offscreen=True)
-        VehicleGraphics.display(ego, canvas, offscreen=True)
+        others = [v for v in road.vehicles if v is not ego]
+        if others:
+            px = self.world_to_pixels(np.array([v.position for v in others], dtype=np.float64))
+            for v, (x, y) in zip(others, px):
+                reach = _SPRITE_REACH * self.scaling * (v.LENGTH + 2.0)
+                if -reach < x < FRAME_W + reach and -reach < y < FRAME_H + reach:
+                    _display_vehicle(v, canvas)
+        _display_vehicle(ego, canvas)
         rot = pygame.transform.rotate(canvas, math.degrees(self.heading))
         rw, rh = rot.get_size()
-        self.frame.blit(rot, (-((rw - FRAME_W) // 2), -((rh - FRAME_H) // 2)))
+        frame = rot.subsurface(((rw - FRAME_W) // 2, (rh - FRAME_H) // 2, FRAME_W, FRAME_H))
         if self.spec.visual == "rain" and rng is not None:
-            _rain_streaks(self.frame, rng)
-        img = np.ascontiguousarray(np.moveaxis(pygame.surfarray.array3d(self.frame), 0, 1))
-        return _post_process(img, self.spec.visual, self.ego_px)
+            _rain_streaks(frame, rng)
+        img = np.frombuffer(bytearray(pygame.image.tobytes(frame, "RGB")), dtype=np.uint8)
+        return _post_process(img.reshape(FRAME_H, FRAME_W, 3), self.spec.visual, self.ego_px)
 
     def world_to_pixels(self, points: np.ndarray) -> np.ndarray:
         """World ``(N, 2)`` -> pixel ``(N, 2)`` (x right, y down) with the last rendered view."""
@@ -245,6 +270,57 @@ class Renderer:
     def world_to_normalized(self, points: np.ndarray) -> np.ndarray:
         """World ``(N, 2)`` -> normalised image coordinates (x / W, y / H), origin top-left."""
         return self.world_to_pixels(points) / np.array([FRAME_W, FRAME_H], dtype=np.float64)
+
+
+#: a vehicle is drawn when its centre lies within this many sprite sides (sprite side = length + 2 m, the square
+#: highway-env draws it on; its rotated image reaches at most sqrt(2)/2 side from the centre) of the frame, in
+#: frame pixels: farther sprites have no pixel in the frame (a pixel of margin for the integer placements)
+_SPRITE_REACH = 0.75
+_SPRITES: dict[tuple, Any] = {}
+
+
+def _sprite(vehicle, surface):
+    """The unrotated image highway-env draws for ``vehicle`` (a body with headlights and an outline), drawn once
+    per (colour, size, scale): it depends on nothing else for vehicles without tyres (see :func:`_display_vehicle`).
+    """
+    pygame = _pygame()
+    VG = _graphics()[0]
+    color = VG.get_color(vehicle, False)
+    key = (tuple(color), float(vehicle.LENGTH), float(vehicle.WIDTH), float(surface.scaling))
+    img = _SPRITES.get(key)
+    if img is None:
+        v, pix = vehicle, surface.pix
+        tire_length, headlight_length, headlight_width = 1, 0.72, 0.6
+        length = v.LENGTH + 2 * tire_length
+        img = pygame.Surface((pix(length), pix(length)), flags=pygame.SRCALPHA)
+        rect = (pix(tire_length), pix(length / 2 - v.WIDTH / 2), pix(v.LENGTH), pix(v.WIDTH))
+        left = (pix(tire_length + v.LENGTH - headlight_length), pix(length / 2 - (1.4 * v.WIDTH) / 3),
+                pix(headlight_length), pix(headlight_width))
+        right = (pix(tire_length + v.LENGTH - headlight_length), pix(length / 2 + (0.6 * v.WIDTH) / 5),
+                 pix(headlight_length), pix(headlight_width))
+        pygame.draw.rect(img, color, rect, 0)
+        pygame.draw.rect(img, VG.lighten(color), left, 0)
+        pygame.draw.rect(img, VG.lighten(color), right, 0)
+        pygame.draw.rect(img, VG.BLACK, rect, 1)
+        _SPRITES[key] = img
+    return img
+
+
+def _display_vehicle(vehicle, surface) -> None:
+    """``VehicleGraphics.display(vehicle, surface, offscreen=True)`` with the sprite drawn once (:func:`_sprite`).
+
+    highway-env adds tyres only for the exact classes ``Vehicle`` and ``BicycleVehicle`` (they turn with the
+    steering); those, never used by the scenarios, go through highway-env itself.
+    """
+    VG, with_tyres = _graphics()
+    if type(vehicle) in with_tyres:
+        VG.display(vehicle, surface, offscreen=True)
+        return
+    if not surface.is_visible(vehicle.position):
+        return
+    h = vehicle.heading if abs(vehicle.heading) > 2 * np.pi / 180 else 0
+    position = [*surface.pos2pix(vehicle.position[0], vehicle.position[1])]
+    VG.blit_rotate(surface, _sprite(vehicle, surface), position, np.rad2deg(-h))
 
 
 def _draw_object(surf, obj) -> None:
@@ -269,9 +345,6 @@ def _rain_streaks(surf, rng: np.random.Generator) -> None:
         pygame.draw.line(surf, (175, 180, 190), (int(x), int(y)), (int(x) - 2, int(y + ln)), 1)
 
 
-_FOG_BLEND: dict[tuple[int, int], np.ndarray] = {}
-
-
 _PP_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
 
@@ -292,25 +365,50 @@ def _post_factors(visual: str, ego_px: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return _PP_CACHE[key]
 
 
+def _colour_map(visual: str, values: np.ndarray) -> np.ndarray:
+    """The colour-only conditions (the same per-pixel map everywhere) on float32 values ``(..., 3)``."""
+    if visual == "rain":
+        return values * 0.82 + 12.0
+    if visual == "dusk":
+        return values * np.array([0.95, 0.78, 0.62], dtype=np.float32) + np.array([18.0, 6.0, 0.0], dtype=np.float32)
+    return 255.0 - values  # inverted
+
+
+_LUTS: dict[str, np.ndarray] = {}
+
+
+def _colour_lut(visual: str) -> np.ndarray:
+    """``(1, 256, 3)`` uint8 table of :func:`_colour_map` for every channel value: the same float32 arithmetic,
+    clipping and truncation as applying it to a frame, done once."""
+    if visual not in _LUTS:
+        values = np.repeat(np.arange(256, dtype=np.float32)[:, None], 3, axis=1)
+        _LUTS[visual] = np.ascontiguousarray(np.clip(_colour_map(visual, values), 0, 255).astype(np.uint8)[None])
+    return _LUTS[visual]
+
+
 def _post_process(img: np.ndarray, visual: str, ego_px: np.ndarray) -> np.ndarray:
+    """Apply the visual condition to an RGB uint8 frame (``clear``: ``img`` itself, else a new array)."""
     if visual == "clear":
         return img
-    f = img.astype(np.float32)
+    if visual in ("rain", "dusk", "inverted"):  # colour-only: a table lookup per channel value
+        import cv2
+
+        return cv2.LUT(img, _colour_lut(visual))
+    if visual not in ("night", "fog"):
+        raise ValueError(f"unknown visual condition {visual!r}; choose one of {', '.join(VISUAL_CONDITIONS)}")
+    # uint8 -> float64 is what uint8 -> float32 -> float64 gives (integers are exact), so these are the float32
+    # frame times the float64 factors of _post_factors, in place
+    f = img.astype(np.float64)
     if visual == "night":
         gain, tint = _post_factors(visual, ego_px)
-        f = f * gain * tint
-    elif visual == "rain":
-        f = f * 0.82 + 12.0
-    elif visual == "fog":
+        np.multiply(f, gain, out=f)
+        np.multiply(f, tint, out=f)
+    else:
         keep, add = _post_factors(visual, ego_px)
-        f = f * keep + add
-    elif visual == "dusk":
-        f = f * np.array([0.95, 0.78, 0.62], dtype=np.float32) + np.array([18.0, 6.0, 0.0], dtype=np.float32)
-    elif visual == "inverted":
-        f = 255.0 - f
-    elif visual != "clear":
-        raise ValueError(f"unknown visual condition {visual!r}; choose one of {', '.join(VISUAL_CONDITIONS)}")
-    return np.clip(f, 0, 255).astype(np.uint8)
+        np.multiply(f, keep, out=f)
+        np.add(f, add, out=f)
+    np.clip(f, 0, 255, out=f)
+    return f.astype(np.uint8)
 
 
 # ----------------------------------------------------------------------------- the confounder
