@@ -8,8 +8,6 @@ shares) and :mod:`.eval_pipeline` (env worker processes) are built from these.
 
 from __future__ import annotations
 
-import contextlib
-import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -18,6 +16,7 @@ import numpy as np
 
 from ..task import EpisodeResult, PolicyFn
 from .atari import make_atari_env
+from .eval_layout import policy_threads  # noqa: F401 - re-exported (the evaluation layouts import it here)
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -177,18 +176,3 @@ def run_in_process(policy: PolicyFn, game: str, episodes: list[int], seed: int, 
             collect(finished)
     finally:
         group.close()
-
-
-@contextlib.contextmanager
-def policy_threads(threads: int | None):
-    """Give the policy ``threads`` torch threads for the block (None: unchanged); restored after."""
-    torch = sys.modules.get("torch")
-    if threads is None or torch is None:
-        yield
-        return
-    before = torch.get_num_threads()
-    torch.set_num_threads(threads)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)

@@ -85,7 +85,6 @@ def test_frames_match_the_reference_renderer(name: str, split: str, confounded: 
     spec = get_scenario(name, split)
     env = EmbeddedDrivingEnv(spec, confounded=confounded)
     env.reset(400)
-    rng = np.random.default_rng(7)
     controls = [np.array([0.6, 0.0, 0, 0, 0, 0, 0], np.float32), np.array([0.4, 0.25, 0, 0, 0, 0, 0], np.float32),
                 np.array([0.0, -0.2, 1, 0, 0, 0, 0], np.float32)]
     compared = 0
