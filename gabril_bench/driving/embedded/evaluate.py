@@ -2,7 +2,8 @@
 
 Several environments are stepped together; every step makes **one** batched policy call on the stacked
 observations ``(B, 2, 180, 320)`` uint8 and decodes its ``(B, 7)`` output like the official CARLA agent
-(:func:`.env.decode_policy_output`). A finished slot starts the next pending route run.
+(:func:`.env.decode_policy_output`). A finished slot starts the next pending route run. A CPU policy's runs
+are split over forked processes, one per torch thread (:func:`run_policy`), as the Atari evaluation does.
 
 Seeds: a task evaluation with base ``seed`` runs route runs with environment seeds ``400 + seed + r`` where r is
 the run index on that route (the official "start seed for test" is 400 for both splits; the official repository
@@ -32,20 +33,86 @@ def route_runs_for(specs: Sequence[ScenarioSpec], episodes: int, seed: int = 0) 
 
 def run_policy(policy: PolicyFn, runs: Sequence[tuple[ScenarioSpec, int]], *, max_steps: int | None = None,
                batch_size: int = 8, binary_brake: bool = True, progress: bool = False,
-               confounded: bool = False) -> list[dict[str, Any]]:
+               confounded: bool = False, processes: int | None = None) -> list[dict[str, Any]]:
     """Drive every ``(scenario, seed)`` run with ``policy``; return one dict per run, in order.
 
     ``confounded``: every frame shows the policy's own previous decoded control (the confounded variant).
 
     Each dict holds ``route_run`` (:class:`gabril_bench.driving.score.RouteRun`), ``steps`` and ``wall_s``.
     ``max_steps`` caps a run below its route timeout (it then ends with ``route_timeout``).
+
+    ``processes``: K > 1 splits the runs over this process and K - 1 forked copies of it (run k on process
+    k % K, ``ceil(batch_size / K)`` runs stepped together in each, one torch thread each), the mechanism of the
+    Atari split (:func:`gabril_bench.envs.eval_split.run_forked`); only for a policy that can be forked (a CPU
+    policy, not inside Ray: :func:`gabril_bench.envs.eval_layout.can_fork`; otherwise ValueError). Default
+    (None): K = the policy's torch threads for such a policy, else 1 (:func:`eval_processes`). A run depends
+    only on its seed and the policy's answers for its own frames, so for a policy whose answer for a frame does
+    not depend on the rest of the batch every run's result is the same in every layout.
     """
-    n = len(runs)
-    results: list[dict[str, Any] | None] = [None] * n
-    slots: list[dict[str, Any]] = []
-    pending = list(range(n))
-    envs: dict[tuple[int, str], EmbeddedDrivingEnv] = {}
+    runs = list(runs)
+    k = eval_processes(policy, len(runs), processes)
+    if k <= 1:
+        return _run_in_process(policy, runs, range(len(runs)), max_steps=max_steps, batch_size=batch_size,
+                               binary_brake=binary_brake, confounded=confounded,
+                               report=_progress_printer(len(runs)) if progress else None)
+    from gabril_bench.envs.eval_split import run_forked
+
+    results: dict[int, dict[str, Any]] = {}
+    slots = max(1, -(-int(batch_size) // k))
+    report = _progress_printer(len(runs)) if progress else None
+
+    def work(share: Sequence[int], out: Callable[[list], None]) -> None:
+        _run_in_process(policy, runs, share, max_steps=max_steps, batch_size=slots, binary_brake=binary_brake,
+                        confounded=confounded, report=lambda i, result: out([(i, result)]))
+
+    def collect(finished: list) -> None:  # this process's runs as they end, a child's when its share is done
+        for i, result in finished:
+            results[i] = result
+            if report is not None:
+                report(i, result)
+
+    run_forked([list(range(j, len(runs), k)) for j in range(k)], work, collect, what="embedded driving eval")
+    return [results[i] for i in range(len(runs))]
+
+
+def eval_processes(policy: PolicyFn, n_runs: int, processes: int | None = None) -> int:
+    """How many processes :func:`run_policy` uses for ``n_runs`` runs (see there); ValueError when ``processes``
+    > 1 asks to fork a policy that cannot be forked."""
+    from gabril_bench.envs.eval_layout import auto_layout, can_fork
+
+    if processes is None:
+        return max(1, min(auto_layout(policy, n_runs).processes, n_runs))
+    processes = max(1, min(int(processes), n_runs))
+    if processes > 1 and not can_fork(policy):
+        raise ValueError("only a CPU policy outside Ray (its `device` attribute the CPU) can be evaluated in forked "
+                         "processes; use processes=1")
+    return processes
+
+
+def _progress_printer(n: int) -> Callable[[int, dict[str, Any]], None]:
     t_start = time.time()
+    count = [0]
+
+    def report(i: int, result: dict[str, Any]) -> None:
+        count[0] += 1
+        r = result["route_run"]
+        steps = result["steps"]
+        print(f"[embedded-driving] run {count[0]}/{n} {r.extra.get('scenario')} seed {r.seed}: DS "
+              f"{r.driving_score:.1f} RC {r.route_completion:.1f} {r.status} ({steps} steps = "
+              f"{steps / POLICY_HZ:.0f} s simulated; {time.time() - t_start:.0f} s elapsed)", flush=True)
+
+    return report
+
+
+def _run_in_process(policy: PolicyFn, runs: Sequence[tuple[ScenarioSpec, int]], indices: Sequence[int], *,
+                    max_steps: int | None, batch_size: int, binary_brake: bool, confounded: bool,
+                    report: Callable[[int, dict[str, Any]], None] | None) -> list[dict[str, Any]]:
+    """Runs ``indices`` of ``runs``, up to ``batch_size`` stepped together with one batched policy call per step;
+    ``report(i, result)`` as each ends. Returns the results in the order of ``indices``."""
+    results: dict[int, dict[str, Any]] = {}
+    slots: list[dict[str, Any]] = []
+    pending = list(indices)
+    envs: dict[tuple[int, str], EmbeddedDrivingEnv] = {}
 
     def start(slot_id: int) -> dict[str, Any] | None:
         if not pending:
@@ -56,14 +123,12 @@ def run_policy(policy: PolicyFn, runs: Sequence[tuple[ScenarioSpec, int]], *, ma
         if env is None:
             env = envs[(slot_id, spec.key)] = EmbeddedDrivingEnv(spec, confounded=confounded)
         obs = env.reset(env_seed)
-        return {"k": k, "env": env, "obs": obs, "t0": time.time()}
+        return {"k": k, "env": env, "obs": obs, "t0": time.time(), "sid": slot_id}
 
-    for sid in range(min(batch_size, n)):
+    for sid in range(min(batch_size, len(pending))):
         s = start(sid)
         if s is not None:
-            s["sid"] = sid
             slots.append(s)
-    done_count = 0
     while slots:
         obs = np.stack([s["obs"] for s in slots])
         raw = np.asarray(policy(obs))
@@ -81,21 +146,15 @@ def run_policy(policy: PolicyFn, runs: Sequence[tuple[ScenarioSpec, int]], *, ma
                 done = True
             if done:
                 results[s["k"]] = {"route_run": env.route_run(), "steps": env.steps, "wall_s": time.time() - s["t0"]}
-                done_count += 1
-                if progress:
-                    r = results[s["k"]]["route_run"]
-                    print(f"[embedded-driving] run {done_count}/{n} {env.spec.key} seed {env.seed}: DS "
-                          f"{r.driving_score:.1f} RC {r.route_completion:.1f} {r.status} ({env.steps} steps = "
-                          f"{env.steps / POLICY_HZ:.0f} s simulated; {time.time() - t_start:.0f} s elapsed)",
-                          flush=True)
+                if report is not None:
+                    report(s["k"], results[s["k"]])
                 nxt = start(s["sid"])
                 if nxt is not None:
-                    nxt["sid"] = s["sid"]
                     keep.append(nxt)
             else:
                 keep.append(s)
         slots = keep
-    return [r for r in results if r is not None]
+    return [results[i] for i in indices]
 
 
 def random_policy(seed: int = 0) -> PolicyFn:
