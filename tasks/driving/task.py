@@ -161,8 +161,10 @@ class EmbeddedDrivingTask:
         ``episodes // 2`` unseen runs (``extra["split"]`` says which); its grid cells ask for twice the
         budget's count (:meth:`eval_rows`), so each split gets the budget's episodes.
 
-        One batched policy call per step over up to 8 simultaneous runs. ``max_steps`` caps each run (default:
-        the route's own timeout, 40-65 s of simulated time at 10 Hz).
+        One batched policy call per step over up to 8 simultaneous runs; a CPU policy on T >= 2 torch threads has
+        its runs split over T forked processes, one thread each (the same results run by run; see
+        :func:`gabril_bench.driving.embedded.evaluate.run_policy`). ``max_steps`` caps each run (default: the
+        route's own timeout, 40-65 s of simulated time at 10 Hz).
         """
         from gabril_bench.driving.embedded.evaluate import route_runs_for, run_policy, to_episode_results
 
