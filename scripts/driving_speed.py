@@ -6,7 +6,9 @@
 Per scenario (``--steps``, the default): every scenario (seen and unseen) is stepped ``--steps`` times with a
 fixed throttle-0.3 control (a run that ends early is reset with the next seed), once without rendering
 (``render=False``: the simulator's raw rate, what the expert and the blind floor policies use), once rendering
-the observation (what evaluation does), and once rendering the confounded variant. One process, one thread.
+the observation (what evaluation does), and once rendering the confounded variant; the last column times the
+renderer alone on the states of the first run. One process, one thread. (The script runs on older checkouts
+of the package too, for before/after figures.)
 
 Evaluation (``--eval``): one route run per scenario (8 runs, seed 400, at most ``--eval-steps`` steps each;
 resets included), side by side in one run:
@@ -49,18 +51,39 @@ def _rate(spec, steps: int, *, render: bool, confounded: bool = False) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def _render_ms(spec, steps: int) -> float:
+    """Milliseconds of one rendered frame alone (no simulation in the timing), over the states of the raw run."""
+    from gabril_bench.driving.embedded.env import EmbeddedDrivingEnv
+
+    env = EmbeddedDrivingEnv(spec, render=False)
+    seed, spent = 400, 0.0
+    env.reset(seed)
+    env.render_rgb()  # builds the renderer and its road layer
+    for _ in range(steps):
+        if env.done:
+            seed += 1
+            env.reset(seed)
+        env.step(CONTROL)
+        t0 = time.perf_counter()
+        env.render_rgb()
+        spent += time.perf_counter() - t0
+    return 1e3 * spent / steps
+
+
 def per_scenario(steps: int) -> None:
-    """The per-scenario table (simulator only / rendered / confounded rendered)."""
+    """The per-scenario table (simulator only / rendered / confounded rendered / one frame alone)."""
     from gabril_bench.driving.embedded.scenarios import scenarios
 
     print(f"<!-- python scripts/driving_speed.py --steps {steps}; load average {os.getloadavg()[0]:.2f} -->")
-    print("| scenario | simulator only (steps/s) | with rendering (steps/s) | confounded rendering (steps/s) |")
-    print("|---|---|---|---|")
+    print("| scenario | simulator only (steps/s) | with rendering (steps/s) | confounded rendering (steps/s) | "
+          "rendering alone (ms/frame) |")
+    print("|---|---|---|---|---|")
     for spec in list(scenarios("seen")) + list(scenarios("unseen")):
         raw = _rate(spec, steps, render=False)
         ren = _rate(spec, steps, render=True)
         con = _rate(spec, steps, render=True, confounded=True)
-        print(f"| {spec.key} | {raw:.0f} | {ren:.0f} | {con:.0f} |", flush=True)
+        ms = _render_ms(spec, steps)
+        print(f"| {spec.key} ({spec.visual}) | {raw:.0f} | {ren:.0f} | {con:.0f} | {ms:.2f} |", flush=True)
     print(f"<!-- load average at the end {os.getloadavg()[0]:.2f} -->")
 
 
