@@ -21,7 +21,8 @@ resets included), side by side in one run:
   (:func:`gabril_bench.training.engine.policy_fn`), batch of up to 8 runs, one torch thread per process.
 
 Rates are agent steps per second of wall time. With K cores a K-process evaluation is at most K times the
-one-process rate (here: 2 cores, at most 2x). The header holds the cores and the load average at the start
+one-process rate (here: 2 cores, at most 2x); on a shared machine it is at most what K copies of a pure-Python
+loop get against one, which the last line reports at the start and at the end of the run. The header holds the cores and the load average at the start
 and at the end: on a shared machine only the ratios measured in the same run mean much.
 """
 
@@ -133,6 +134,34 @@ def _raw_runs(runs, max_steps: int) -> tuple[int, float]:
     return steps, time.perf_counter() - t0
 
 
+def _spin(n: int = 4_000_000) -> None:
+    s = 0
+    for i in range(n):
+        s += i
+
+
+def headroom(processes: int) -> float:
+    """Throughput of ``processes`` forked copies of a pure-Python loop over one copy: the parallelism this
+    machine gives right now (about the cores when it is idle, less when other jobs hold cores)."""
+    t0 = time.perf_counter()
+    _spin()
+    one = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    pids = []
+    for _ in range(processes - 1):
+        pid = os.fork()
+        if pid == 0:
+            try:
+                _spin()
+            finally:
+                os._exit(0)
+        pids.append(pid)
+    _spin()
+    for pid in pids:
+        os.waitpid(pid, 0)
+    return processes * one / (time.perf_counter() - t0)
+
+
 def _eval(policy, runs, max_steps: int, processes: int) -> tuple[int, float, list]:
     from gabril_bench.driving.embedded.evaluate import run_policy
 
@@ -160,6 +189,7 @@ def evaluation(max_steps: int, processes: int) -> None:
     torch.set_num_threads(1)
     policy(np.zeros((8, 2, 180, 320), np.uint8))  # warm-up (kernel choice, allocations)
     _eval(fixed_policy, runs, 1, 1)  # warm-up: imports and every road layer cached here before any fork
+    spare = headroom(processes)
     rows = []
     steps, wall = _raw_runs(runs, max_steps)
     rows.append(("simulator only (no rendering, fixed control)", 1, steps, wall))
@@ -178,7 +208,8 @@ def evaluation(max_steps: int, processes: int) -> None:
         base.setdefault(name, rate)
         print(f"| {name} | {k} | {steps} | {rate:.1f} | {rate / base[name]:.2f}x |")
     print(f"<!-- bound: {processes} processes on {cores} cores give at most {min(processes, cores)}x the one-process "
-          f"rate; load average {os.getloadavg()[0]:.2f} at the end -->")
+          f"rate; at the start of this run {processes} copies of a pure-Python loop ran {spare:.2f}x one copy, "
+          f"{headroom(processes):.2f}x at the end; load average {os.getloadavg()[0]:.2f} at the end -->")
 
 
 def main(argv: list[str] | None = None) -> int:
