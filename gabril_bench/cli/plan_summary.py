@@ -75,6 +75,13 @@ def summarise_plan(to_run: list, all_cells: list, *, grid: dict, args, workers: 
                      f"for under {root} (`gabril-bench data import`, docs/data.md)")
     device = getattr(args, "device", None) or str(default_device())
     precisions = sorted({resolve_budget(c.budget, c.train).precision for c in all_cells})
+    if local and "bf16" in precisions:
+        import torch
+
+        from ..training.precision import effective_precision
+
+        if effective_precision(torch.device(device), "bf16") != "bf16":
+            precisions = [p if p != "bf16" else "bf16 (runs fp32 here: no native bf16 kernels)" for p in precisions]
     lines.append(f"  device: {device}, precision {'/'.join(precisions) or '-'}; {os.cpu_count()} CPU cores here; "
                  f"{workers} local worker{'s' * (workers != 1)}" if local else
                  f"  device: {device} (cells run where the executor places them), precision {'/'.join(precisions)}")
