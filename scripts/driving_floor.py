@@ -2,6 +2,7 @@
 
     python scripts/driving_floor.py --runs 8            # every scenario, seen and unseen
     python scripts/driving_floor.py --runs 2 --scenarios seen-merge unseen-merge
+    python scripts/driving_floor.py --runs 3 --scenarios seen-roundabout --policies expert 'expert replay'
 
 Rows: the expert, blind policies (constant throttle at several levels with zero steer, uniform-random controls,
 always-brake, throttle pulses, a fixed-time halt, a random constant steer, the expert's actions replayed open
@@ -38,11 +39,21 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=8, help="runs per scenario (seeds 400, 401, ...)")
     ap.add_argument("--scenarios", nargs="*", default=None, help="scenario keys, e.g. seen-merge (default: all)")
+    ap.add_argument("--policies", nargs="*", default=None,
+                    help="policy names (or unique prefixes), e.g. expert 'expert replay' (default: all rows)")
     ap.add_argument("--progress", action="store_true")
     args = ap.parse_args(argv)
     specs = [SCENARIOS[k] for k in args.scenarios] if args.scenarios else \
         list(scenarios("seen")) + list(scenarios("unseen"))
     policies = default_policies()
+    if args.policies:
+        chosen = []
+        for want in args.policies:
+            hits = [p for p in policies if p.name == want] or [p for p in policies if p.name.startswith(want)]
+            if len(hits) != 1:
+                ap.error(f"--policies {want!r} matches {len(hits)} rows; rows: {', '.join(p.name for p in policies)}")
+            chosen.append(hits[0])
+        policies = [p for p in policies if p in chosen]
     load0 = os.getloadavg()
     t0 = time.time()
     table = floor_table(specs, policies, args.runs, progress=args.progress)

@@ -691,12 +691,45 @@ _RING = {("se", "ex"), ("ex", "ee"), ("ee", "nx"), ("nx", "ne"), ("ne", "wx"), (
 _ROUNDABOUT_ENTRIES = {("ees", "ee"), ("nes", "ne"), ("wes", "we"), ("ses", "se")}
 
 
+def _inner_exit_gap(road, v, li) -> float | None:
+    """A circulating NPC on the inner ring lane that leaves at the next exit crosses the outer lane: it stays
+    behind vehicles ahead of or alongside it on the outer lane (and at the start of the exit), instead of
+    cutting across them (highway-env lets inner-lane vehicles exit straight across the outer lane).
+    Returns a gap to keep (metres) or None."""
+    net = road.network
+    route = list(getattr(v, "route", None) or [])[:3]
+    node = next((r[0] for r in route if r[0] in (li[0], li[1]) and r[1] == r[0] + "s"), None)
+    if node is None:
+        return None
+    prev = next(a for a, b in _RING if b == node)
+    outer = net.get_lane((prev, node, 1))
+    exit_lane = net.get_lane((node, node + "s", 0))
+    pts = np.array([v.position] + [o.position for o in road.vehicles if o is not v], dtype=np.float64)
+    lon, lat = lane_coordinates(outer, pts)
+    if abs(lat[0]) < 1.5:
+        return None  # already on the outer lane: go on
+    elon, elat = lane_coordinates(exit_lane, pts)
+    best = None
+    for k in range(1, len(pts)):
+        if abs(lat[k]) < 2.5 and -3.0 < lon[k] - lon[0] < 25.0:
+            g = lon[k] - lon[0] - 5.0
+        elif abs(elat[k]) < 3.0 and -5.0 < elon[k] < 15.0:
+            g = outer.length - lon[0] + elon[k] - 5.0
+        else:
+            continue
+        best = g if best is None else min(best, g)
+    return None if best is None else max(best, 0.1)
+
+
 def _roundabout_yield_rule(road, headway: float = 3.0) -> Callable:
-    """Entering NPCs give way to circulating traffic less than ``headway`` seconds from their merge point."""
+    """Entering NPCs give way to circulating traffic less than ``headway`` seconds from their merge point;
+    circulating NPCs leaving from the inner lane stay behind outer-lane traffic (:func:`_inner_exit_gap`)."""
     net = road.network
 
     def rule(v) -> float | None:
         li = v.lane_index
+        if li is not None and li[:2] in _RING and li[2] == 0:
+            return _inner_exit_gap(road, v, li)
         if li is None or li[:2] not in _ROUNDABOUT_ENTRIES:
             return None
         lane = net.get_lane(li)
@@ -751,7 +784,7 @@ def _build_roundabout(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     for _ in range(int(round(4 * spec.density))):
         a, b = ring_list[rng.integers(len(ring_list))]
         _spawn_npc(road, rng, (a, b, int(rng.integers(2))), rng.uniform(0, 10), rng.uniform(lo, hi),
-                   str(rng.choice(exits)), min_gap=14.0)
+                   str(rng.choice(exits)), min_gap=14.0, yield_rule=rule)
     _warm_up(road, 8.0, spawner, rng)
     ring_lanes, exit_lanes = _ROUNDABOUT_EXITS[spec.maneuver]
     route_lanes = [("ser", "ses", 0), ("ses", "se", 0)] + ring_lanes + exit_lanes
