@@ -357,6 +357,8 @@ class ExpertDriver:
         self._leader_gap, self._leader_speed = gap, v_lead
         # keep room to steer around stopped things (broken-down cars, a queue at a line)
         static = type(leader).__name__ in ("HazardVehicle", "Obstacle")
+        if self.kind == "highway" and leader is not None and not static and abs(v_lead) < 0.5:
+            static = True  # a car halted behind a broken-down one: keep room to steer around it as well
         s0 = 7.0 if leader is not None and abs(v_lead) < 0.5 and static else IDM_S0
         a = self._idm(v, v_des, gap, v_lead, s0=s0) if leader is not None else self._idm(v, v_des, math.inf, 0.0)
         if leader is not None and gap < 60:
