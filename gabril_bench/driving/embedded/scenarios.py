@@ -38,6 +38,7 @@ cars are placed per seed, and routes run on well past the conflict.
 from __future__ import annotations
 
 import dataclasses
+import math
 import hashlib
 import json
 from collections.abc import Callable
@@ -84,6 +85,10 @@ class ScenarioSpec:
         leader_stops: emergency stops of a leader placed ahead of the ego on its route, at seed-drawn times
             (0: no such leader). Driving blind into it is a rear-end collision.
         leader_gap: (low, high) metres between the ego and that leader at the start.
+        merge_brakes: (merge) once the ego has merged into the main road, the car ahead of it brakes to a halt
+            this many times, at seed-drawn delays (the first 1-4 s after the merge): a merge or a speed profile
+            replayed without watching the car ahead rear-ends it.
+        run_out: (merge) metres of main road on the route after the end of the acceleration lane.
     """
 
     name: str
@@ -104,6 +109,8 @@ class ScenarioSpec:
     start_jitter: float = 15.0
     leader_stops: int = 0
     leader_gap: tuple[float, float] = (18.0, 30.0)
+    merge_brakes: int = 0
+    run_out: float = 140.0
 
     @property
     def key(self) -> str:
@@ -133,7 +140,7 @@ _SEEN = (
     ScenarioSpec("merge", "seen", 102, 202,
                  "on-ramp merge into slow two-lane traffic before the ramp ends",
                  "MergerIntoSlowTrafficV2", lanes=2, density=1.6, traffic_speed=(11.0, 15.0), cruise_speed=15.0,
-                 time_limit_s=45.0, leader_stops=2),
+                 time_limit_s=60.0, leader_stops=2, merge_brakes=2, run_out=300.0),
     ScenarioSpec("highway", "seen", 103, 203,
                  "three-lane road: follow, overtake slow traffic, pass a broken-down car in the ego lane",
                  "HazardAtSideLane / AccidentTwoWays / ParkingCutIn", lanes=3, density=1.0,
@@ -506,6 +513,16 @@ def _start(spec: ScenarioSpec, rng: np.random.Generator, nominal: float, speed_f
     return s0, spec.cruise_speed * speed_factor * rng.uniform(0.5, 1.0)
 
 
+def _stop_windows(rng: np.random.Generator, n: int, first: tuple[float, float]) -> tuple:
+    """``n`` halts of 1-3 s, the first starting within ``first`` seconds, each next 4-12 s after the previous."""
+    stops, t = [], rng.uniform(*first)
+    for _ in range(n):
+        d = rng.uniform(1.0, 3.0)
+        stops.append((t, t + d))
+        t += d + rng.uniform(4.0, 12.0)
+    return tuple(stops)
+
+
 def _add_leader(spec: ScenarioSpec, road, rng: np.random.Generator, ego, lane_index: LaneIndex, s_ego: float,
                 destination: str | None, yield_rule: Callable | None = None, route: list | None = None):
     """Put a :class:`BrakingLeader` ``spec.leader_gap`` m ahead of the ego on ``lane_index`` with ``spec.leader_stops``
@@ -517,12 +534,7 @@ def _add_leader(spec: ScenarioSpec, road, rng: np.random.Generator, ego, lane_in
     lead = cls.make_on_lane(road, lane_index, longitudinal=s_ego + rng.uniform(*spec.leader_gap),
                             speed=max(float(ego.speed), 3.0))
     lead.target_speed = spec.cruise_speed * rng.uniform(0.85, 1.05)
-    stops, t = [], rng.uniform(1.5, 8.0)
-    for _ in range(spec.leader_stops):
-        d = rng.uniform(1.0, 3.0)
-        stops.append((t, t + d))
-        t += d + rng.uniform(4.0, 12.0)
-    lead.stops = tuple(stops)
+    lead.stops = _stop_windows(rng, spec.leader_stops, (1.5, 8.0))
     if yield_rule is not None:
         lead.yield_rule = yield_rule
     if destination is not None:
@@ -539,8 +551,8 @@ def _remove_near(road, ego, radius: float) -> None:
 
 
 def _spawn_npc(road, rng, lane_index: LaneIndex, longitudinal: float, speed: float, destination: str | None,
-               min_gap: float = 12.0, yield_rule: Callable | None = None):
-    cls = _vehicle_classes()["npc"]
+               min_gap: float = 12.0, yield_rule: Callable | None = None, kind: str = "npc"):
+    cls = _vehicle_classes()[kind]
     v = cls.make_on_lane(road, lane_index, longitudinal=longitudinal, speed=speed)
     if yield_rule is not None:
         v.yield_rule = yield_rule
@@ -812,7 +824,7 @@ def _build_roundabout(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
 
 
 # ---------------------------------------------------------------------------- merge
-def _merge_network(lanes: int):
+def _merge_network(lanes: int, after: float = 150.0):
     """A main road with ``lanes`` lanes (y = 0, 4, ...) and an on-ramp joining the rightmost lane.
 
     Same construction idea as highway-env's merge env (straight ramp, sine transition, parallel acceleration
@@ -822,7 +834,7 @@ def _merge_network(lanes: int):
     from highway_env.road.road import RoadNetwork
 
     net = RoadNetwork()
-    ends = [150.0, 80.0, 80.0, 150.0]  # before, converging, merge, after
+    ends = [150.0, 80.0, 80.0, after]  # before, converging, merge, after
     c, s, n = LineType.CONTINUOUS_LINE, LineType.STRIPED, LineType.NONE
     w = StraightLane.DEFAULT_WIDTH
     x = np.cumsum([0.0] + ends)
@@ -869,11 +881,30 @@ def _merge_courtesy_rule(road, ramp_lane, right: int, ramp_end_x: float) -> Call
     return rule
 
 
+def _trigger_merge_brake(road, ego, lanes: int, brakes: tuple, trigger: dict) -> None:
+    """Once the ego is on a main-road lane, make the vehicle ahead of it (within 60 m) a braking leader with
+    the halts ``brakes`` (seconds from now)."""
+    li = ego.lane_index
+    if li is None or li[0] not in ("b", "c") or li[2] >= lanes:
+        return
+    front, _ = road.neighbour_vehicles(ego, li)
+    if front is None or not isinstance(front, _vehicle_classes()["npc"]):
+        return
+    if np.linalg.norm(front.position - ego.position) > 60.0:
+        return
+    front.__class__ = _vehicle_classes()["leader"]
+    front.clock = 0.0
+    front.stops = tuple(brakes)
+    trigger["done"] = True
+    trigger["vehicle"] = front
+
+
 def _build_merge(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     from highway_env.vehicle.objects import Obstacle
 
     cls = _vehicle_classes()
-    net, ramp_end_x = _merge_network(spec.lanes)
+    net, ramp_end_x = _merge_network(spec.lanes, max(150.0, spec.run_out + 10.0))
+    road_end_x = ramp_end_x + max(150.0, spec.run_out + 10.0)
     road = cls["road"](network=net, np_random=rng, record_history=False)
     ramp_lane = ("b", "c", spec.lanes)  # the acceleration lane is the last lane of edge b-c
     lbc = net.get_lane(ramp_lane)
@@ -886,8 +917,8 @@ def _build_merge(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     ego_x = first.position(s0, 0)[0]
     courtesy = _merge_courtesy_rule(road, ramp_lane, right, ramp_end_x)
     for lane_id in range(spec.lanes):
-        x = ego_x - 70.0 + rng.uniform(0, 15)
-        while x < 440.0:
+        x = (ego_x - 70.0 if spec.merge_brakes <= 0 else 0.0) + rng.uniform(0, 15)
+        while x < road_end_x - 20.0:
             edge = ("a", "b") if x < 230 else (("b", "c") if x < 310 else ("c", "d"))
             lane = net.get_lane((*edge, lane_id))
             slow = 0.85 if lane_id == right else 1.0  # the merge lane is the slow one
@@ -902,17 +933,37 @@ def _build_merge(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
                 route=[("k", "b", 0), ("b", "c", right), ("c", "d", right)])
     route_lanes = [("j", "k", 0), ("k", "b", 0), ("b", "c", right), ("c", "d", right)]
     # a long run-out after the merge: a collision while merging costs most of the route
-    poly, arc, starts = _polyline(road, route_lanes, s0, 140.0)
+    poly, arc, starts = _polyline(road, route_lanes, s0, spec.run_out)
     plan = [("j", "k", 0), ("k", "b", 0), ramp_lane]
+
+    # after the merge, the car ahead brakes to a halt (a scenario triggered by the ego, as CARLA's are); the
+    # delays are drawn now, so that the random stream does not depend on the policy
+    brakes = _stop_windows(rng, spec.merge_brakes, (1.0, 4.0)) if spec.merge_brakes > 0 else ()
+    trigger: dict[str, Any] = {"done": not brakes}
+
+    # a steady inflow at the start of the main road, so that traffic keeps coming past the ramp (with the
+    # cars placed at the start only, the road ahead of a late merge was empty)
+    next_gap = {lane_id: float(rng.uniform(24.0, 40.0)) / spec.density for lane_id in range(spec.lanes)}
 
     def step_spawner(road_, rng_) -> None:
         _clear_finished(road_, ego, exit_nodes=("d",))
+        if spec.merge_brakes > 0:
+            for lane_id in range(spec.lanes):
+                rear = min((float(v.position[0]) for v in road_.vehicles if v is not ego and v.lane_index is not None
+                            and v.lane_index[0] == "a" and v.lane_index[2] == lane_id), default=math.inf)
+                if rear > next_gap[lane_id]:
+                    slow = 0.85 if lane_id == right else 1.0
+                    _spawn_npc(road_, rng_, ("a", "b", lane_id), 0.0, rng_.uniform(lo, hi) * slow, "d", min_gap=10.0,
+                               yield_rule=courtesy)
+                    next_gap[lane_id] = float(rng_.uniform(24.0, 40.0)) / spec.density
+        if not trigger["done"]:
+            _trigger_merge_brake(road_, ego, spec.lanes, brakes, trigger)
 
     return Scene(road=road, ego=ego, route_lanes=route_lanes, plan=plan, polyline=poly, arc=arc,
                  lane_start_s=starts, route_length=float(arc[-1]), lateral_tolerance=4.0 * spec.lanes + 1.0,
                  spawner=step_spawner,
                  info={"kind": "merge", "ramp_lane": ramp_lane, "target_lane_id": right, "lanes": spec.lanes,
-                       "barrier": barrier, "ramp_end_x": ramp_end_x})
+                       "barrier": barrier, "ramp_end_x": ramp_end_x, "merge_brake": trigger})
 
 
 # ---------------------------------------------------------------------------- highway
