@@ -27,13 +27,9 @@ from .scenarios import ScenarioSpec
 FLOOR_MAX = 30.0
 #: The least the expert must score on every scenario.
 EXPERT_MIN = 90.0
-#: (policy name, scenario key) cells measured above the floor that the redesign has not fixed yet (docs/driving.md):
-#: on the merge, the open-loop replay of another seed's expert survives the merge into the main road too often.
-#: The default floor test skips them; the committed table shows them.
-KNOWN_VIOLATIONS: frozenset[tuple[str, str]] = frozenset({
-    ("expert replay (other seed)", "seen-merge"),
-    ("expert replay (other seed)", "unseen-merge"),
-})
+#: (policy name, scenario key) cells measured above the floor that the redesign has not fixed yet (docs/driving.md).
+#: The default floor test skips them; the committed table shows them. Empty: the floor holds on every scenario.
+KNOWN_VIOLATIONS: frozenset[tuple[str, str]] = frozenset()
 #: Seed offset of the demonstration whose actions the open-loop replay plays back (another seed's run).
 REPLAY_SEED_OFFSET = 1000
 

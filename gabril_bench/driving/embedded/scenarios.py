@@ -153,6 +153,7 @@ _SEEN = (
 
 _UNSEEN = (
     dataclasses.replace(_SEEN[0], split="unseen", route_id=201, paired_with=101, maneuver="left", density=0.5, time_limit_s=65.0,
+                        start_jitter=25.0,
                         visual="night",
                         summary="unsignalised junction, left turn across oncoming traffic, night"),
     dataclasses.replace(_SEEN[1], split="unseen", route_id=202, paired_with=102, lanes=3, density=2.0,
