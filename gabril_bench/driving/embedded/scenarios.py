@@ -31,16 +31,17 @@ paper pairs every seen route with an unseen route of the same scenario type in a
 Route ids are ours (Bench2Drive ids belong to CARLA towns): 101-104 seen, 201-204 unseen.
 
 Every scenario needs the observation (the trivial-policy floor, :mod:`.floor`): the ego's start is jittered
-per seed, braking leaders (intersection, merge, roundabout) halt at seed-drawn times, the highway's broken-down
-cars are placed per seed, and routes run on well past the conflict.
+per seed, braking leaders (intersection, merge, roundabout) halt at seed-drawn times, on the merge the car ahead
+brakes to a halt at seed-drawn delays once the ego is on the main road, the highway's broken-down cars are placed
+per seed, and routes run on well past the conflict.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import hashlib
 import json
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -552,8 +553,8 @@ def _remove_near(road, ego, radius: float) -> None:
 
 
 def _spawn_npc(road, rng, lane_index: LaneIndex, longitudinal: float, speed: float, destination: str | None,
-               min_gap: float = 12.0, yield_rule: Callable | None = None, kind: str = "npc"):
-    cls = _vehicle_classes()[kind]
+               min_gap: float = 12.0, yield_rule: Callable | None = None):
+    cls = _vehicle_classes()["npc"]
     v = cls.make_on_lane(road, lane_index, longitudinal=longitudinal, speed=speed)
     if yield_rule is not None:
         v.yield_rule = yield_rule
