@@ -68,6 +68,11 @@ def go_stop_go(throttle: float = 0.5, stop_at: int = 40, stop_for: int = 40) -> 
     return lambda t, rng: _ctl(0.0, 0.0, 1.0) if stop_at <= t < stop_at + stop_for else _ctl(throttle)
 
 
+def wait_then_go(wait_steps: int = 50, throttle: float = 1.0) -> BlindFn:
+    """Full brake for ``wait_steps`` (a blind 'let the traffic pass'), then a constant throttle."""
+    return lambda t, rng: _ctl(0.0, 0.0, 1.0) if t < wait_steps else _ctl(throttle)
+
+
 def random_constant_steer(throttle: float = 0.5, max_steer: float = 0.05) -> BlindFn:
     """A constant throttle and a constant small steer drawn once per run (the first call's draw is kept)."""
     state: dict[str, float] = {}
@@ -101,6 +106,7 @@ def default_policies() -> list[FloorPolicy]:
     """The policies of the committed floor table."""
     return [
         FloorPolicy("expert", "expert"),
+        FloorPolicy("throttle 0.15 (creep)", "blind", lambda: constant(0.15)),
         FloorPolicy("throttle 0.3", "blind", lambda: constant(0.3)),
         FloorPolicy("throttle 0.6", "blind", lambda: constant(0.6)),
         FloorPolicy("throttle 1.0", "blind", lambda: constant(1.0)),
@@ -109,6 +115,7 @@ def default_policies() -> list[FloorPolicy]:
         FloorPolicy("expert replay (other seed)", "replay"),
         FloorPolicy("throttle pulses 1 s on / 1 s brake", "blind", lambda: pulses(0.7, 10, 10)),
         FloorPolicy("go 4 s, brake 4 s, go", "blind", lambda: go_stop_go(0.5, 40, 40)),
+        FloorPolicy("wait 5 s, then full throttle", "blind", lambda: wait_then_go(50, 1.0)),
         FloorPolicy("throttle 0.5, random constant steer", "blind", lambda: random_constant_steer(0.5, 0.05)),
         FloorPolicy("route steer, throttle 0.4 (reference)", "route-steer", throttle=0.4),
     ]
