@@ -80,17 +80,12 @@ def torch_threads(threads: int | None):
 
     CPU results are bitwise reproducible for a fixed thread count only (reductions split by thread), so a
     budget whose numbers are compared across machines fixes it; the previous count is restored after."""
-    if threads is None:
-        yield
-        return
-    if threads < 1:
+    if threads is not None and threads < 1:
         raise ValueError(f"threads must be >= 1, got {threads}")
-    before = torch.get_num_threads()
-    torch.set_num_threads(threads)
-    try:
+    from ..envs.eval_layout import policy_threads  # the same setting and restore (envs imports no training code)
+
+    with policy_threads(threads):
         yield
-    finally:
-        torch.set_num_threads(before)
 
 
 def gather_extras(extras: dict[str, torch.Tensor], idx: torch.Tensor) -> dict[str, torch.Tensor]:
