@@ -112,7 +112,6 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
     elif left_out and fmt == "latex":
         sections.append(f"% {left_out}\n")
     for domain, block in df.groupby("domain"):
-        flagged = entry_flags(block)
         if domain == "driving":
             try:
                 from ..report.driving import render_driving_report
@@ -122,12 +121,18 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
             settings = gaze_settings_line(block)
             if settings and fmt in ("markdown", "latex"):
                 sections.append(("> " if fmt == "markdown" else "% ") + f"driving {settings}\n")
-            sections.append(render_driving_report(block, fmt=fmt, marked={(v, c) for v, _, c in flagged})
-                            + footnote(flagged, fmt))
-            if stats:  # BC-normalised driving scores per split (no human reference for driving)
-                sections.append(render_stats_section(block, fmt=fmt, reps=bootstrap_reps, seed=bootstrap_seed,
-                                                     problems=[]))
+            # one table set per task: a confounded and a normal highway (or two scenarios) are different
+            # benchmarks, and averaging them into one "seen routes" row would hide the comparison
+            for task, task_block in block.groupby("task", sort=True):
+                flagged = entry_flags(task_block)
+                sections.append(render_driving_report(task_block, fmt=fmt, marked={(v, c) for v, _, c in flagged},
+                                                      title=str(task) if block["task"].nunique() > 1 else None)
+                                + footnote(flagged, fmt))
+                if stats:  # BC-normalised driving scores per split (no human reference for driving)
+                    sections.append(render_stats_section(task_block, fmt=fmt, reps=bootstrap_reps,
+                                                         seed=bootstrap_seed, problems=[]))
             continue
+        flagged = entry_flags(block)
         scores = score_table(block)
         problems = completeness_problems(scores)
         if problems and not allow_incomplete:

@@ -76,8 +76,13 @@ def driving_summary(df: pd.DataFrame) -> pd.DataFrame:
     return out.fillna({c: 0.0 for c in out.columns if c.startswith("inf/")})
 
 
-def render_driving_report(df: pd.DataFrame, fmt: str = "markdown", marked: Collection[tuple[str, str]] = ()) -> str:
-    """Per split, the driving-score table; ``marked`` (split, method column) entries get the degenerate marker."""
+def render_driving_report(df: pd.DataFrame, fmt: str = "markdown", marked: Collection[tuple[str, str]] = (),
+                          title: str | None = None) -> str:
+    """Per split, the driving-score table of one task's rows; ``marked`` (split, method column) entries get the
+    degenerate marker; ``title`` (the task id, when a report holds several tasks) goes into each header."""
+    if title is None and "task" in df.columns and df["task"].nunique() > 1:  # one table set per task, never a blend
+        return "\n".join(render_driving_report(block, fmt, marked, title=str(task))
+                         for task, block in df.groupby("task", sort=True))
     summary = driving_summary(df)
     if summary.empty:
         return "(no driving results)\n"
@@ -99,7 +104,7 @@ def render_driving_report(df: pd.DataFrame, fmt: str = "markdown", marked: Colle
         table = _render(header, rows, fmt, n_score_rows=len(rows))
         seeds = sorted(set(block["seeds"].astype(int)))
         runs = sorted(set(block["runs_per_seed"].astype(int)))
-        head = (f"## Driving, {split} routes\n\n- data: {sources}"
+        head = (f"## Driving, {split} routes" + (f": {title}" if title else "") + f"\n\n- data: {sources}"
                 + ("  ** SYNTHETIC demonstrations **" if "synthetic" in sources else "")
                 + f"\n- seeds per method: {seeds}; route runs per seed: {runs}; checkpoint: final epoch; "
                   "driving score = route completion x infraction penalty (Leaderboard 2.0)"

@@ -91,6 +91,21 @@ def test_driving_summary_and_improvement_over_bc():
     assert "Driving, seen routes" in render_driving_report(df)
 
 
+def test_driving_report_keeps_tasks_apart():
+    """Two driving tasks in one store get a table each; their scores are not averaged into one row."""
+    rows = []
+    for task, score in (("driving-seen-highway-v0", 80.0), ("driving-seen-intersection-v0", 20.0)):
+        for seed in (0, 1):
+            rows.append({"cell": f"{task}{seed}", "task": task, "domain": "driving", "game": task.split("-")[2],
+                         "variant": "seen", "method": "bc", "params_hash": "bc", "params": "{}", "budget": "smoke",
+                         "train_seed": seed, "episode": 0, "eval_seed": 400, "score": score + seed, "length": 5,
+                         "data_source": "synthetic", "extra": json.dumps({"route_completion": 100.0})})
+    text = render_driving_report(pd.DataFrame(rows))
+    assert "## Driving, seen routes: driving-seen-highway-v0" in text
+    assert "## Driving, seen routes: driving-seen-intersection-v0" in text
+    assert "80.5" in text and "20.5" in text and "50.5" not in text
+
+
 def test_single_setting_column_names_the_changed_parameters():
     """A grid with one non-default setting of a method still names it: gabril[lam=2.0], not gabril."""
     import pandas as pd
