@@ -72,3 +72,16 @@ def test_committed_floor_at_three_runs():
     table = floor_table(_all_specs(), pols, runs=3)
     assert floor_violations(table, pols, skip=KNOWN_VIOLATIONS) == []
     assert min(np.mean(v) for v in table["expert"].values()) >= EXPERT_MIN
+
+
+def test_brake_labels_are_learnable_through_the_official_decoder():
+    """The expert brakes by pulse-width modulation; a perfect MSE fit of those labels predicts the duty cycle,
+    which the 0.8 threshold turns into "no brake" for moderate decelerations. Driving with exactly that brake still
+    completes the routes (the speed control closes the loop), so the brake encoding does not cap what BC can learn."""
+    pytest.importorskip("highway_env")
+    from gabril_bench.driving.embedded.scenarios import SCENARIOS
+
+    pols = [FloorPolicy("expert", "expert"), FloorPolicy("decoded", "expert-decoded")]
+    table = floor_table([SCENARIOS["seen-highway"], SCENARIOS["seen-intersection"]], pols, runs=1)
+    for key, scores in table["decoded"].items():
+        assert np.mean(scores) >= EXPERT_MIN, (key, scores, table["expert"][key])

@@ -63,7 +63,12 @@ EGO_HALF_LENGTH = 2.5
 ACTION_DIM = 7
 
 
-def decode_policy_output(raw: np.ndarray, *, binary_brake: bool = True, brake_threshold: float = 0.8) -> np.ndarray:
+#: The official CARLA agent's brake threshold: a raw brake output above it is a full brake.
+BRAKE_THRESHOLD = 0.8
+
+
+def decode_policy_output(raw: np.ndarray, *, binary_brake: bool = True,
+                         brake_threshold: float = BRAKE_THRESHOLD) -> np.ndarray:
     """Decode raw policy outputs ``(B, 7)`` (or ``(7,)``) like the official CARLA agent.
 
     throttle = clip(v0, 0, 1); steer = clip(v1, -1, 1); brake = 1 if v2 > ``brake_threshold`` else 0 (with

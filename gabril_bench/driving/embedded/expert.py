@@ -73,6 +73,9 @@ class ExpertDriver:
     """Drives :class:`EmbeddedDrivingEnv` from its simulator state. Call :meth:`act` once per step."""
 
     def __init__(self, env: EmbeddedDrivingEnv) -> None:
+        #: E[brake label | state] of the last :meth:`act`: 1 for a full or holding brake, the duty cycle ``need`` of
+        #: the pulse-width modulation otherwise (the floor's ``expert-decoded`` reference row uses it)
+        self.expected_brake = 0.0
         self.env = env
         self._in_zone = False
         self._leader_gap, self._leader_speed = math.inf, 0.0
@@ -451,18 +454,21 @@ class ExpertDriver:
         a = float(np.clip(a, -A_BRAKE - 1.0, A_THROTTLE))
         a_coast = -K_DRAG * v
         throttle = brake = 0.0
+        # the brake label's expectation given the state: what an MSE fit of the demonstrations converges to
+        self.expected_brake = 0.0
         if a >= a_coast:
             throttle = float(np.clip((a - a_coast) / A_THROTTLE, 0.0, 1.0))
             st.brake_acc = 0.0
         elif v < 0.3:
-            brake = 1.0  # hold still
+            brake = self.expected_brake = 1.0  # hold still
             st.brake_acc = 0.0
         else:
             need = (a_coast - a) / A_BRAKE
             if need > 0.6:
-                brake = 1.0
+                brake = self.expected_brake = 1.0
                 st.brake_acc = 0.0
             else:
+                self.expected_brake = need
                 st.brake_acc += need
                 if st.brake_acc >= 0.5:
                     brake = 1.0

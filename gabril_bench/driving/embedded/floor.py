@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from . import EVAL_START_SEED
-from .env import ACTION_DIM, EmbeddedDrivingEnv, decode_policy_output
+from .env import ACTION_DIM, BRAKE_THRESHOLD, EmbeddedDrivingEnv, decode_policy_output
 from .scenarios import ScenarioSpec
 
 #: The most a blind policy may score (mean driving score over the runs of a scenario).
@@ -89,7 +89,10 @@ def random_constant_steer(throttle: float = 0.5, max_steer: float = 0.05) -> Bli
 class FloorPolicy:
     """A named policy of the floor table: ``kind`` is ``expert``, ``replay`` (open-loop expert actions of
     seed + :data:`REPLAY_SEED_OFFSET`), ``route-steer`` (the expert's steering with a constant throttle: blind
-    only longitudinally, shown for reference) or ``blind`` (``make()`` gives a fresh :data:`BlindFn`)."""
+    only longitudinally, shown for reference), ``expert-decoded`` (the expert with its brake replaced by what a
+    perfect MSE fit of its pulse-width-modulated brake labels predicts, decoded by the official 0.8 threshold:
+    whether the labels are learnable through that decoder, for reference) or ``blind`` (``make()`` gives a fresh
+    :data:`BlindFn`)."""
 
     name: str
     kind: str
@@ -118,6 +121,7 @@ def default_policies() -> list[FloorPolicy]:
         FloorPolicy("wait 5 s, then full throttle", "blind", lambda: wait_then_go(50, 1.0)),
         FloorPolicy("throttle 0.5, random constant steer", "blind", lambda: random_constant_steer(0.5, 0.05)),
         FloorPolicy("route steer, throttle 0.4 (reference)", "route-steer", throttle=0.4),
+        FloorPolicy("expert, brake as an MSE fit decodes it (reference)", "expert-decoded"),
     ]
 
 
@@ -146,12 +150,15 @@ def run_floor_policy(policy: FloorPolicy, spec: ScenarioSpec, seed: int) -> dict
     rng = np.random.default_rng(np.random.SeedSequence([seed, spec.route_id, 99]))
     if policy.kind == "replay":
         tape = expert_controls(spec, seed + REPLAY_SEED_OFFSET)
-    expert = ExpertDriver(env) if policy.kind in ("expert", "route-steer") else None
+    expert = ExpertDriver(env) if policy.kind in ("expert", "expert-decoded", "route-steer") else None
     fn = policy.make() if policy.make is not None else None
     while not env.done:
         t = env.steps
         if policy.kind == "expert":
             control = expert.act()
+        elif policy.kind == "expert-decoded":  # an ideal MSE fit of the expert, through the official decoder
+            control = expert.act()
+            control[2] = 1.0 if expert.expected_brake > BRAKE_THRESHOLD else 0.0
         elif policy.kind == "route-steer":
             control = _ctl(policy.throttle, float(expert.act()[1]))
         elif policy.kind == "replay":
