@@ -1,6 +1,6 @@
 """Print the trivial-policy floor of the embedded driving backend as a markdown table (kept in docs/driving.md).
 
-    python scripts/driving_floor.py --runs 8            # every scenario, seen and unseen
+    python scripts/driving_floor.py --runs 8 -j 2       # every scenario, seen and unseen, on 2 processes
     python scripts/driving_floor.py --runs 2 --scenarios seen-merge unseen-merge
     python scripts/driving_floor.py --runs 3 --scenarios seen-roundabout --policies expert 'expert replay'
 
@@ -42,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--policies", nargs="*", default=None,
                     help="policy names (or unique prefixes), e.g. expert 'expert replay' (default: all rows)")
     ap.add_argument("--progress", action="store_true")
+    ap.add_argument("-j", "--jobs", type=int, default=1,
+                    help="processes (this one and forks) sharing the route runs; the table is the same")
     args = ap.parse_args(argv)
     specs = [SCENARIOS[k] for k in args.scenarios] if args.scenarios else \
         list(scenarios("seen")) + list(scenarios("unseen"))
@@ -56,11 +58,12 @@ def main(argv: list[str] | None = None) -> int:
         policies = [p for p in policies if p in chosen]
     load0 = os.getloadavg()
     t0 = time.time()
-    table = floor_table(specs, policies, args.runs, progress=args.progress)
+    table = floor_table(specs, policies, args.runs, progress=args.progress, jobs=args.jobs)
     wall = time.time() - t0
     load1 = os.getloadavg()
     cmd = "python " + " ".join(shlex.quote(a) for a in [os.path.relpath(sys.argv[0])] + (argv or sys.argv[1:]))
-    print(f"<!-- {cmd} ; {args.runs} runs per cell, seeds 400-{400 + args.runs - 1}; wall {wall:.0f} s; "
+    print(f"<!-- {cmd} ; {args.jobs} process(es) on {os.cpu_count()} cores; {args.runs} runs per cell, "
+          f"seeds 400-{400 + args.runs - 1}; wall {wall:.0f} s; "
           f"load average {load0[0]:.2f} at start, {load1[0]:.2f} at end -->")
     print("| policy | " + " | ".join(s.key for s in specs) + " | max |")
     print("|---|" + "---|" * (len(specs) + 1))

@@ -85,3 +85,17 @@ def test_brake_labels_are_learnable_through_the_official_decoder():
     table = floor_table([SCENARIOS["seen-highway"], SCENARIOS["seen-intersection"]], pols, runs=1)
     for key, scores in table["decoded"].items():
         assert np.mean(scores) >= EXPERT_MIN, (key, scores, table["expert"][key])
+
+
+def test_forked_floor_table_equals_the_sequential_one():
+    """-j 2 splits the route runs over a fork; runs are deterministic per seed, so the table is the same."""
+    pytest.importorskip("highway_env")
+    from gabril_bench.driving.embedded.scenarios import SCENARIOS
+
+    pols = [FloorPolicy("throttle 0.6", "blind", lambda: constant(0.6)),
+            FloorPolicy("go 4 s, brake 4 s, go", "blind", lambda: go_stop_go(0.5, 40, 40))]
+    specs = [SCENARIOS["seen-intersection"], SCENARIOS["unseen-highway"]]
+    one = floor_table(specs, pols, runs=2)
+    two = floor_table(specs, pols, runs=2, jobs=2)
+    assert two == one
+    assert len({s for cells in one.values() for v in cells.values() for s in v}) > 1  # not one constant score

@@ -170,19 +170,51 @@ def run_floor_policy(policy: FloorPolicy, spec: ScenarioSpec, seed: int) -> dict
 
 
 def floor_table(specs: Sequence[ScenarioSpec], policies: Sequence[FloorPolicy], runs: int,
-                start_seed: int = EVAL_START_SEED, progress: bool = False) -> dict[str, dict[str, list[float]]]:
-    """policy name -> scenario key -> driving scores of ``runs`` runs (seeds ``start_seed`` + r)."""
+                start_seed: int = EVAL_START_SEED, progress: bool = False,
+                jobs: int = 1) -> dict[str, dict[str, list[float]]]:
+    """policy name -> scenario key -> driving scores of ``runs`` runs (seeds ``start_seed`` + r).
+
+    ``jobs`` > 1 splits the route runs over this process and ``jobs - 1`` forked copies (runs are deterministic
+    per seed, so the table is the same; progress then comes per process share, not per cell)."""
+    cells = [(p, s, r) for p in range(len(policies)) for s in range(len(specs)) for r in range(runs)]
+    scores: dict[tuple[int, int, int], float] = {}
+
+    def report(p: int, s: int) -> None:
+        vals = [scores[(p, s, r)] for r in range(runs)]
+        print(f"[floor] {policies[p].name:40s} {specs[s].key:20s} DS {np.mean(vals):6.1f} "
+              f"({', '.join(f'{v:.0f}' for v in vals)})", flush=True)
+
+    def work(share: Sequence[int], out: Callable[[list], None]) -> None:
+        done = []
+        for i in share:
+            p, s, r = cells[i]
+            res = run_floor_policy(policies[p], specs[s], start_seed + r)
+            done.append((i, float(res["route_run"].driving_score)))
+            if jobs == 1:
+                scores[cells[i]] = done[-1][1]
+                if progress and r == runs - 1:
+                    report(p, s)
+        out(done)
+
+    def collect(done: list) -> None:
+        for i, score in done:
+            scores[cells[i]] = score
+
+    if jobs <= 1:
+        work(range(len(cells)), collect)
+    else:
+        from gabril_bench.envs.eval_split import run_forked
+
+        # interleaved shares: neighbouring runs of a cell cost about the same, so the shares balance
+        run_forked([range(k, len(cells), jobs) for k in range(jobs)], work, collect, what="floor")
+        if progress:
+            for p in range(len(policies)):
+                for s in range(len(specs)):
+                    report(p, s)
     out: dict[str, dict[str, list[float]]] = {}
-    for pol in policies:
-        for spec in specs:
-            scores = []
-            for r in range(runs):
-                res = run_floor_policy(pol, spec, start_seed + r)
-                scores.append(float(res["route_run"].driving_score))
-            out.setdefault(pol.name, {})[spec.key] = scores
-            if progress:
-                print(f"[floor] {pol.name:40s} {spec.key:20s} DS {np.mean(scores):6.1f} "
-                      f"({', '.join(f'{s:.0f}' for s in scores)})", flush=True)
+    for p, pol in enumerate(policies):
+        for s, spec in enumerate(specs):
+            out.setdefault(pol.name, {})[spec.key] = [scores[(p, s, r)] for r in range(runs)]
     return out
 
 
