@@ -82,7 +82,8 @@ def torch_threads(threads: int | None):
     budget whose numbers are compared across machines fixes it; the previous count is restored after."""
     if threads is not None and threads < 1:
         raise ValueError(f"threads must be >= 1, got {threads}")
-    from ..envs.eval_layout import policy_threads  # the same setting and restore (envs imports no training code)
+    # the same setting and restore (envs imports no training code)
+    from ..envs.eval_layout import policy_threads
 
     with policy_threads(threads):
         yield

@@ -17,7 +17,7 @@ PRECISIONS = ("fp32", "bf16")
 FORCE_BF16_ENV = "GABRIL_BENCH_FORCE_BF16"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def native_bf16(device_type: str) -> bool:
     """Whether bfloat16 autocast runs on fast kernels on ``device_type`` ("cpu" or "cuda").
 
@@ -48,7 +48,7 @@ def effective_precision(device: torch.device, precision: str) -> str:
     return precision
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _warn_fallback(device_type: str) -> None:
     warnings.warn(f"this {device_type} has no native bfloat16 kernels (e.g. an AVX2-only CPU), where bf16 autocast "
                   "is about 10x slower than fp32: training runs fp32 instead (recorded as the cell's "

@@ -107,8 +107,7 @@ class EmbeddedDrivingTask:
 
     # ----------------------------------------------------------------- protocol
     def info(self) -> TaskInfo:
-        from gabril_bench.driving.embedded import EVAL_START_SEED, FRAME_H, FRAME_STACK, FRAME_W, POLICY_HZ
-
+        from gabril_bench.driving.embedded import EVAL_START_SEED, FRAME_STACK, POLICY_HZ
         from gabril_bench.driving.embedded.resolution import downscaled_size
 
         h, w = downscaled_size(self.downscale)

@@ -10,9 +10,9 @@ import torch
 from gabril_bench.errors import ConfigError
 from gabril_bench.runner.grid import expand_grid
 from gabril_bench.testing import tiny_demo, tiny_info
+from gabril_bench.training import precision
 from gabril_bench.training.budgets import OptimConfig, get_budget
 from gabril_bench.training.data import build_training_data
-from gabril_bench.training import precision
 from gabril_bench.training.engine import autocast_for, train_method
 
 OPTIM = OptimConfig(lr=1e-3, batch_size=16, lr_step_epochs=100)
