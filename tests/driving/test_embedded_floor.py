@@ -77,7 +77,8 @@ def test_committed_floor_at_three_runs():
 def test_brake_labels_are_learnable_through_the_official_decoder():
     """The expert brakes by pulse-width modulation; a perfect MSE fit of those labels predicts the duty cycle,
     which the 0.8 threshold turns into "no brake" for moderate decelerations. Driving with exactly that brake still
-    completes the routes (the speed control closes the loop), so an exact fit of the labels is drivable (a finite learner may still fall short of it)."""
+    completes the routes (the speed control closes the loop): an exact fit of the labels is drivable (a finite
+    learner may still fall short of it)."""
     pytest.importorskip("highway_env")
     from gabril_bench.driving.embedded.scenarios import SCENARIOS
 
