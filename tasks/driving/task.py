@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 from gabril_bench.errors import ConfigError, DataNotFoundError
@@ -64,10 +65,14 @@ class EmbeddedDrivingTask:
             raise ConfigError(f"task {spec.name}: scoring must be one of {', '.join(SCORINGS)}")
 
     def for_budget(self, budget: str) -> EmbeddedDrivingTask:
-        """This task at ``budget``'s frame resolution (:data:`FRAME_DOWNSCALE`), unless its options fix one."""
-        if "frame_downscale" not in self.spec.options:
-            self.downscale = FRAME_DOWNSCALE.get(budget, 1)
-        return self
+        """A copy of this task at ``budget``'s frame resolution (:data:`FRAME_DOWNSCALE`), unless its options fix
+        one (then this task itself). The original is left as it was, so a task object shared between budgets
+        keeps its own frame size."""
+        if "frame_downscale" in self.spec.options:
+            return self
+        task = copy.copy(self)
+        task.downscale = FRAME_DOWNSCALE.get(budget, 1)
+        return task
 
     @property
     def eval_splits(self) -> tuple[str, ...]:

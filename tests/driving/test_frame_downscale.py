@@ -64,6 +64,10 @@ def test_the_budget_sets_the_resolution_and_the_data_identity():
     assert quick.data_identity(DataRequest(budget="quick"))["frame_downscale"] == 4
     # cells at the official resolution keep the keys they had before frame sizes varied
     assert "frame_downscale" not in spec.load("paper").data_identity(DataRequest(budget="paper"))
+    # for_budget gives a configured copy: the object it was called on keeps its frames
+    task = spec.load()
+    assert task.for_budget("quick").info().obs_shape == (2, 45, 80)
+    assert task.info().obs_shape == (2, 180, 320)
 
 
 def test_a_task_option_fixes_the_resolution_and_is_checked():
