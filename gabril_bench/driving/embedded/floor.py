@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from . import EVAL_START_SEED
-from .env import ACTION_DIM, BRAKE_THRESHOLD, EmbeddedDrivingEnv, decode_policy_output
+from .env import ACTION_DIM, EmbeddedDrivingEnv, decode_policy_output
 from .scenarios import ScenarioSpec
 
 #: The most a blind policy may score (mean driving score over the runs of a scenario).
@@ -158,7 +158,8 @@ def run_floor_policy(policy: FloorPolicy, spec: ScenarioSpec, seed: int) -> dict
             control = expert.act()
         elif policy.kind == "expert-decoded":  # an ideal MSE fit of the expert, through the official decoder
             control = expert.act()
-            control[2] = 1.0 if expert.expected_brake > BRAKE_THRESHOLD else 0.0
+            control[2] = expert.expected_brake
+            control = decode_policy_output(control)
         elif policy.kind == "route-steer":
             control = _ctl(policy.throttle, float(expert.act()[1]))
         elif policy.kind == "replay":
