@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from . import DEMO_START_SEED, FRAME_H, FRAME_W, GENERATOR_VERSION, POLICY_HZ
+from .demo_noise import NoisyExecution, noise_preset
 from .scenarios import BY_ROUTE_ID, SCENARIO_NAMES, ScenarioSpec, scenarios
 
 CACHE_DIR = "synthetic-driving"
@@ -50,21 +51,29 @@ def _select(split: str, routes: Sequence[int | str] | None) -> list[ScenarioSpec
     return out
 
 
-def cache_key(split: str, seed: int, max_demo_steps: int | None, confounded: bool = False) -> dict[str, Any]:
+def cache_key(split: str, seed: int, max_demo_steps: int | None, confounded: bool = False,
+              demo_noise: str = "none") -> dict[str, Any]:
     """Everything that determines the generated data (hashed into the cache folder name). ``confounded``: the
-    frames show the previous control (:func:`.env.draw_control_indicator`), a data set of its own."""
-    return {"generator": "gabril_bench.driving.embedded", "version": GENERATOR_VERSION, "split": split,
-            "seed": int(seed), "max_demo_steps": max_demo_steps, "policy_hz": POLICY_HZ,
-            "confounded": bool(confounded),
-            "frame": [FRAME_H, FRAME_W], "scenarios": {s.key: s.fingerprint() for s in scenarios(split)}}
+    frames show the previous control (:func:`.env.draw_control_indicator`), a data set of its own.
+    ``demo_noise``: a :data:`.demo_noise.NOISE_PRESETS` name; its parameters enter the key unless it is "none"
+    (so data made before the option existed keep their folders)."""
+    key = {"generator": "gabril_bench.driving.embedded", "version": GENERATOR_VERSION, "split": split,
+           "seed": int(seed), "max_demo_steps": max_demo_steps, "policy_hz": POLICY_HZ,
+           "confounded": bool(confounded),
+           "frame": [FRAME_H, FRAME_W], "scenarios": {s.key: s.fingerprint() for s in scenarios(split)}}
+    noise = noise_preset(demo_noise)
+    if noise is not None:
+        key["demo_noise"] = {"preset": demo_noise, **noise.key()}
+    return key
 
 
 def cache_dir(split: str, *, seed: int = 0, max_demo_steps: int | None = None,
-              out_dir: str | os.PathLike | None = None, confounded: bool = False) -> Path:
+              out_dir: str | os.PathLike | None = None, confounded: bool = False,
+              demo_noise: str = "none") -> Path:
     """The dataset folder ``<root>/synthetic-driving/v<ver>/<hash>`` (root: ``out_dir`` or the data root)."""
     from gabril_bench.data.roots import data_root
 
-    key = cache_key(split, seed, max_demo_steps, confounded)
+    key = cache_key(split, seed, max_demo_steps, confounded, demo_noise)
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
     return data_root(out_dir) / CACHE_DIR / f"v{GENERATOR_VERSION}" / digest
 
@@ -104,11 +113,13 @@ def _clean_tmp(root: Path) -> None:
 
 
 def generate_episode(spec: ScenarioSpec, env_seed: int, *, max_demo_steps: int | None = None,
-                     confounded: bool = False) -> dict[str, Any]:
+                     confounded: bool = False, demo_noise: str = "none") -> dict[str, Any]:
     """One expert route run with synthetic gaze: frames (RGB), controls, CARLA gaze list, timestamps, stats.
 
     With ``confounded`` frame t shows control t-1 (zeros at t = 0), drawn by the same environment code that
-    draws the agent's previous control in evaluation."""
+    draws the agent's previous control in evaluation. With ``demo_noise`` other than "none" the car executes
+    a perturbed control (:class:`.demo_noise.NoisyExecution`) while ``actions`` record the expert's; the
+    confounded indicator shows the executed one, as in evaluation it shows what the car did."""
     from .env import EmbeddedDrivingEnv
     from .expert import ExpertDriver
     from .gaze_model import SyntheticDrivingGaze, to_carla_gaze
@@ -117,13 +128,17 @@ def generate_episode(spec: ScenarioSpec, env_seed: int, *, max_demo_steps: int |
     env.reset(env_seed)
     expert = ExpertDriver(env)
     gaze = SyntheticDrivingGaze(np.random.default_rng(np.random.SeedSequence([env_seed, spec.route_id, 7])))
+    noise = noise_preset(demo_noise)
+    # its own generator: the scene, the traffic and the gaze of an episode seed do not depend on the noise
+    execute = (NoisyExecution(noise, np.random.default_rng(np.random.SeedSequence([env_seed, spec.route_id, 11])))
+               if noise is not None else None)
     frames, controls, samples = [], [], []
     while not env.done and (max_demo_steps is None or env.steps < max_demo_steps):
         control = expert.act()
         frames.append(env.last_rgb.copy())
         controls.append(control)
         samples.append(gaze.step(expert.targets, env.renderer))
-        env.step(control)
+        env.step(control if execute is None else execute(control))
     run = env.route_run()
     stats = env.stats_json()
     return {"frames": np.stack(frames), "actions": np.stack(controls).astype(np.float32),
@@ -142,7 +157,7 @@ def _acceptable(ep: dict[str, Any]) -> bool:
 def synthesize_driving(split: str = "seen", *, episodes_per_route: int = 20, seed: int = 0,
                        out_dir: str | os.PathLike | None = None, progress: bool = True,
                        routes: Sequence[int | str] | None = None, max_demo_steps: int | None = None,
-                       confounded: bool = False) -> Path:
+                       confounded: bool = False, demo_noise: str = "none") -> Path:
     """Generate (or reuse) expert demonstrations for the routes of ``split``; return the dataset folder.
 
     Args:
@@ -155,6 +170,8 @@ def synthesize_driving(split: str = "seen", *, episodes_per_route: int = 20, see
         max_demo_steps: cut demonstrations after this many steps (short smoke-budget demos); None = whole route.
         confounded: frames show the previous control (the confounded variant; its own cache folder). The expert
             does not read the frames, so its controls and gaze are those of the normal data set.
+        demo_noise: ``"none"`` (the expert drives its own controls) or ``"dart"`` (execution noise, see
+            :mod:`.demo_noise`; labels stay the expert's). Its own cache folder.
 
     Returns:
         The folder holding ``route_<id>/seed_<s>/`` (pass it to ``read_gabril_carla``) and ``metadata.json``.
@@ -165,7 +182,8 @@ def synthesize_driving(split: str = "seen", *, episodes_per_route: int = 20, see
     if episodes_per_route < 0:
         raise ValueError(f"episodes_per_route must be >= 0, got {episodes_per_route}")
     specs = _select(split, routes)
-    root = cache_dir(split, seed=seed, max_demo_steps=max_demo_steps, out_dir=out_dir, confounded=confounded)
+    root = cache_dir(split, seed=seed, max_demo_steps=max_demo_steps, out_dir=out_dir, confounded=confounded,
+                     demo_noise=demo_noise)
     root.mkdir(parents=True, exist_ok=True)
     _clean_tmp(root)
     have = existing_episodes(root)
@@ -178,7 +196,8 @@ def synthesize_driving(split: str = "seen", *, episodes_per_route: int = 20, see
             ep = None
             for attempt in range(MAX_RETRIES + 1):
                 env_seed = episode_seed(i, seed, attempt)
-                ep = generate_episode(spec, env_seed, max_demo_steps=max_demo_steps, confounded=confounded)
+                ep = generate_episode(spec, env_seed, max_demo_steps=max_demo_steps, confounded=confounded,
+                                      demo_noise=demo_noise)
                 if _acceptable(ep):
                     break
                 if progress:
@@ -201,13 +220,13 @@ def synthesize_driving(split: str = "seen", *, episodes_per_route: int = 20, see
                 print(f"[synthetic-driving] {spec.key} episode {i + 1}/{episodes_per_route} seed {env_seed}: "
                       f"{len(ep['actions'])} steps, DS {r.driving_score:.1f}, RC {r.route_completion:.1f}, "
                       f"{r.status}", flush=True)
-        _write_metadata(root, split, seed, max_demo_steps, atomic_write_text, confounded)
-    _write_metadata(root, split, seed, max_demo_steps, atomic_write_text, confounded)
+        _write_metadata(root, split, seed, max_demo_steps, atomic_write_text, confounded, demo_noise)
+    _write_metadata(root, split, seed, max_demo_steps, atomic_write_text, confounded, demo_noise)
     return root
 
 
 def _write_metadata(root: Path, split: str, seed: int, max_demo_steps: int | None, write,
-                    confounded: bool = False) -> None:
+                    confounded: bool = False, demo_noise: str = "none") -> None:
     have = existing_episodes(root)
     routes = {}
     for rid in sorted(have):
@@ -221,8 +240,8 @@ def _write_metadata(root: Path, split: str, seed: int, max_demo_steps: int | Non
         }
     meta = {"source": "synthetic", "format": "gabril-carla", "domain": "driving",
             "generator": "gabril_bench.driving.embedded", "generator_version": GENERATOR_VERSION,
-            "key": cache_key(split, seed, max_demo_steps, confounded), "frame_rate": POLICY_HZ, "routes": routes,
-            "confounded": bool(confounded)}
+            "key": cache_key(split, seed, max_demo_steps, confounded, demo_noise), "frame_rate": POLICY_HZ,
+            "routes": routes, "confounded": bool(confounded), "demo_noise": demo_noise}
     write(json.dumps(meta, indent=1, sort_keys=True) + "\n", root / "metadata.json")
 
 
