@@ -69,16 +69,48 @@ def seed_and_chance_lines(store, block, variant: str, with_random: bool) -> str:
     return "\n\n" + "\n".join(lines) + "\n" if lines else ""
 
 
-def budget_line(block) -> str:
-    """The budgets of a report block with what they mean (epochs, batch, schedule, precision)."""
+def budget_line(block, store=None) -> str:
+    """The budgets of a report block with what they mean (epochs, batch, schedule, precision). With ``store``,
+    the precision each cell actually trained at (``precision_used`` in its status) replaces the budget's where
+    they differ: a bf16 budget trains fp32 on CPUs without native bf16 kernels (training/precision.py)."""
     import json
+
+    import pandas as pd
 
     from ..training.budgets import describe_budget
 
-    train = block["train"] if "train" in block else [""] * len(block)
-    combos = sorted({(b, t or "") for b, t in zip(block["budget"], train)})
+    train = block["train"] if "train" in block else pd.Series([""] * len(block), index=block.index)
+    train = train.fillna("").astype(str)
+    combos = sorted({(b, t) for b, t in zip(block["budget"], train)})
     domain = str(block["domain"].iloc[0]) if "domain" in block and len(block) else "atari"
-    return "; ".join(describe_budget(b, json.loads(t) if t else None, domain) for b, t in combos)
+    parts = []
+    for b, t in combos:
+        text = describe_budget(b, json.loads(t) if t else None, domain)
+        if store is not None and "cell" in block:
+            cells = block.loc[(block["budget"] == b) & (train == t), "cell"].unique()
+            text += _precision_used_note(store, cells, text)
+        parts.append(text)
+    return "; ".join(parts)
+
+
+def _precision_used_note(store, cells, described: str) -> str:
+    """`` -- trained fp32 in 3 of 3 cells (no native bf16 kernels)`` when cells ran another precision than the
+    budget says, else ""."""
+    used: dict[str, int] = {}
+    for key in cells:
+        try:
+            value = store.read_status(str(key)).get("precision_used")
+        except Exception:  # a status that cannot be read is reported by `status`; here it only lacks the note
+            value = None
+        if value:
+            used[value] = used.get(value, 0) + 1
+    requested = "bf16" if "bf16 autocast" in described else "fp32"
+    other = {p: n for p, n in used.items() if p != requested}
+    if not other:
+        return ""
+    counts = ", ".join(f"trained {p} in {n} of {len(cells)} cells" for p, n in sorted(other.items()))
+    why = " (no native bf16 kernels on that CPU)" if requested == "bf16" else ""
+    return f" -- {counts}{why}"
 
 
 def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, allow_incomplete: bool = False,
@@ -144,7 +176,7 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
         head = [f"data: {', '.join(scores.sources)}"
                 + ("  ** SYNTHETIC demonstrations, not the paper's human data **" if "synthetic" in scores.sources
                    else ""),
-                f"budget: {budget_line(block)}; seeds per cell: {seeds}; evaluation episodes per seed: "
+                f"budget: {budget_line(block, store)}; seeds per cell: {seeds}; evaluation episodes per seed: "
                 f"{episodes}; {checkpoint_note(store, block['cell'].unique())}; score = mean over seeds of "
                 "per-seed episode means",
                 "ABC = (Score(M) - Score(BC)) / Score(BC) per game; Mean/Median across games"

@@ -35,3 +35,16 @@ def test_driving_header_names_lambda_10_by_default(tmp_path):
     add_cell(store, task, "gabril", 0, [55.0, 45.0])
     md = build_report(store, random_reference=False)
     assert "driving gaze regulariser: gabril: target reg (human gaze masks), lambda 10" in md
+
+
+def test_budget_line_says_when_cells_trained_another_precision_than_the_budget(tmp_path):
+    """A bf16 budget trains fp32 on CPUs without native bf16 kernels; the report says what the cells ran."""
+    store = ResultStore(tmp_path / "s")
+    keys = [add_cell(store, "Alien-normal-v0", m, 0, [100, 120], budget="quick") for m in ("bc", "gabril")]
+    assert "bf16 autocast)" in build_report(store, random_reference=False)  # no precision_used recorded: as before
+    for key in keys:
+        store.write_status(key, state="done", attempts=1, finished=0.0, precision="bf16", precision_used="fp32")
+    md = build_report(store, random_reference=False)
+    assert "bf16 autocast) -- trained fp32 in 2 of 2 cells (no native bf16 kernels on that CPU)" in md
+    store.write_status(keys[0], state="done", attempts=1, finished=0.0, precision="bf16", precision_used="bf16")
+    assert "trained fp32 in 1 of 2 cells" in build_report(store, random_reference=False)
