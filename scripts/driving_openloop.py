@@ -8,9 +8,10 @@ fit them and does not carry over to new scenes (a generalisation gap), before an
 feed the policy exactly what it saw in training and evaluation (grayscale, downscaled to the cell's frame size,
 two frames stacked with the first repeated). Per cell and side it prints:
 
-* brake recall: of the frames where the expert brakes while moving, the share where the policy's raw brake output
-  is above the official decoder's 0.8 (and its mean raw brake there);
-* false brakes: the share of moving, non-braking frames with a raw brake above 0.8;
+* brake recall: of the frames where the expert brakes (halted and holding still included: the demonstrations
+  do not store the speed), the share where the policy's raw brake output is above the official decoder's 0.8,
+  and its mean raw brake there;
+* false brakes: the share of the other frames with a raw brake above 0.8;
 * throttle and steer mean absolute errors.
 
 Cells of tasks that are not registered (made by a script that registered them) are rebuilt from the
@@ -50,9 +51,9 @@ def ensure_registered(spec: dict) -> None:
     registry.tasks.register(dataclasses.replace(base, name=spec["task"], options=dict(options)))
 
 
-def metrics(pred: np.ndarray, label: np.ndarray, moving: np.ndarray) -> dict[str, float]:
-    braking = (label[:, 2] > 0.5) & moving
-    cruising = (label[:, 2] < 0.5) & moving
+def metrics(pred: np.ndarray, label: np.ndarray) -> dict[str, float]:
+    braking = label[:, 2] > 0.5
+    cruising = ~braking
     return {"frames": len(label), "braking": int(braking.sum()),
             "brake_recall": float(np.mean(pred[braking, 2] > BRAKE_THRESHOLD)) if braking.any() else float("nan"),
             "brake_mean": float(pred[braking, 2].mean()) if braking.any() else float("nan"),
@@ -69,14 +70,11 @@ def training_side(policy, task, spec: dict, data_root: str | None) -> dict[str, 
     tspec = registry.tasks.get(spec["task"])
     demo = task.load_demos(data_request_for(tspec, cell_budget(spec), data_root), progress=False)
     obs = demo.frames[stack_indices(demo.lengths, 2)]
-    # the demonstrations do not store the speed: a brake label on a halted car is "hold still" (the next frame
-    # equals this one); count a frame as moving when the frame pair differs
-    moving = np.any(obs[:, 0] != obs[:, 1], axis=(1, 2))
-    return metrics(batched(policy, obs), demo.actions, moving)
+    return metrics(batched(policy, obs), demo.actions)
 
 
 def held_out_side(policy, task, seeds: list[int]) -> dict[str, float]:
-    preds, labels, moving = [], [], []
+    preds, labels = [], []
     for scenario in task.train_scenarios():
         for seed in seeds:
             env = EmbeddedDrivingEnv(scenario, confounded=task.confounded)
@@ -87,14 +85,13 @@ def held_out_side(policy, task, seeds: list[int]) -> dict[str, float]:
                 control = expert.act()
                 obs.append(env.observation())
                 acts.append(control)
-                moving.append(env.ego.speed > 0.3)
                 env.step(control)
             obs = np.stack(obs)
             if task.downscale != 1:
                 obs = downscale(obs, task.downscale)
             preds.append(batched(policy, obs))
             labels.append(np.stack(acts))
-    return metrics(np.concatenate(preds), np.concatenate(labels), np.array(moving))
+    return metrics(np.concatenate(preds), np.concatenate(labels))
 
 
 def main() -> None:
