@@ -34,7 +34,8 @@ class EmbeddedDrivingTask:
     averaged over blocks of that size in training and evaluation; default: the budget's, :data:`FRAME_DOWNSCALE`,
     once :meth:`for_budget` is called, else 1) and ``demo_noise`` (``none``, default, or ``dart``: the
     demonstrations are driven with execution noise, labels stay the expert's;
-    :mod:`gabril_bench.driving.embedded.demo_noise`).
+    :mod:`gabril_bench.driving.embedded.demo_noise`) and ``expert_brake`` (``pwm``, default, or ``hysteresis``:
+    the demonstrating expert's brake encoding, :class:`gabril_bench.driving.embedded.expert.ExpertDriver`).
 
     ``TaskInfo.confounded`` stays False for the confounded variant: that flag makes the trainer draw the Atari
     action digit, while here the environment itself draws the indicator (``info().extra["confounded"]``).
@@ -53,8 +54,13 @@ class EmbeddedDrivingTask:
         self.scoring: str = spec.options.get("scoring", DEFAULT_SCORING)
         self.confounded: bool = bool(spec.options.get("confounded", False))
         from gabril_bench.driving.embedded.demo_noise import NOISE_PRESETS
+        from gabril_bench.driving.embedded.expert import BRAKE_ENCODINGS
         from gabril_bench.driving.embedded.resolution import check_factor
 
+        self.expert_brake: str = spec.options.get("expert_brake", "pwm")
+        if self.expert_brake not in BRAKE_ENCODINGS:
+            raise ConfigError(f"task {spec.name}: expert_brake must be one of {', '.join(BRAKE_ENCODINGS)}, "
+                              f"got {self.expert_brake!r}")
         self.demo_noise: str = spec.options.get("demo_noise", "none")
         if self.demo_noise not in NOISE_PRESETS:
             raise ConfigError(f"task {spec.name}: demo_noise must be one of {', '.join(NOISE_PRESETS)}, "
@@ -134,7 +140,7 @@ class EmbeddedDrivingTask:
                    "eval_splits": list(self.eval_splits), "eval_start_seed": EVAL_START_SEED,
                    "binary_brake": self.binary_brake, "held_gaze": self.held_gaze, "scoring": self.scoring,
                    "confounded": self.confounded, "frame_downscale": self.downscale,
-                   "demo_noise": self.demo_noise,
+                   "demo_noise": self.demo_noise, "expert_brake": self.expert_brake,
                    "confounder": "previous-control indicator" if self.confounded else None},
         )
 
@@ -161,10 +167,11 @@ class EmbeddedDrivingTask:
 
         episodes, cap = self._settings(request)
         root = cache_dir("seen", seed=GENERATION_SEED, max_demo_steps=cap, out_dir=request.data_root,
-                         confounded=self.confounded, demo_noise=self.demo_noise)
+                         confounded=self.confounded, demo_noise=self.demo_noise,
+                         expert_brake=self.expert_brake)
         return {"source": "synthetic", "format": "gabril-carla", "generator": "gabril_bench.driving.embedded",
                 "generator_version": GENERATOR_VERSION, "cache": root.name,
-                "key": cache_key("seen", GENERATION_SEED, cap, self.confounded, self.demo_noise),
+                "key": cache_key("seen", GENERATION_SEED, cap, self.confounded, self.demo_noise, self.expert_brake),
                 "confounded": self.confounded,
                 "train_routes": [s.route_id for s in self.train_scenarios()], "episodes_per_route": episodes,
                 "max_demo_steps": cap, "gaze_fraction": request.gaze_fraction, "held_gaze": self.held_gaze,
@@ -184,7 +191,8 @@ class EmbeddedDrivingTask:
         route_ids = [s.route_id for s in self.train_scenarios()]
         root = synthesize_driving("seen", episodes_per_route=episodes, seed=GENERATION_SEED,
                                   out_dir=request.data_root, progress=progress, routes=route_ids,
-                                  max_demo_steps=cap, confounded=self.confounded, demo_noise=self.demo_noise)
+                                  max_demo_steps=cap, confounded=self.confounded, demo_noise=self.demo_noise,
+                                  expert_brake=self.expert_brake)
         demo = load_synthetic_driving(root, route_ids, episodes, held_gaze=self.held_gaze)
         if self.downscale != 1:
             from gabril_bench.driving.embedded.resolution import downscale

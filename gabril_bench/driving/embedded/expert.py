@@ -69,10 +69,24 @@ class ExpertState:
     was_yielding: bool = False
 
 
-class ExpertDriver:
-    """Drives :class:`EmbeddedDrivingEnv` from its simulator state. Call :meth:`act` once per step."""
+#: How the expert turns a deceleration it wants into the binary brake the official decoder can reproduce:
+#: ``pwm`` (pulse-width modulation of full brakes at the duty cycle needed; the default) or ``hysteresis``
+#: (a full brake from a need of :data:`BRAKE_ON_NEED` until it falls below :data:`BRAKE_OFF_NEED`, coasting below:
+#: contiguous braking phases whose labels are a function of the state, not a duty cycle).
+BRAKE_ENCODINGS = ("pwm", "hysteresis")
+BRAKE_ON_NEED = 0.3
+BRAKE_OFF_NEED = 0.1
 
-    def __init__(self, env: EmbeddedDrivingEnv) -> None:
+
+class ExpertDriver:
+    """Drives :class:`EmbeddedDrivingEnv` from its simulator state. Call :meth:`act` once per step.
+
+    ``brake_encoding``: one of :data:`BRAKE_ENCODINGS`."""
+
+    def __init__(self, env: EmbeddedDrivingEnv, brake_encoding: str = "pwm") -> None:
+        if brake_encoding not in BRAKE_ENCODINGS:
+            raise ValueError(f"brake_encoding must be one of {', '.join(BRAKE_ENCODINGS)}, got {brake_encoding!r}")
+        self.brake_encoding = brake_encoding
         #: E[brake label | state] of the last :meth:`act`: 1 for a full or holding brake, the duty cycle ``need`` of
         #: the pulse-width modulation otherwise (the floor's ``expert-decoded`` reference row uses it)
         self.expected_brake = 0.0
@@ -464,7 +478,12 @@ class ExpertDriver:
             st.brake_acc = 0.0
         else:
             need = (a_coast - a) / A_BRAKE
-            if need > 0.6:
+            if self.brake_encoding == "hysteresis":
+                # st.brake_acc holds 1 while a braking phase lasts
+                braking = need > (BRAKE_OFF_NEED if st.brake_acc >= 1.0 else BRAKE_ON_NEED)
+                st.brake_acc = 1.0 if braking else 0.0
+                brake = self.expected_brake = float(braking)
+            elif need > 0.6:
                 brake = self.expected_brake = 1.0
                 st.brake_acc = 0.0
             else:

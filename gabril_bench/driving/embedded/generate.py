@@ -52,11 +52,12 @@ def _select(split: str, routes: Sequence[int | str] | None) -> list[ScenarioSpec
 
 
 def cache_key(split: str, seed: int, max_demo_steps: int | None, confounded: bool = False,
-              demo_noise: str = "none") -> dict[str, Any]:
+              demo_noise: str = "none", expert_brake: str = "pwm") -> dict[str, Any]:
     """Everything that determines the generated data (hashed into the cache folder name). ``confounded``: the
     frames show the previous control (:func:`.env.draw_control_indicator`), a data set of its own.
     ``demo_noise``: a :data:`.demo_noise.NOISE_PRESETS` name; its parameters enter the key unless it is "none"
-    (so data made before the option existed keep their folders)."""
+    (so data made before the option existed keep their folders). ``expert_brake``: the expert's
+    ``brake_encoding`` (:data:`.expert.BRAKE_ENCODINGS`), in the key unless it is the default "pwm"."""
     key = {"generator": "gabril_bench.driving.embedded", "version": GENERATOR_VERSION, "split": split,
            "seed": int(seed), "max_demo_steps": max_demo_steps, "policy_hz": POLICY_HZ,
            "confounded": bool(confounded),
@@ -64,16 +65,20 @@ def cache_key(split: str, seed: int, max_demo_steps: int | None, confounded: boo
     noise = noise_preset(demo_noise)
     if noise is not None:
         key["demo_noise"] = {"preset": demo_noise, **noise.key()}
+    if expert_brake != "pwm":
+        from .expert import BRAKE_OFF_NEED, BRAKE_ON_NEED
+
+        key["expert_brake"] = {"encoding": expert_brake, "on": BRAKE_ON_NEED, "off": BRAKE_OFF_NEED}
     return key
 
 
 def cache_dir(split: str, *, seed: int = 0, max_demo_steps: int | None = None,
               out_dir: str | os.PathLike | None = None, confounded: bool = False,
-              demo_noise: str = "none") -> Path:
+              demo_noise: str = "none", expert_brake: str = "pwm") -> Path:
     """The dataset folder ``<root>/synthetic-driving/v<ver>/<hash>`` (root: ``out_dir`` or the data root)."""
     from gabril_bench.data.roots import data_root
 
-    key = cache_key(split, seed, max_demo_steps, confounded, demo_noise)
+    key = cache_key(split, seed, max_demo_steps, confounded, demo_noise, expert_brake)
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
     return data_root(out_dir) / CACHE_DIR / f"v{GENERATOR_VERSION}" / digest
 
@@ -113,7 +118,8 @@ def _clean_tmp(root: Path) -> None:
 
 
 def generate_episode(spec: ScenarioSpec, env_seed: int, *, max_demo_steps: int | None = None,
-                     confounded: bool = False, demo_noise: str = "none") -> dict[str, Any]:
+                     confounded: bool = False, demo_noise: str = "none",
+                     expert_brake: str = "pwm") -> dict[str, Any]:
     """One expert route run with synthetic gaze: frames (RGB), controls, CARLA gaze list, timestamps, stats.
 
     With ``confounded`` frame t shows control t-1 (zeros at t = 0), drawn by the same environment code that
@@ -126,7 +132,7 @@ def generate_episode(spec: ScenarioSpec, env_seed: int, *, max_demo_steps: int |
 
     env = EmbeddedDrivingEnv(spec, confounded=confounded)
     env.reset(env_seed)
-    expert = ExpertDriver(env)
+    expert = ExpertDriver(env, brake_encoding=expert_brake)
     gaze = SyntheticDrivingGaze(np.random.default_rng(np.random.SeedSequence([env_seed, spec.route_id, 7])))
     noise = noise_preset(demo_noise)
     # its own generator: the scene, the traffic and the gaze of an episode seed do not depend on the noise
@@ -157,7 +163,7 @@ def _acceptable(ep: dict[str, Any]) -> bool:
 def synthesize_driving(split: str = "seen", *, episodes_per_route: int = 20, seed: int = 0,
                        out_dir: str | os.PathLike | None = None, progress: bool = True,
                        routes: Sequence[int | str] | None = None, max_demo_steps: int | None = None,
-                       confounded: bool = False, demo_noise: str = "none") -> Path:
+                       confounded: bool = False, demo_noise: str = "none", expert_brake: str = "pwm") -> Path:
     """Generate (or reuse) expert demonstrations for the routes of ``split``; return the dataset folder.
 
     Args:
@@ -172,6 +178,8 @@ def synthesize_driving(split: str = "seen", *, episodes_per_route: int = 20, see
             does not read the frames, so its controls and gaze are those of the normal data set.
         demo_noise: ``"none"`` (the expert drives its own controls) or ``"dart"`` (execution noise, see
             :mod:`.demo_noise`; labels stay the expert's). Its own cache folder.
+        expert_brake: the expert's brake encoding, ``"pwm"`` or ``"hysteresis"`` (:class:`.expert.ExpertDriver`).
+            Its own cache folder.
 
     Returns:
         The folder holding ``route_<id>/seed_<s>/`` (pass it to ``read_gabril_carla``) and ``metadata.json``.
@@ -183,7 +191,7 @@ def synthesize_driving(split: str = "seen", *, episodes_per_route: int = 20, see
         raise ValueError(f"episodes_per_route must be >= 0, got {episodes_per_route}")
     specs = _select(split, routes)
     root = cache_dir(split, seed=seed, max_demo_steps=max_demo_steps, out_dir=out_dir, confounded=confounded,
-                     demo_noise=demo_noise)
+                     demo_noise=demo_noise, expert_brake=expert_brake)
     root.mkdir(parents=True, exist_ok=True)
     _clean_tmp(root)
     have = existing_episodes(root)
@@ -197,7 +205,7 @@ def synthesize_driving(split: str = "seen", *, episodes_per_route: int = 20, see
             for attempt in range(MAX_RETRIES + 1):
                 env_seed = episode_seed(i, seed, attempt)
                 ep = generate_episode(spec, env_seed, max_demo_steps=max_demo_steps, confounded=confounded,
-                                      demo_noise=demo_noise)
+                                      demo_noise=demo_noise, expert_brake=expert_brake)
                 if _acceptable(ep):
                     break
                 if progress:
@@ -220,13 +228,13 @@ def synthesize_driving(split: str = "seen", *, episodes_per_route: int = 20, see
                 print(f"[synthetic-driving] {spec.key} episode {i + 1}/{episodes_per_route} seed {env_seed}: "
                       f"{len(ep['actions'])} steps, DS {r.driving_score:.1f}, RC {r.route_completion:.1f}, "
                       f"{r.status}", flush=True)
-        _write_metadata(root, split, seed, max_demo_steps, atomic_write_text, confounded, demo_noise)
-    _write_metadata(root, split, seed, max_demo_steps, atomic_write_text, confounded, demo_noise)
+        _write_metadata(root, split, seed, max_demo_steps, atomic_write_text, confounded, demo_noise, expert_brake)
+    _write_metadata(root, split, seed, max_demo_steps, atomic_write_text, confounded, demo_noise, expert_brake)
     return root
 
 
 def _write_metadata(root: Path, split: str, seed: int, max_demo_steps: int | None, write,
-                    confounded: bool = False, demo_noise: str = "none") -> None:
+                    confounded: bool = False, demo_noise: str = "none", expert_brake: str = "pwm") -> None:
     have = existing_episodes(root)
     routes = {}
     for rid in sorted(have):
@@ -240,8 +248,9 @@ def _write_metadata(root: Path, split: str, seed: int, max_demo_steps: int | Non
         }
     meta = {"source": "synthetic", "format": "gabril-carla", "domain": "driving",
             "generator": "gabril_bench.driving.embedded", "generator_version": GENERATOR_VERSION,
-            "key": cache_key(split, seed, max_demo_steps, confounded, demo_noise), "frame_rate": POLICY_HZ,
-            "routes": routes, "confounded": bool(confounded), "demo_noise": demo_noise}
+            "key": cache_key(split, seed, max_demo_steps, confounded, demo_noise, expert_brake),
+            "frame_rate": POLICY_HZ, "routes": routes, "confounded": bool(confounded), "demo_noise": demo_noise,
+            "expert_brake": expert_brake}
     write(json.dumps(meta, indent=1, sort_keys=True) + "\n", root / "metadata.json")
 
 
