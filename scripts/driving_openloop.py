@@ -30,16 +30,10 @@ from gabril_bench.driving.embedded.env import BRAKE_THRESHOLD, EmbeddedDrivingEn
 from gabril_bench.driving.embedded.expert import ExpertDriver
 from gabril_bench.driving.embedded.resolution import downscale
 from gabril_bench.runner.data_request import cell_budget, data_request_for
+from gabril_bench.runner.grid import parse_seeds
 from gabril_bench.runner.store import ResultStore
 from gabril_bench.training.checkpoint import load_policy
 from gabril_bench.training.data import stack_indices
-
-
-def parse_seeds(text: str) -> list[int]:
-    if "-" in text:
-        lo, hi = (int(x) for x in text.split("-"))
-        return list(range(lo, hi + 1))
-    return [int(x) for x in text.split(",")]
 
 
 def ensure_registered(spec: dict) -> None:
