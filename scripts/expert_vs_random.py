@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -20,10 +21,12 @@ from multiprocessing import get_context
 import numpy as np
 
 
-def _one(game: str, episode: int, policy: str, seed: int, max_steps: int) -> dict:
+def _one(game: str, episode: int, policy: str, seed: int, max_steps: int, planner: dict) -> dict:
+    from gabril_bench.synthetic.expert import PlannerConfig
     from gabril_bench.synthetic.generate import SynthSettings, play_episode
 
-    out = play_episode(game, episode=episode, settings=SynthSettings(seed=seed, max_steps=max_steps), policy=policy)
+    settings = SynthSettings(seed=seed, max_steps=max_steps, planner=PlannerConfig(**planner))
+    out = play_episode(game, episode=episode, settings=settings, policy=policy)
     a = out.pop("actions")
     out.update(game=game, episode=episode, policy=policy, repeats=int((a[1:] == a[:-1]).sum()),
                pairs=max(len(a) - 1, 0))
@@ -42,7 +45,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--json", help="also write the per-episode results to this file")
+    ap.add_argument("--halving-depths", default="",
+                    help="planner option halving_depths, e.g. 8,16 (default: off, the generator's default)")
+    ap.add_argument("--halving-keep", type=float, default=0.5, help="planner option halving_keep")
     args = ap.parse_args(argv)
+    planner = {}
+    if args.halving_depths:
+        planner = {"halving_depths": tuple(int(d) for d in args.halving_depths.split(",")),
+                   "halving_keep": args.halving_keep}
 
     from gabril_bench.synthetic.cli import parse_games
 
@@ -50,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     tasks = [(g, e, p) for g in games for p in ("expert", "random") for e in range(args.episodes)]
     t0 = time.time()
     with ProcessPoolExecutor(max_workers=args.jobs, mp_context=get_context("spawn")) as pool:
-        futs = [pool.submit(_one, g, e, p, args.seed, args.max_steps) for g, e, p in tasks]
+        futs = [pool.submit(_one, g, e, p, args.seed, args.max_steps, planner) for g, e, p in tasks]
         rows = []
         for f in futs:
             rows.append(f.result())
@@ -58,7 +68,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {r['game']:<15} {r['policy']:<6} ep{r['episode']} return={r['return']:.0f} "
                   f"len={r['length']} {r['length'] / r['seconds']:.0f} steps/s", file=sys.stderr, flush=True)
     print(f"\n{len(games)} games x {args.episodes} episodes, max {args.max_steps} agent steps per episode, "
-          f"seed {args.seed}; {time.time() - t0:.0f} s wall with {args.jobs} jobs\n")
+          f"seed {args.seed}, planner options {planner or 'default'}; {time.time() - t0:.0f} s wall with {args.jobs} jobs, "
+          f"load average at the end {os.getloadavg()[0]:.2f}\n")
     print("| game | expert return | random return | expert − random | expert P(repeat) | random P(repeat) "
           "| expert steps/s | expert steps per CPU-s |")
     print("|---|---|---|---|---|---|---|---|")

@@ -81,12 +81,39 @@ class PlannerConfig:
     # reward, no life lost), commit to the plan's next macro without replanning, up to this many times in a
     # row, while at least half the horizon of the plan is left. Needs the rollout tree (``reuse=True``).
     extend_macros: int = 0
+    # Sequential halving (changes the data; () = off, the default): the candidates are rolled out together, depth
+    # segment by depth segment, and at each depth listed here only the best ``halving_keep`` fraction of them
+    # (by their value so far) is rolled out further; the decision is taken among those that reach the horizon.
+    # Candidates that all score the same so far are all kept (no evidence to prune on). Needs ``reuse=True``.
+    halving_depths: tuple[int, ...] = ()
+    halving_keep: float = 0.5
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         if d["extend_macros"] == 0:
             del d["extend_macros"]  # off: the settings hash (and so the cached and shipped data) stays as before
+        if not d["halving_depths"]:
+            del d["halving_depths"], d["halving_keep"]  # off: as above
+        else:
+            d["halving_depths"] = list(d["halving_depths"])
         return d
+
+
+class _TreeRollout:
+    """A candidate plan's rollout on the tree, resumable depth segment by depth segment."""
+
+    __slots__ = ("plan", "node", "lives0", "t", "ret", "disc", "loss", "rams", "done")
+
+    def __init__(self, plan: list[int], root: Any) -> None:
+        self.plan = plan
+        self.node = root
+        self.lives0 = root.lives
+        self.t = 0
+        self.ret = 0.0
+        self.disc = 1.0
+        self.loss = 0.0
+        self.rams: list[np.ndarray] = []
+        self.done = False
 
 
 class LookaheadExpert:
@@ -113,6 +140,9 @@ class LookaheadExpert:
         # reuse: read rollouts from a prefix tree of simulated steps (rollout_tree.py) instead of re-simulating
         # each candidate from the root. Exact, so it changes no decision; False is the original code path.
         self.tree: RolloutTree | None = RolloutTree(ale, self.action_set, self.cfg.frame_skip) if reuse else None
+        if self.cfg.halving_depths and not reuse:
+            raise ValueError("PlannerConfig.halving_depths needs the rollout tree (reuse=True): its candidates are "
+                             "rolled out segment by segment from the tree's nodes")
         self._taken: int | None = None  # action index of the real step observe() has not seen yet
         self._on_track = False  # extend_macros: the real trajectory followed the simulation since the decision
         self._extended = 0  # extend_macros: macros committed since the last decision without replanning
@@ -241,35 +271,48 @@ class LookaheadExpert:
 
     def _rollout_tree(self, plan: list[int]) -> tuple[float, float, list[np.ndarray]]:
         """:meth:`_rollout` on the tree: the same arithmetic in the same order on the same per-step values."""
-        tree, cfg = self.tree, self.cfg
+        ro = self._start_rollout(plan)
+        self._advance(ro, len(plan))
+        return ro.ret, ro.loss, ro.rams
+
+    def _start_rollout(self, plan: list[int]) -> _TreeRollout:
+        tree = self.tree
         assert tree is not None and tree.root is not None
-        node = tree.root
-        lives0 = node.lives
-        ret = 0.0
-        disc = 1.0
-        loss = 0.0
-        rams: list[np.ndarray] = []
+        return _TreeRollout(plan, tree.root)
+
+    def _advance(self, ro: _TreeRollout, depth: int) -> None:
+        """Continue ``ro`` on the tree up to ``depth`` agent steps of its plan (or its end: a life loss)."""
+        tree, cfg = self.tree, self.cfg
+        assert tree is not None
         fs = cfg.frame_skip
         every = cfg.novelty_every
+        node, plan = ro.node, ro.plan
         frames = 0
-        for t, a in enumerate(plan):
+        t = ro.t
+        stop = min(depth, len(plan))
+        while not ro.done and t < stop:
+            a = plan[t]
             parent = node
             node = tree.step(parent, a)
             r = parent.rewards[a]
             frames += fs
             if r:
-                ret += disc * r
+                ro.ret += ro.disc * r
                 self._reward_seen += 1
                 self.reward_scale += (abs(r) - self.reward_scale) / min(self._reward_seen, 200)
-            if node.over or node.lives < lives0:
-                loss = disc
-                rams.append(node.ram)
-                break
-            if t % every == every - 1:
-                rams.append(node.ram)
-            disc *= cfg.gamma
+            if node.over or node.lives < ro.lives0:
+                ro.loss = ro.disc
+                ro.rams.append(node.ram)
+                ro.done = True
+            else:
+                if t % every == every - 1:
+                    ro.rams.append(node.ram)
+                ro.disc *= cfg.gamma
+            t += 1
+        ro.t, ro.node = t, node
+        if t >= len(plan):
+            ro.done = True
         self.frames_simulated += frames
-        return ret, loss, rams
 
     def _distance_table(self) -> np.ndarray:
         """(RAM size, 256) distance from each value to the nearest value visited since the last reset."""
@@ -293,6 +336,40 @@ class LookaheadExpert:
         cap = float(self.cfg.novelty_cap)
         return float(np.sum(np.minimum(dist.ravel()[idx], cap)) / cap)
 
+    def _values(self, raw: list[tuple[float, float, list[np.ndarray]]]) -> np.ndarray:
+        """Value of each rollout: scaled discounted reward, life-loss penalty, novelty bonus."""
+        cfg = self.cfg
+        scale = self.reward_scale if self.reward_scale > 0 else 1.0
+        dist = self._distance_table()
+        return np.array([ret / scale - cfg.life_penalty * loss + cfg.novelty_weight * self._novelty(rams, dist)
+                         for ret, loss, rams in raw])
+
+    def _halving(self, cands: list[list[int]]) -> tuple[np.ndarray, np.ndarray | None]:
+        """Sequential halving over ``cands`` (see ``PlannerConfig.halving_depths``).
+
+        Returns the values of every candidate (those pruned: their value when pruned) and the mask of the
+        pruned ones, or None when none was pruned (then the values are exactly the unpruned planner's).
+        """
+        cfg = self.cfg
+        ros = [self._start_rollout(p) for p in cands]
+        live = np.ones(len(cands), dtype=bool)
+        firsts = np.array([p[0] for p in cands])
+        value = np.zeros(len(cands))
+        for depth in (*sorted(d for d in cfg.halving_depths if 0 < d < cfg.horizon), cfg.horizon):
+            for i in np.flatnonzero(live):
+                self._advance(ros[i], depth)
+            idx = np.flatnonzero(live)
+            value[idx] = self._values([(ros[i].ret, ros[i].loss, ros[i].rams) for i in idx])
+            if depth >= cfg.horizon:
+                break
+            scores = value[idx] + cfg.persist_bonus * (firsts[idx] == self.current)
+            if scores.max() - scores.min() <= cfg.idle_tol:
+                continue  # nothing tells them apart yet
+            keep = max(1, int(np.ceil(cfg.halving_keep * len(idx))))
+            order = np.argsort(-scores, kind="stable")  # ties: the earlier candidate, as the final choice
+            live[idx[order[keep:]]] = False
+        return value, (~live if not live.all() else None)
+
     def _plan(self) -> None:
         ale, cfg, tree = self.ale, self.cfg, self.tree
         if tree is None:
@@ -300,20 +377,27 @@ class LookaheadExpert:
             cands = self._candidates()
             raw = [self._rollout(root, p) for p in cands]
             ale.restoreState(root)
+        elif cfg.halving_depths:
+            tree.sync()
+            cands = self._candidates()
+            alive = self._halving(cands)
+            tree.restore_root()
         else:
             tree.sync()  # normally a no-op: observe() synced after the last real step
             cands = self._candidates()
             raw = [self._rollout_tree(p) for p in cands]
             tree.restore_root()
-        scale = self.reward_scale if self.reward_scale > 0 else 1.0
-        dist = self._distance_table()
-        value = np.array([ret / scale - cfg.life_penalty * loss + cfg.novelty_weight * self._novelty(rams, dist)
-                          for ret, loss, rams in raw])
         firsts = np.array([p[0] for p in cands])
-        if cfg.human_idle and value.max() - value.min() <= cfg.idle_tol:
+        if cfg.halving_depths:
+            value, pruned = alive
+        else:
+            value, pruned = self._values(raw), None
+        if cfg.human_idle and pruned is None and value.max() - value.min() <= cfg.idle_tol:
             plan = self._idle_plan(cands, firsts)
         else:
             scores = value + cfg.persist_bonus * (firsts == self.current)
+            if pruned is not None:
+                scores[pruned] = -np.inf
             if cfg.human_idle:
                 scores = self._noop_averse(scores, firsts)
             best = int(np.flatnonzero(scores >= scores.max() - 1e-9)[0])

@@ -56,6 +56,18 @@ ProgressArg = bool | Callable[[int], None]
 RNG_DEPENDENT_GAMES = frozenset({"Qbert"})
 
 
+
+def _uses_tree(game: str, settings: "SynthSettings", reuse: bool) -> bool:
+    """Whether the expert reads its rollouts from the rollout tree.
+
+    RNG-dependent games keep the original path so that their data stay those of the code before the tree,
+    unless the planner prunes (``halving_depths``): that needs the tree and changes the data of every game.
+    """
+    if settings.planner.halving_depths:
+        return True
+    return reuse and game not in RNG_DEPENDENT_GAMES
+
+
 @dataclass(frozen=True)
 class SynthSettings:
     """Everything (besides game and episode count) that determines the generated data."""
@@ -148,7 +160,7 @@ def record_episode(game: str, *, episode: int, settings: SynthSettings,
         ale = env.unwrapped.ale
         action_set = env.unwrapped._action_set
         n_actions = int(env.action_space.n)
-        reuse = reuse and game not in RNG_DEPENDENT_GAMES
+        reuse = _uses_tree(game, settings, reuse)
         expert = LookaheadExpert(ale, action_set, config=settings.planner, seed=planner_seed, reuse=reuse)
         gaze = GazeModel(settings.gaze, seed=gaze_seed)
         probe_rng = np.random.default_rng(gaze_seed ^ 0x5EED)
@@ -218,7 +230,7 @@ def play_episode(game: str, *, episode: int, settings: SynthSettings, policy: st
         rng = np.random.default_rng(planner_seed)
         if policy == "expert":
             expert = LookaheadExpert(env.unwrapped.ale, env.unwrapped._action_set, config=settings.planner,
-                                     seed=planner_seed, reuse=reuse and game not in RNG_DEPENDENT_GAMES)
+                                     seed=planner_seed, reuse=_uses_tree(game, settings, reuse))
         actions: list[int] = []
         ret = 0.0
         t0, c0 = time.perf_counter(), time.process_time()

@@ -72,3 +72,33 @@ def test_extend_macros_is_opt_in_and_skips_decisions():
     out = play_episode("Breakout", episode=0, settings=SynthSettings(max_steps=20,
                                                                       planner=PlannerConfig(extend_macros=1)))
     assert out["length"] == 20
+
+
+def test_halving_is_opt_in_needs_the_tree_and_emulates_less():
+    """halving_depths (changes the data) is off by default, then absent from the settings hash; when on, the
+    planner rolls out fewer steps than the full planner on the same decisions and still plays valid actions."""
+    import pytest
+
+    from gabril_bench.synthetic.generate import SynthSettings, settings_hash
+
+    assert "halving_depths" not in PlannerConfig().to_dict()
+    halving = PlannerConfig(halving_depths=(8, 16), halving_keep=0.5)
+    assert settings_hash(SynthSettings()) != settings_hash(SynthSettings(planner=halving))
+    served = {}
+    for name, cfg in (("full", PlannerConfig()), ("halving", halving)):
+        env = make_atari_env("Seaquest")
+        try:
+            env.reset(seed=2)
+            with pytest.raises(ValueError, match="rollout tree"):
+                LookaheadExpert(env.unwrapped.ale, env.unwrapped._action_set, config=halving, seed=0, reuse=False)
+            ex = LookaheadExpert(env.unwrapped.ale, env.unwrapped._action_set, config=cfg, seed=0)
+            for _ in range(30):
+                a = ex.act()
+                assert 0 <= a < env.action_space.n
+                _, r, term, trunc, _ = env.step(a)
+                ex.observe(float(r))
+            served[name] = ex.stats()["steps_served"] / ex.decisions
+        finally:
+            env.close()
+    # 12 candidates x 32 steps against 12 x 8 + 6 x 8 + 3 x 16 (fewer where candidates end early or tie)
+    assert served["halving"] < 0.75 * served["full"], served
