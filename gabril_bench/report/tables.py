@@ -141,13 +141,20 @@ def abc_summary(abc: pd.DataFrame) -> pd.DataFrame:
 
 
 def completeness_problems(scores: ScoreTable) -> list[str]:
-    """Why an aggregate would be unfair: missing games for a method, or unequal seed/episode counts."""
+    """Why an aggregate would be unfair: missing games for a method, or unequal seed/episode counts.
+
+    Aggregates are per variant, so a method missing from a whole variant (the quickstart runs GABRIL on the
+    confounded variant only) is not a gap: it is simply not in that variant's table. A method with some but
+    not all of a variant's games is."""
     problems = []
-    missing = scores.mean.isna()
-    for col in scores.mean.columns:
-        games = [f"{v}/{g}" for (v, g) in scores.mean.index[missing[col]]]
-        if games:
-            problems.append(f"{col}: no results for {', '.join(games)}")
+    for variant, block in scores.mean.groupby(level="variant", sort=False):
+        missing = block.isna()
+        for col in block.columns:
+            if missing[col].all():
+                continue
+            games = [f"{v}/{g}" for (v, g) in block.index[missing[col]]]
+            if games:
+                problems.append(f"{col}: no results for {', '.join(games)}")
     seed_counts = set(scores.seeds.stack().dropna().astype(int).tolist())
     if len(seed_counts) > 1:
         problems.append(f"unequal numbers of seeds per cell: {sorted(seed_counts)}")
@@ -200,6 +207,7 @@ def render_variant(scores: ScoreTable, abc: pd.DataFrame | None, variant: str, f
 
     ``marked`` holds (game, method column) entries whose score gets the degenerate-result marker."""
     mean = scores.mean.xs(variant, level="variant")
+    mean = mean.loc[:, mean.notna().any()]  # methods not run on this variant get no (empty) column
     rows: list[list[str]] = []
     paper = paper_scores(variant) if compare_paper else pd.DataFrame()
     for game, row in mean.iterrows():

@@ -60,6 +60,19 @@ def test_incomplete_aggregates_are_detected():
     assert any("gabril: no results for normal/B" in p for p in problems)
 
 
+def test_a_method_absent_from_a_whole_variant_is_not_a_gap_and_gets_no_column():
+    """The quickstart's grid: BC on both variants, GABRIL on the confounded one only."""
+    df = _rows({("normal", "A", "bc", 0): [1], ("confounded", "A", "bc", 0): [2],
+                ("confounded", "A", "gabril", 0): [3], ("confounded", "B", "bc", 0): [4]})
+    scores = score_table(df)
+    problems = completeness_problems(scores)
+    assert problems == ["gabril: no results for confounded/B"]  # normal/A and normal/B are not gaps
+    abc = abc_table(scores)
+    normal = render_variant(scores, abc, "normal")
+    assert "GABRIL" not in normal and "| A | 1.0 |" in normal
+    assert "GABRIL" in render_variant(scores, abc, "confounded")
+
+
 def test_paper_reference_columns_shown_beside():
     df = _rows({("normal", "Alien", "bc", 0): [1000], ("normal", "Alien", "gabril", 0): [1500]})
     scores = score_table(df)
