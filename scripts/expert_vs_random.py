@@ -48,11 +48,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--halving-depths", default="",
                     help="planner option halving_depths, e.g. 8,16 (default: off, the generator's default)")
     ap.add_argument("--halving-keep", type=float, default=0.5, help="planner option halving_keep")
+    ap.add_argument("--common-tails", action="store_true", help="planner option common_tails")
     args = ap.parse_args(argv)
-    planner = {}
+    planner: dict = {"common_tails": True} if args.common_tails else {}
     if args.halving_depths:
-        planner = {"halving_depths": tuple(int(d) for d in args.halving_depths.split(",")),
-                   "halving_keep": args.halving_keep}
+        planner.update(halving_depths=tuple(int(d) for d in args.halving_depths.split(",")),
+                       halving_keep=args.halving_keep)
 
     from gabril_bench.synthetic.cli import parse_games
 

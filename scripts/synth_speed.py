@@ -41,34 +41,48 @@ def conditions() -> str:
             f"load average {one:.2f} {five:.2f} {fifteen:.2f}")
 
 
-def per_game(games: list[str], episodes: int, settings) -> int:
-    """Old and new path per game (1 worker, this process), with the ratio and whether the bytes agree."""
+def per_game(games: list[str], episodes: int, settings, halving=None) -> int:
+    """Old and new path per game (1 worker, this process), with the ratio and whether the bytes agree.
+
+    ``halving``: settings with an opt-in planner variant (``halving_depths``, ``common_tails``); adds that
+    planner's columns (it changes the data, so it is compared on speed and return only)."""
     from gabril_bench.synthetic.generate import RNG_DEPENDENT_GAMES, episode_digest, record_episode
 
-    print("| game | steps | old steps per CPU-s | new steps per CPU-s | new / old | bit-identical |")
-    print("|---|---|---|---|---|---|")
-    tot = {"old": [0, 0.0], "new": [0, 0.0]}
+    paths = ["old", "new"] + (["halving"] if halving is not None else [])
+    extra = " variant steps per CPU-s | variant / old | return old / variant |" if halving is not None else ""
+    print("| game | steps | old steps per CPU-s | new steps per CPU-s | new / old | bit-identical |" + extra)
+    print("|---|---|---|---|---|---|" + ("---|---|---|" if halving is not None else ""))
+    tot = {p: [0, 0.0] for p in paths}
     same_all = True
     for g in games:
         out = {}
-        for path in ("old", "new"):
-            steps, cpu, dig = 0, 0.0, []
+        for path in paths:
+            steps, cpu, dig, ret = 0, 0.0, [], 0.0
             for e in range(episodes):
                 c0 = time.process_time()
-                rec = record_episode(g, episode=e, settings=settings, reuse=path == "new")
+                rec = record_episode(g, episode=e, settings=halving if path == "halving" else settings,
+                                     reuse=path != "old")
                 cpu += time.process_time() - c0
                 steps += len(rec.actions)
+                ret += rec.ret
                 dig.append(episode_digest(rec))
-            out[path] = (steps, cpu, dig)
+            out[path] = (steps, cpu, dig, ret)
             tot[path][0] += steps
             tot[path][1] += cpu
-        (so, co, do), (sn, cn, dn) = out["old"], out["new"]
+        (so, co, do, ro_), (sn, cn, dn, _) = out["old"], out["new"]
         same_all &= do == dn
         note = " (original path: RNG-dependent)" if g in RNG_DEPENDENT_GAMES else ""
-        print(f"| {g} | {sn} | {so / co:.1f} | {sn / cn:.1f} | {(sn / cn) / (so / co):.2f}{note} | {do == dn} |",
-              flush=True)
+        line = f"| {g} | {sn} | {so / co:.1f} | {sn / cn:.1f} | {(sn / cn) / (so / co):.2f}{note} | {do == dn} |"
+        if halving is not None:
+            sh, ch, _, rh = out["halving"]
+            line += f" {sh / ch:.1f} | {(sh / ch) / (so / co):.2f} | {ro_:.0f} / {rh:.0f} |"
+        print(line, flush=True)
     ro, rn = tot["old"][0] / tot["old"][1], tot["new"][0] / tot["new"][1]
-    print(f"| all | {tot['new'][0]} | {ro:.1f} | {rn:.1f} | {rn / ro:.2f} | {same_all} |")
+    line = f"| all | {tot['new'][0]} | {ro:.1f} | {rn:.1f} | {rn / ro:.2f} | {same_all} |"
+    if halving is not None:
+        rh = tot["halving"][0] / tot["halving"][1]
+        line += f" {rh:.1f} | {rh / ro:.2f} | |"
+    print(line)
     print(f"[conditions] end: {conditions()}")
     return 0 if same_all else 1
 
@@ -79,6 +93,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=2, help="per game (2 workers need >= 2 to overlap)")
     ap.add_argument("--max-steps", type=int, default=300)
     ap.add_argument("--modes", default="old:1,new:1,old:2,new:2", help="comma-separated path:workers rows")
+    ap.add_argument("--halving-depths", default="",
+                    help="with --per-game: also time the planner with PlannerConfig.halving_depths (e.g. 8,16)")
+    ap.add_argument("--halving-keep", type=float, default=0.5)
+    ap.add_argument("--common-tails", action="store_true",
+                    help="with --per-game: the extra planner column also uses PlannerConfig.common_tails")
     ap.add_argument("--per-game", action="store_true",
                     help="instead: one row per game, old and new path in this process one after the other")
     args = ap.parse_args(argv)
@@ -94,7 +113,18 @@ def main(argv: list[str] | None = None) -> int:
     print(f"[conditions] start: {conditions()}")
     print(f"{len(games)} games ({', '.join(games)}) x {args.episodes} episodes, max {args.max_steps} steps\n")
     if args.per_game:
-        return per_game(games, args.episodes, settings)
+        halving = None
+        if args.halving_depths or args.common_tails:
+            import dataclasses
+
+            from gabril_bench.synthetic.expert import PlannerConfig
+
+            depths = tuple(int(d) for d in args.halving_depths.split(",")) if args.halving_depths else ()
+            halving = dataclasses.replace(settings, planner=PlannerConfig(
+                halving_depths=depths, halving_keep=args.halving_keep, common_tails=args.common_tails))
+            print(f"variant planner: halving_depths={depths}, halving_keep={args.halving_keep}, "
+                  f"common_tails={args.common_tails}\n")
+        return per_game(games, args.episodes, settings, halving)
     print("| path | workers | steps | CPU s | steps per CPU-s | wall s | wall steps/s |")
     print("|---|---|---|---|---|---|---|")
     digests: dict[str, list[str]] = {}

@@ -87,11 +87,17 @@ class PlannerConfig:
     # Candidates that all score the same so far are all kept (no evidence to prune on). Needs ``reuse=True``.
     halving_depths: tuple[int, ...] = ()
     halving_keep: float = 0.5
+    # Common random numbers (changes the data; False = off, the default): the per-action candidates share one
+    # first-macro length and one stream of continuation draws, so a decision compares first actions under the
+    # same continuation noise, and candidates whose states meet again share their rollouts on the tree.
+    common_tails: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         if d["extend_macros"] == 0:
             del d["extend_macros"]  # off: the settings hash (and so the cached and shipped data) stays as before
+        if not d["common_tails"]:
+            del d["common_tails"]  # off: as above
         if not d["halving_depths"]:
             del d["halving_depths"], d["halving_keep"]  # off: as above
         else:
@@ -230,10 +236,35 @@ class LookaheadExpert:
             # the current action always, the rest a fresh random subset each decision
             others = [a for a in rng.permutation(self.n_actions).tolist() if a != self.current]
             firsts = [self.current] + others[: cfg.max_first_actions - 1]
+        if cfg.common_tails:
+            # Common random numbers: one first-macro length and one stream of continuation draws for every
+            # per-action candidate, so they differ in their first action only (as far as the repeat draws allow)
+            d = int(rng.integers(cfg.macro_min, cfg.macro_max + 1))
+            draws = self._tail_draws(H)
+            cands.extend(self._tail_from_draws([a] * d, H, a, draws) for a in firsts)
+            return cands
         for a in firsts:
             d = int(rng.integers(cfg.macro_min, cfg.macro_max + 1))
             cands.append(self._random_tail([a] * d, H, a))
         return cands
+
+    def _tail_draws(self, length: int) -> list[tuple[float, int, int]]:
+        """(repeat draw, random action, macro length) per macro, enough for a continuation of ``length`` steps."""
+        cfg, rng = self.cfg, self.rng
+        n = -(-length // cfg.macro_min)
+        return [(float(rng.random()), int(rng.integers(self.n_actions)),
+                 int(rng.integers(cfg.macro_min, cfg.macro_max + 1))) for _ in range(n)]
+
+    def _tail_from_draws(self, plan: list[int], length: int, last: int,
+                         draws: list[tuple[float, int, int]]) -> list[int]:
+        """:meth:`_random_tail` on pre-drawn randomness (shared by the candidates of a decision)."""
+        for u, a_rand, d in draws:
+            if len(plan) >= length:
+                break
+            a = last if u < self.cfg.repeat_prob else a_rand
+            plan.extend([a] * d)
+            last = a
+        return plan[:length]
 
     # ------------------------------------------------------------------ rollouts
     def _rollout(self, root: Any, plan: list[int]) -> tuple[float, float, list[np.ndarray]]:

@@ -102,3 +102,32 @@ def test_halving_is_opt_in_needs_the_tree_and_emulates_less():
             env.close()
     # 12 candidates x 32 steps against 12 x 8 + 6 x 8 + 3 x 16 (fewer where candidates end early or tie)
     assert served["halving"] < 0.75 * served["full"], served
+
+
+def test_common_tails_is_opt_in_and_shares_the_continuation_draws():
+    """common_tails (changes the data) is off by default, then absent from the settings hash; when on, the
+    per-action candidates of a decision hold their first action equally long and then continue alike: after
+    the first macro whose draw is not a repeat, all of them take the same actions."""
+    from gabril_bench.synthetic.generate import SynthSettings, settings_hash
+
+    assert "common_tails" not in PlannerConfig().to_dict()
+    assert settings_hash(SynthSettings()) != settings_hash(SynthSettings(planner=PlannerConfig(common_tails=True)))
+    env = make_atari_env("MsPacman")
+    try:
+        env.reset(seed=1)
+        ex = LookaheadExpert(env.unwrapped.ale, env.unwrapped._action_set,
+                             config=PlannerConfig(common_tails=True), seed=3)
+        cands = ex._candidates()  # no previous plan yet: only the per-action candidates
+        assert len(cands) == min(ex.n_actions, ex.cfg.max_first_actions)
+        assert len({c[0] for c in cands}) == len(cands)
+        # Each candidate is [first] * k + T with one k and one T for all (T starts with a non-repeat draw, which
+        # at most one candidate's distinct first action can equal): from the earliest change on, all agree.
+        changes = [next((i for i, a in enumerate(c) if a != c[0]), None) for c in cands]
+        assert any(k is not None for k in changes)
+        k = min(i for i in changes if i is not None)
+        assert len({tuple(c[k:]) for c in cands}) == 1, (k, cands)
+        assert all(len(set(c[:k])) == 1 for c in cands)
+        a = ex.act()
+        assert 0 <= a < ex.n_actions
+    finally:
+        env.close()
