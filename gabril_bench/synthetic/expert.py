@@ -379,7 +379,9 @@ class LookaheadExpert:
         """Sequential halving over ``cands`` (see ``PlannerConfig.halving_depths``).
 
         Returns the values of every candidate (those pruned: their value when pruned) and the mask of the
-        pruned ones, or None when none was pruned (then the values are exactly the unpruned planner's).
+        pruned ones, or None when none was pruned (then the decision is taken as without pruning; the values
+        can still differ from the unpruned planner's in the last digits, because the running reward scale is
+        updated in another order).
         """
         cfg = self.cfg
         ros = [self._start_rollout(p) for p in cands]
