@@ -191,7 +191,7 @@ def floor_table(specs: Sequence[ScenarioSpec], policies: Sequence[FloorPolicy], 
             p, s, r = cells[i]
             res = run_floor_policy(policies[p], specs[s], start_seed + r)
             done.append((i, float(res["route_run"].driving_score)))
-            if jobs == 1:
+            if jobs <= 1:  # in this process: record now, for the per-cell progress line
                 scores[cells[i]] = done[-1][1]
                 if progress and r == runs - 1:
                     report(p, s)
@@ -202,7 +202,7 @@ def floor_table(specs: Sequence[ScenarioSpec], policies: Sequence[FloorPolicy], 
             scores[cells[i]] = score
 
     if jobs <= 1:
-        work(range(len(cells)), collect)
+        work(range(len(cells)), lambda _done: None)  # work() recorded every score already
     else:
         from gabril_bench.envs.eval_split import run_forked
 
