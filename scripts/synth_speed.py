@@ -41,17 +41,17 @@ def conditions() -> str:
             f"load average {one:.2f} {five:.2f} {fifteen:.2f}")
 
 
-def per_game(games: list[str], episodes: int, settings, halving=None) -> int:
+def per_game(games: list[str], episodes: int, settings, variant=None) -> int:
     """Old and new path per game (1 worker, this process), with the ratio and whether the bytes agree.
 
-    ``halving``: settings with an opt-in planner variant (``halving_depths``, ``common_tails``); adds that
+    ``variant``: settings with an opt-in planner variant (``variant_depths``, ``common_tails``); adds that
     planner's columns (it changes the data, so it is compared on speed and return only)."""
     from gabril_bench.synthetic.generate import RNG_DEPENDENT_GAMES, episode_digest, record_episode
 
-    paths = ["old", "new"] + (["halving"] if halving is not None else [])
-    extra = " variant steps per CPU-s | variant / old | return old / variant |" if halving is not None else ""
+    paths = ["old", "new"] + (["variant"] if variant is not None else [])
+    extra = " variant steps per CPU-s | variant / old | return old / variant |" if variant is not None else ""
     print("| game | steps | old steps per CPU-s | new steps per CPU-s | new / old | bit-identical |" + extra)
-    print("|---|---|---|---|---|---|" + ("---|---|---|" if halving is not None else ""))
+    print("|---|---|---|---|---|---|" + ("---|---|---|" if variant is not None else ""))
     tot = {p: [0, 0.0] for p in paths}
     same_all = True
     for g in games:
@@ -60,7 +60,7 @@ def per_game(games: list[str], episodes: int, settings, halving=None) -> int:
             steps, cpu, dig, ret = 0, 0.0, [], 0.0
             for e in range(episodes):
                 c0 = time.process_time()
-                rec = record_episode(g, episode=e, settings=halving if path == "halving" else settings,
+                rec = record_episode(g, episode=e, settings=variant if path == "variant" else settings,
                                      reuse=path != "old")
                 cpu += time.process_time() - c0
                 steps += len(rec.actions)
@@ -73,14 +73,14 @@ def per_game(games: list[str], episodes: int, settings, halving=None) -> int:
         same_all &= do == dn
         note = " (original path: RNG-dependent)" if g in RNG_DEPENDENT_GAMES else ""
         line = f"| {g} | {sn} | {so / co:.1f} | {sn / cn:.1f} | {(sn / cn) / (so / co):.2f}{note} | {do == dn} |"
-        if halving is not None:
-            sh, ch, _, rh = out["halving"]
+        if variant is not None:
+            sh, ch, _, rh = out["variant"]
             line += f" {sh / ch:.1f} | {(sh / ch) / (so / co):.2f} | {ro_:.0f} / {rh:.0f} |"
         print(line, flush=True)
     ro, rn = tot["old"][0] / tot["old"][1], tot["new"][0] / tot["new"][1]
     line = f"| all | {tot['new'][0]} | {ro:.1f} | {rn:.1f} | {rn / ro:.2f} | {same_all} |"
-    if halving is not None:
-        rh = tot["halving"][0] / tot["halving"][1]
+    if variant is not None:
+        rh = tot["variant"][0] / tot["variant"][1]
         line += f" {rh:.1f} | {rh / ro:.2f} | |"
     print(line)
     print(f"[conditions] end: {conditions()}")
@@ -113,18 +113,18 @@ def main(argv: list[str] | None = None) -> int:
     print(f"[conditions] start: {conditions()}")
     print(f"{len(games)} games ({', '.join(games)}) x {args.episodes} episodes, max {args.max_steps} steps\n")
     if args.per_game:
-        halving = None
+        variant = None
         if args.halving_depths or args.common_tails:
             import dataclasses
 
             from gabril_bench.synthetic.expert import PlannerConfig
 
             depths = tuple(int(d) for d in args.halving_depths.split(",")) if args.halving_depths else ()
-            halving = dataclasses.replace(settings, planner=PlannerConfig(
+            variant = dataclasses.replace(settings, planner=PlannerConfig(
                 halving_depths=depths, halving_keep=args.halving_keep, common_tails=args.common_tails))
             print(f"variant planner: halving_depths={depths}, halving_keep={args.halving_keep}, "
                   f"common_tails={args.common_tails}\n")
-        return per_game(games, args.episodes, settings, halving)
+        return per_game(games, args.episodes, settings, variant)
     print("| path | workers | steps | CPU s | steps per CPU-s | wall s | wall steps/s |")
     print("|---|---|---|---|---|---|---|")
     digests: dict[str, list[str]] = {}

@@ -367,15 +367,15 @@ class LookaheadExpert:
         cap = float(self.cfg.novelty_cap)
         return float(np.sum(np.minimum(dist.ravel()[idx], cap)) / cap)
 
-    def _values(self, raw: list[tuple[float, float, list[np.ndarray]]]) -> np.ndarray:
-        """Value of each rollout: scaled discounted reward, life-loss penalty, novelty bonus."""
+    def _values(self, raw: list[tuple[float, float, list[np.ndarray]]], dist: np.ndarray) -> np.ndarray:
+        """Value of each rollout: scaled discounted reward, life-loss penalty, novelty bonus (``dist``:
+        :meth:`_distance_table`)."""
         cfg = self.cfg
         scale = self.reward_scale if self.reward_scale > 0 else 1.0
-        dist = self._distance_table()
         return np.array([ret / scale - cfg.life_penalty * loss + cfg.novelty_weight * self._novelty(rams, dist)
                          for ret, loss, rams in raw])
 
-    def _halving(self, cands: list[list[int]]) -> tuple[np.ndarray, np.ndarray | None]:
+    def _halving(self, cands: list[list[int]], dist: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Sequential halving over ``cands`` (see ``PlannerConfig.halving_depths``).
 
         Returns the values of every candidate (those pruned: their value when pruned) and the mask of the
@@ -392,7 +392,7 @@ class LookaheadExpert:
             for i in np.flatnonzero(live):
                 self._advance(ros[i], depth)
             idx = np.flatnonzero(live)
-            value[idx] = self._values([(ros[i].ret, ros[i].loss, ros[i].rams) for i in idx])
+            value[idx] = self._values([(ros[i].ret, ros[i].loss, ros[i].rams) for i in idx], dist)
             if depth >= cfg.horizon:
                 break
             scores = value[idx] + cfg.persist_bonus * (firsts[idx] == self.current)
@@ -410,21 +410,19 @@ class LookaheadExpert:
             cands = self._candidates()
             raw = [self._rollout(root, p) for p in cands]
             ale.restoreState(root)
-        elif cfg.halving_depths:
-            tree.sync()
-            cands = self._candidates()
-            alive = self._halving(cands)
-            tree.restore_root()
         else:
             tree.sync()  # normally a no-op: observe() synced after the last real step
             cands = self._candidates()
-            raw = [self._rollout_tree(p) for p in cands]
+            raw = None if cfg.halving_depths else [self._rollout_tree(p) for p in cands]
+        # the novelty distances depend only on the real trajectory's counts, constant while planning
+        dist = self._distance_table()
+        if raw is None:
+            value, pruned = self._halving(cands, dist)
+        else:
+            value, pruned = self._values(raw, dist), None
+        if tree is not None:
             tree.restore_root()
         firsts = np.array([p[0] for p in cands])
-        if cfg.halving_depths:
-            value, pruned = alive
-        else:
-            value, pruned = self._values(raw), None
         if cfg.human_idle and pruned is None and value.max() - value.min() <= cfg.idle_tol:
             plan = self._idle_plan(cands, firsts)
         else:
