@@ -10,7 +10,16 @@ from gabril_bench.task import DataRequest, EpisodeResult, PolicyFn, TaskInfo
 
 #: Demonstrations per training route and a per-demonstration step cap, per budget. Smoke demos are short
 #: (first 150 steps = 15 s of driving); the paper budget matches the official 20 episodes per route.
-DEMO_SETTINGS: dict[str, tuple[int, int | None]] = {"smoke": (1, 150), "quick": (5, None), "paper": (20, None)}
+#: ``quick`` also has 20: with 5, BC memorised its demonstrations and stayed at the blind-policy floor. At the
+#: budgets in :data:`PER_MODEL_BUDGETS` the count is per model, shared by its training routes (the mixed task
+#: trains on 5 of each of its 4 routes at ``quick``, so its cells cost what a single route's do).
+DEMO_SETTINGS: dict[str, tuple[int, int | None]] = {"smoke": (1, 150), "quick": (20, None), "paper": (20, None)}
+PER_MODEL_BUDGETS = frozenset({"quick"})
+#: How the expert demonstrates at a budget (the task options ``demo_noise`` and ``expert_brake`` override it;
+#: budgets not listed: ``none`` and ``pwm``, the expert's own driving). At ``quick`` it drives with execution noise
+#: (DART: it shows how to recover) and brakes in contiguous phases, so that BC learns to yield and to stop behind
+#: braking traffic from 20 demonstrations at 45 x 80 (measured: docs/driving.md, "Learning at a CPU budget").
+DEMO_RECIPE: dict[str, dict[str, str]] = {"quick": {"demo_noise": "dart", "expert_brake": "hysteresis"}}
 #: Frame downscale factor per budget (1 = the official 180 x 320). At 180 x 320 the official encoder trains at
 #: 7-45 samples/s on a 2-core CPU; 45 x 80 frames train about 20x faster (docs/driving.md, "Learning at a CPU
 #: budget"). Budgets not listed, ``paper`` among them, keep the official frames. A task option
@@ -32,10 +41,12 @@ class EmbeddedDrivingTask:
     confounded variant, whose frames show the ego's previous control, in demonstrations and in evaluation; see
     :func:`gabril_bench.driving.embedded.env.draw_control_indicator`) and ``frame_downscale`` (1, 2 or 4: frames
     averaged over blocks of that size in training and evaluation; default: the budget's, :data:`FRAME_DOWNSCALE`,
-    once :meth:`for_budget` is called, else 1) and ``demo_noise`` (``none``, default, or ``dart``: the
+    once :meth:`for_budget` is called, else 1) and ``demo_noise`` (``none`` or ``dart``: the
     demonstrations are driven with execution noise, labels stay the expert's;
-    :mod:`gabril_bench.driving.embedded.demo_noise`) and ``expert_brake`` (``pwm``, default, or ``hysteresis``:
-    the demonstrating expert's brake encoding, :class:`gabril_bench.driving.embedded.expert.ExpertDriver`).
+    :mod:`gabril_bench.driving.embedded.demo_noise`) and ``expert_brake`` (``pwm`` or ``hysteresis``:
+    the demonstrating expert's brake encoding, :class:`gabril_bench.driving.embedded.expert.ExpertDriver`); both
+    default to the budget's :data:`DEMO_RECIPE` once :meth:`for_budget` is called (``dart`` and ``hysteresis``
+    at ``quick``), else to ``none`` and ``pwm``.
 
     ``TaskInfo.confounded`` stays False for the confounded variant: that flag makes the trainer draw the Atari
     action digit, while here the environment itself draws the indicator (``info().extra["confounded"]``).
@@ -79,13 +90,16 @@ class EmbeddedDrivingTask:
             raise ConfigError(f"task {spec.name}: scoring must be one of {', '.join(SCORINGS)}")
 
     def for_budget(self, budget: str) -> EmbeddedDrivingTask:
-        """A copy of this task at ``budget``'s frame resolution (:data:`FRAME_DOWNSCALE`), unless its options fix
-        one (then this task itself). The original is left as it was, so a task object shared between budgets
-        keeps its own frame size."""
-        if "frame_downscale" in self.spec.options:
-            return self
+        """A copy of this task at ``budget``'s frame resolution (:data:`FRAME_DOWNSCALE`) and demonstration
+        recipe (:data:`DEMO_RECIPE`), except what its options fix. The original is left as it was, so a task
+        object shared between budgets keeps its own settings."""
         task = copy.copy(self)
-        task.downscale = FRAME_DOWNSCALE.get(budget, 1)
+        if "frame_downscale" not in self.spec.options:
+            task.downscale = FRAME_DOWNSCALE.get(budget, 1)
+        recipe = DEMO_RECIPE.get(budget, {})
+        for option, default in (("demo_noise", "none"), ("expert_brake", "pwm")):
+            if option not in self.spec.options:
+                setattr(task, option, recipe.get(option, default))
         return task
 
     @property
@@ -154,7 +168,10 @@ class EmbeddedDrivingTask:
         return True, ""
 
     def _settings(self, request: DataRequest) -> tuple[int, int | None]:
-        episodes, cap = DEMO_SETTINGS.get(request.budget, DEMO_SETTINGS["quick"])
+        budget = request.budget if request.budget in DEMO_SETTINGS else "quick"  # other budgets: quick's data
+        episodes, cap = DEMO_SETTINGS[budget]
+        if budget in PER_MODEL_BUDGETS:
+            episodes = max(1, episodes // len(self.train_scenarios()))
         if request.num_episodes is not None:
             if int(request.num_episodes) < 1:
                 raise ConfigError(f"num_episodes must be >= 1 (episodes per route), got {request.num_episodes}")
