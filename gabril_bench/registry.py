@@ -27,6 +27,8 @@ from .errors import RegistryError
 GROUPS = {"methods": "gabril_bench.methods", "tasks": "gabril_bench.tasks", "suites": "gabril_bench.suites"}
 DISABLE_ENV = "GABRIL_BENCH_DISABLE_PLUGINS"
 BUILTIN_DISTRIBUTION = "gabril-bench"
+#: An unknown-name error lists every registered name up to this many (methods, suites); beyond, the closest.
+MAX_LISTED_NAMES = 40
 
 
 def load_object(path: str) -> Any:
@@ -224,11 +226,19 @@ class Registry:
         try:
             return self.all_by_key()[name.lower()]
         except KeyError:
-            known = ", ".join(self.names()) or "(none)"
             raise RegistryError(
-                f"unknown {self.kind[:-1]} {name!r}. Registered {self.kind}: {known}. "
-                f"See `gabril-bench list {self.kind}`."
+                f"unknown {self.kind[:-1]} {name!r}. {self._known_hint(name)}. See `gabril-bench list {self.kind}`."
             ) from None
+
+    def _known_hint(self, name: str) -> str:
+        """The registered names when they are few; else their count and the closest ones (hundreds of tasks)."""
+        import difflib
+
+        names = self.names()
+        if len(names) <= MAX_LISTED_NAMES:
+            return f"Registered {self.kind}: {', '.join(names) or '(none)'}"
+        close = difflib.get_close_matches(name, names, n=5, cutoff=0.6)
+        return f"{len(names)} {self.kind} are registered" + (f"; the closest: {', '.join(close)}" if close else "")
 
     def __contains__(self, name: str) -> bool:
         return name.lower() in self.all_by_key()

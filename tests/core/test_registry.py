@@ -60,6 +60,14 @@ def test_unknown_name_lists_registered():
         registry.methods.get("nope")
 
 
+def test_unknown_task_names_the_closest_instead_of_hundreds():
+    with pytest.raises(RegistryError) as err:
+        registry.tasks.get("driving-seen-intersektion-v0")
+    msg = str(err.value)
+    assert "tasks are registered; the closest: driving-seen-intersection-v0" in msg
+    assert "Alien-normal-v0" not in msg and "gabril-bench list tasks" in msg
+
+
 def test_list_cli_text_and_json(capsys):
     from gabril_bench.cli.main import main
 
