@@ -3,23 +3,42 @@
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
 from typing import Any
 
 from gabril_bench.errors import ConfigError, DataNotFoundError
 from gabril_bench.task import DataRequest, EpisodeResult, PolicyFn, TaskInfo
 
-#: Demonstrations per training route and a per-demonstration step cap, per budget. Smoke demos are short
-#: (first 150 steps = 15 s of driving); the paper budget matches the official 20 episodes per route.
-#: ``quick`` also has 20: with 5, BC memorised its demonstrations and stayed at the blind-policy floor. At the
-#: budgets in :data:`PER_MODEL_BUDGETS` the count is per model, shared by its training routes (the mixed task
-#: trains on 5 of each of its 4 routes at ``quick``, so its cells cost what a single route's do).
-DEMO_SETTINGS: dict[str, tuple[int, int | None]] = {"smoke": (1, 150), "quick": (20, None), "paper": (20, None)}
-PER_MODEL_BUDGETS = frozenset({"quick"})
-#: How the expert demonstrates at a budget (the task options ``demo_noise`` and ``expert_brake`` override it;
-#: budgets not listed: ``none`` and ``pwm``, the expert's own driving). At ``quick`` it drives with execution noise
-#: (DART: it shows how to recover) and brakes in contiguous phases, so that BC learns to yield and to stop behind
-#: braking traffic from 20 demonstrations at 45 x 80 (measured: docs/driving.md, "Learning at a CPU budget").
-DEMO_RECIPE: dict[str, dict[str, str]] = {"quick": {"demo_noise": "dart", "expert_brake": "hysteresis"}}
+@dataclass(frozen=True)
+class BudgetDemos:
+    """How a budget's demonstrations are made: ``episodes`` per training route (per model when ``per_model``: shared
+    by its training routes), a per-demonstration step cap, and how the expert drives them (``demo_noise``,
+    ``expert_brake``; the task options of those names override them). The defaults are the expert's own driving."""
+
+    episodes: int
+    max_demo_steps: int | None = None
+    per_model: bool = False
+    demo_noise: str = "none"
+    expert_brake: str = "pwm"
+
+
+#: Per budget; a budget not listed gets ``quick``'s. Smoke demos are short (first 150 steps = 15 s of driving); the
+#: paper budget matches the official 20 episodes per route. ``quick`` gives each model 20 (the mixed task 5 of each
+#: of its 4 routes, so its cells cost what a single route's do), driven with execution noise (DART: they show how
+#: to recover) and contiguous brake phases: with 5 demonstrations of the expert's own driving BC memorised them and
+#: stayed at the blind-policy floor (measured: docs/driving.md, "Learning at a CPU budget").
+DEMO_SETTINGS: dict[str, BudgetDemos] = {
+    "smoke": BudgetDemos(1, 150),
+    "quick": BudgetDemos(20, per_model=True, demo_noise="dart", expert_brake="hysteresis"),
+    "paper": BudgetDemos(20),
+}
+
+
+def budget_demos(budget: str) -> BudgetDemos:
+    """The demonstration settings of ``budget`` (:data:`DEMO_SETTINGS`)."""
+    return DEMO_SETTINGS.get(budget, DEMO_SETTINGS["quick"])
+
+
 #: Frame downscale factor per budget (1 = the official 180 x 320). At 180 x 320 the official encoder trains at
 #: 7-45 samples/s on a 2-core CPU; 45 x 80 frames train about 20x faster (docs/driving.md, "Learning at a CPU
 #: budget"). Budgets not listed, ``paper`` among them, keep the official frames. A task option
@@ -45,7 +64,7 @@ class EmbeddedDrivingTask:
     demonstrations are driven with execution noise, labels stay the expert's;
     :mod:`gabril_bench.driving.embedded.demo_noise`) and ``expert_brake`` (``pwm`` or ``hysteresis``:
     the demonstrating expert's brake encoding, :class:`gabril_bench.driving.embedded.expert.ExpertDriver`); both
-    default to the budget's :data:`DEMO_RECIPE` once :meth:`for_budget` is called (``dart`` and ``hysteresis``
+    default to the budget's :data:`DEMO_SETTINGS` once :meth:`for_budget` is called (``dart`` and ``hysteresis``
     at ``quick``), else to ``none`` and ``pwm``.
 
     ``TaskInfo.confounded`` stays False for the confounded variant: that flag makes the trainer draw the Atari
@@ -68,11 +87,11 @@ class EmbeddedDrivingTask:
         from gabril_bench.driving.embedded.expert import BRAKE_ENCODINGS
         from gabril_bench.driving.embedded.resolution import check_factor
 
-        self.expert_brake: str = spec.options.get("expert_brake", "pwm")
+        self.expert_brake: str = spec.options.get("expert_brake", BudgetDemos.expert_brake)
         if self.expert_brake not in BRAKE_ENCODINGS:
             raise ConfigError(f"task {spec.name}: expert_brake must be one of {', '.join(BRAKE_ENCODINGS)}, "
                               f"got {self.expert_brake!r}")
-        self.demo_noise: str = spec.options.get("demo_noise", "none")
+        self.demo_noise: str = spec.options.get("demo_noise", BudgetDemos.demo_noise)
         if self.demo_noise not in NOISE_PRESETS:
             raise ConfigError(f"task {spec.name}: demo_noise must be one of {', '.join(NOISE_PRESETS)}, "
                               f"got {self.demo_noise!r}")
@@ -91,15 +110,15 @@ class EmbeddedDrivingTask:
 
     def for_budget(self, budget: str) -> EmbeddedDrivingTask:
         """A copy of this task at ``budget``'s frame resolution (:data:`FRAME_DOWNSCALE`) and demonstration
-        recipe (:data:`DEMO_RECIPE`), except what its options fix. The original is left as it was, so a task
+        recipe (:data:`DEMO_SETTINGS`), except what its options fix. The original is left as it was, so a task
         object shared between budgets keeps its own settings."""
         task = copy.copy(self)
         if "frame_downscale" not in self.spec.options:
             task.downscale = FRAME_DOWNSCALE.get(budget, 1)
-        recipe = DEMO_RECIPE.get(budget, {})
-        for option, default in (("demo_noise", "none"), ("expert_brake", "pwm")):
+        demos = budget_demos(budget)
+        for option in ("demo_noise", "expert_brake"):
             if option not in self.spec.options:
-                setattr(task, option, recipe.get(option, default))
+                setattr(task, option, getattr(demos, option))
         return task
 
     @property
@@ -168,9 +187,9 @@ class EmbeddedDrivingTask:
         return True, ""
 
     def _settings(self, request: DataRequest) -> tuple[int, int | None]:
-        budget = request.budget if request.budget in DEMO_SETTINGS else "quick"  # other budgets: quick's data
-        episodes, cap = DEMO_SETTINGS[budget]
-        if budget in PER_MODEL_BUDGETS:
+        demos = budget_demos(request.budget)
+        episodes, cap = demos.episodes, demos.max_demo_steps
+        if demos.per_model:
             episodes = max(1, episodes // len(self.train_scenarios()))
         if request.num_episodes is not None:
             if int(request.num_episodes) < 1:
