@@ -3,6 +3,7 @@
     python scripts/driving_floor.py --runs 8 -j 2       # every scenario, seen and unseen, on 2 processes
     python scripts/driving_floor.py --runs 2 --scenarios seen-merge unseen-merge
     python scripts/driving_floor.py --runs 3 --scenarios seen-roundabout --policies expert 'expert replay'
+    python scripts/driving_floor.py --runs 8 --sweep --scenarios seen-intersection   # more blind policies
 
 Rows: the expert, blind policies (constant throttle at several levels with zero steer, uniform-random controls,
 always-brake, throttle pulses, a fixed-time halt, a random constant steer, the expert's actions replayed open
@@ -33,6 +34,7 @@ def main(argv: list[str] | None = None) -> int:
         default_policies,
         floor_table,
         floor_violations,
+        sweep_policies,
     )
     from gabril_bench.driving.embedded.scenarios import SCENARIOS, scenarios
 
@@ -41,13 +43,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenarios", nargs="*", default=None, help="scenario keys, e.g. seen-merge (default: all)")
     ap.add_argument("--policies", nargs="*", default=None,
                     help="policy names (or unique prefixes), e.g. expert 'expert replay' (default: all rows)")
+    ap.add_argument("--sweep", action="store_true",
+                    help="the wider sweep of blind policies (floor.sweep_policies) instead of the table's rows")
     ap.add_argument("--progress", action="store_true")
     ap.add_argument("-j", "--jobs", type=int, default=1,
                     help="processes (this one and forks) sharing the route runs; the table is the same")
     args = ap.parse_args(argv)
     specs = [SCENARIOS[k] for k in args.scenarios] if args.scenarios else \
         list(scenarios("seen")) + list(scenarios("unseen"))
-    policies = default_policies()
+    policies = sweep_policies() if args.sweep else default_policies()
     if args.policies:
         chosen = []
         for want in args.policies:

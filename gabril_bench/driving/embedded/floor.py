@@ -125,6 +125,27 @@ def default_policies() -> list[FloorPolicy]:
     ]
 
 
+def sweep_policies() -> list[FloorPolicy]:
+    """A wider sweep of blind policies around the table's (``scripts/driving_floor.py --sweep``): creeps from
+    0.05 to 0.4, throttle pulses of other duty cycles and strengths, blind halts at other times and lengths, waits
+    followed by other throttles, slight constant steers. It found what the table's rows missed: on the first
+    seen intersection a creep at throttle 0.1 scored 43.1 and a 5 s wait followed by throttle 0.4 38.3 (8 runs)."""
+    out = [FloorPolicy(f"throttle {x:g}", "blind", (lambda x=x: constant(x))) for x in (0.05, 0.1, 0.2, 0.25, 0.4)]
+    for thr, on, off in ((0.7, 5, 5), (0.7, 5, 15), (0.7, 10, 20), (0.7, 20, 10), (0.7, 15, 15), (0.4, 10, 10),
+                         (1.0, 10, 10), (0.3, 20, 20), (0.5, 30, 10), (1.0, 5, 10)):
+        out.append(FloorPolicy(f"pulses {thr:g} for {on / 10:g} s, brake {off / 10:g} s", "blind",
+                               (lambda a=(thr, on, off): pulses(*a))))
+    for at, dur in ((20, 40), (60, 40), (30, 60), (80, 30)):
+        out.append(FloorPolicy(f"go {at / 10:g} s, brake {dur / 10:g} s, go", "blind",
+                               (lambda a=(at, dur): go_stop_go(0.5, *a))))
+    for wait, thr in ((30, 1.0), (80, 1.0), (50, 0.4), (100, 0.6)):
+        out.append(FloorPolicy(f"wait {wait / 10:g} s, then throttle {thr:g}", "blind",
+                               (lambda a=(wait, thr): wait_then_go(*a))))
+    for steer in (-0.02, -0.01, 0.01, 0.02):
+        out.append(FloorPolicy(f"throttle 0.3, steer {steer:+g}", "blind", (lambda st=steer: constant(0.3, st))))
+    return out
+
+
 def expert_controls(spec: ScenarioSpec, seed: int) -> np.ndarray:
     """The expert's controls ``(T, 7)`` on ``spec`` with environment seed ``seed`` (no rendering)."""
     from .expert import ExpertDriver

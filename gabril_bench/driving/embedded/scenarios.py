@@ -42,7 +42,7 @@ import dataclasses
 import hashlib
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -90,6 +90,14 @@ class ScenarioSpec:
             this many times, at seed-drawn delays (the first 1-4 s after the merge): a merge or a speed profile
             replayed without watching the car ahead rear-ends it.
         run_out: (merge) metres of main road on the route after the end of the acceleration lane.
+        priority_ignores_ego: (intersection) priority traffic does not brake for the ego once the ego is inside
+            the junction: it has right of way and expects the stop sign to be obeyed, so entering without
+            yielding is a collision whenever priority traffic is near (a blind creep across used to be braked
+            for, and survived half its runs).
+        crossing_trigger: (intersection, straight on) once the ego's front is :data:`CROSSING_TRIGGER_M` before
+            its stop line, one priority car per direction is placed so that it reaches the ego's path when the
+            ego would at its current speed (a CARLA-style triggered scenario): a car that does not halt at the
+            line meets it; one that halts lets it pass, as every yielding driver does.
     """
 
     name: str
@@ -112,6 +120,8 @@ class ScenarioSpec:
     leader_gap: tuple[float, float] = (18.0, 30.0)
     merge_brakes: int = 0
     run_out: float = 140.0
+    priority_ignores_ego: bool = False
+    crossing_trigger: bool = False
 
     @property
     def key(self) -> str:
@@ -119,6 +129,9 @@ class ScenarioSpec:
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
+        for name in ("priority_ignores_ego", "crossing_trigger"):
+            if not d[name]:
+                del d[name]  # off: the scenarios without them keep their fingerprints (and cached data)
         d["traffic_speed"] = list(self.traffic_speed)
         d["leader_gap"] = list(self.leader_gap)
         return d
@@ -136,8 +149,8 @@ _SEEN = (
     ScenarioSpec("intersection", "seen", 101, 201,
                  "unsignalised junction, straight on from the minor road, yield to crossing traffic",
                  "VanillaNonSignalizedTurnEncounterStopsign / BlockedIntersection / CrossingBicycleFlow",
-                 maneuver="straight", density=1.2, traffic_speed=(8.0, 10.0), cruise_speed=9.0, time_limit_s=55.0,
-                 leader_stops=2),
+                 maneuver="straight", density=1.2, traffic_speed=(8.0, 10.0), cruise_speed=9.0, time_limit_s=65.0,
+                 leader_stops=2, priority_ignores_ego=True, crossing_trigger=True),
     ScenarioSpec("merge", "seen", 102, 202,
                  "on-ramp merge into slow two-lane traffic before the ramp ends",
                  "MergerIntoSlowTrafficV2", lanes=2, density=1.6, traffic_speed=(11.0, 15.0), cruise_speed=15.0,
@@ -154,7 +167,7 @@ _SEEN = (
 
 _UNSEEN = (
     dataclasses.replace(_SEEN[0], split="unseen", route_id=201, paired_with=101, maneuver="left", density=0.5, time_limit_s=65.0,
-                        start_jitter=25.0,
+                        start_jitter=25.0, priority_ignores_ego=False, crossing_trigger=False,
                         visual="night",
                         summary="unsignalised junction, left turn across oncoming traffic, night"),
     dataclasses.replace(_SEEN[1], split="unseen", route_id=202, paired_with=102, lanes=3, density=2.0,
@@ -334,6 +347,8 @@ def _vehicle_classes():
         LANE_CHANGE_MAX_BRAKING_IMPOSED = 2.0
         LANE_CHANGE_DELAY = 1.0
         yield_rule = None
+        # ``ignores(vehicle, other) -> bool`` (set per scene): ``other`` is not a front or rear vehicle for it
+        ignores = None
 
         def act(self, action=None) -> None:
             super().act(action)
@@ -427,9 +442,10 @@ def _vehicle_classes():
                 lon < lane.length + lane.VEHICLE_LENGTH)
             v_front = v_rear = None
             s_front = s_rear = None
+            ignores = getattr(vehicle, "ignores", None)
             for k in np.flatnonzero(on):
                 o = others[k]
-                if o is vehicle:
+                if o is vehicle or (ignores is not None and ignores(vehicle, o)):
                     continue
                 s_v = lon[k]
                 if s <= s_v and (s_front is None or s_v <= s_front):
@@ -601,6 +617,17 @@ def _warm_up(road, seconds: float, spawner: Callable | None, rng) -> None:
 # ---------------------------------------------------------------------------- intersection
 _INTERSECTION_EXITS = {"straight": 2, "left": 1, "right": 3}
 BRAKE_COMMIT = 5.0  # m/s^2: an NPC that would need more than this to stop at its line goes on
+# highway-env's junction: stop lines 11 m from the centre on every approach (lane width 4, right-turn radius 9)
+JUNCTION_HALF_WIDTH = 11.0
+CROSSING_TRIGGER_M = 20.0  # ego front to its stop line from which the timed crossing cars are placed
+CROSSING_MIN_SPEED = 2.0  # m/s: the trigger waits until the ego moves (it times the cars to the ego's speed)
+# Cars per direction, this far apart: closer than IDM's desired gap, so they slow down as a queue and block the
+# junction for several seconds (a blind halt of fixed length then rarely ends in a gap)
+CROSSING_PLATOON = 4
+CROSSING_SPACING_M = 16.0
+# Where each priority approach's straight path crosses the ego's straight-on path (x = 2, southbound), as the
+# distance from the start of the approach lane: (lane, its exit, along-path distance to the ego's path, lane y).
+_CROSSING_CARS = ((("o1", "ir1", 0), "o3", 113.0, 2.0), (("o3", "ir3", 0), "o1", 109.0, -2.0))
 
 
 def _stop_distance(v, lane) -> float:
@@ -643,6 +670,66 @@ def _intersection_yield_rule(road, headway: float = 3.0, junction_radius: float 
     return rule
 
 
+def _ignore_ego_in_junction(ego_ref: list, half_width: float = JUNCTION_HALF_WIDTH) -> Callable:
+    """``NPCVehicle.ignores`` for priority traffic: the ego does not count as a vehicle ahead while its centre is
+    inside the junction square (past the stop line), so a car with right of way drives on into an ego that
+    entered without yielding. The ego halted at its line is outside the square and still seen."""
+
+    def ignores(vehicle, other) -> bool:
+        if not ego_ref or other is not ego_ref[0]:
+            return False
+        x, y = other.position
+        return abs(x) < half_width and abs(y) < half_width
+
+    return ignores
+
+
+def _time_to_cover(d: float, v: float, a: float) -> float:
+    """Seconds to drive ``d`` metres from speed ``v`` at a constant acceleration ``a`` >= 0."""
+    if a <= 1e-6:
+        return d / v
+    return (-v + math.sqrt(v * v + 2.0 * a * d)) / a
+
+
+def _crossing_trigger(road, ego, speeds: Sequence[float], ignores: Callable | None) -> Callable[[], None]:
+    """The timed crossing platoons of ``ScenarioSpec.crossing_trigger``; call every step (fires once)."""
+    cls = _vehicle_classes()["npc"]
+    fired: list[bool] = []
+    ego_half = float(ego.LENGTH) / 2
+
+    def fire() -> None:
+        y = float(ego.position[1])  # the straight-on ego drives south along x = 2
+        to_line = y - ego_half - JUNCTION_HALF_WIDTH
+        # fires on the ego's way in, once it moves: a car halted before the line triggers it when it goes on
+        if fired or to_line > CROSSING_TRIGGER_M or to_line < -1.0 or float(ego.speed) < CROSSING_MIN_SPEED:
+            return
+        fired.append(True)
+        v_ego = float(ego.speed)
+        # an ego speeding up (a blind 'wait, then go') is timed with its acceleration; one braking as if it held on
+        a_ego = float(np.clip(ego.action.get("acceleration", 0.0), 0.0, 4.0))
+        for (lane_index, exit_node, s_conflict, lane_y), v in zip(_CROSSING_CARS, speeds):
+            t = _time_to_cover(y - lane_y, v_ego, a_ego)  # when the ego's centre reaches that lane
+            lane = road.network.get_lane(lane_index)
+            v_car = float(min(v, s_conflict / t))  # a slow ego gets slower cars rather than none
+            for k in range(CROSSING_PLATOON):
+                s0 = s_conflict - v_car * t - k * CROSSING_SPACING_M
+                if s0 < 0.0:
+                    break
+                if s0 > lane.length - 1.0:
+                    continue  # that car would already be in the junction
+                car = cls.make_on_lane(road, lane_index, longitudinal=s0, speed=v_car)
+                car.target_speed = v_car
+                car.plan_route_to(exit_node)
+                if ignores is not None:
+                    car.ignores = ignores
+                # the timed car replaces traffic where it is placed
+                road.vehicles = [o for o in road.vehicles
+                                 if o is ego or np.linalg.norm(o.position - car.position) >= 10.0]
+                road.vehicles.append(car)
+
+    return fire
+
+
 def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     from highway_env.envs.intersection_env import IntersectionEnv
 
@@ -654,14 +741,18 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     p_main = min(0.9, 0.018 * spec.density)  # per policy step, per priority approach
     p_minor = min(0.5, 0.01 * spec.density)
     rule = _intersection_yield_rule(road)
+    ego_ref: list = []  # the ego, once placed (traffic is spawned before it exists)
+    ignores = _ignore_ego_in_junction(ego_ref) if spec.priority_ignores_ego else None
 
     def spawner(road_, rng_) -> None:
         for approach, p in ((1, p_main), (3, p_main), (2, p_minor)):
             if rng_.uniform() < p:
                 r = rng_.uniform()
                 turn = 2 if r < 0.7 else (1 if r < 0.85 else 3)
-                _spawn_npc(road_, rng_, (f"o{approach}", f"ir{approach}", 0), rng_.uniform(0, 6),
-                           rng_.uniform(lo, hi), f"o{(approach + turn) % 4}", min_gap=14.0, yield_rule=rule)
+                v = _spawn_npc(road_, rng_, (f"o{approach}", f"ir{approach}", 0), rng_.uniform(0, 6),
+                               rng_.uniform(lo, hi), f"o{(approach + turn) % 4}", min_gap=14.0, yield_rule=rule)
+                if v is not None and approach in (1, 3) and ignores is not None:
+                    v.ignores = ignores  # priority traffic: right of way
 
     _warm_up(road, 8.0, spawner, rng)
     exit_corner = _INTERSECTION_EXITS[spec.maneuver]
@@ -670,6 +761,7 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     s0, v0 = _start(spec, rng, 55.0, 0.8)  # 45 m before the junction (+- jitter)
     ego = cls["ego"](road, first.position(s0, 0.0), heading=first.heading_at(s0), speed=v0)
     road.vehicles.append(ego)
+    ego_ref.append(ego)
     _remove_near(road, ego, 22.0)
     # no traffic behind the ego on its own approach (it would only queue behind it)
     road.vehicles = [v for v in road.vehicles if v is ego or v.lane_index[:2] != ("o0", "ir0")]
@@ -680,8 +772,15 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     poly, arc, starts = _polyline(road, route_lanes, s0, 90.0)
     zones = [{"enter": starts[1], "exit": starts[2], "stop": True}]  # stop sign on the minor road
 
+    # drawn last, so that everything before the trigger is the scene without it
+    if spec.crossing_trigger and spec.maneuver != "straight":
+        raise ValueError(f"{spec.key}: crossing_trigger is defined for the straight-on route only")
+    trigger = _crossing_trigger(road, ego, rng.uniform(lo, hi, size=2), ignores) if spec.crossing_trigger else None
+
     def step_spawner(road_, rng_) -> None:
         spawner(road_, rng_)
+        if trigger is not None:
+            trigger()
         _clear_finished(road_, ego, exit_nodes=("o0", "o1", "o2", "o3"))
 
     return Scene(road=road, ego=ego, route_lanes=route_lanes, plan=list(route_lanes), polyline=poly, arc=arc,
