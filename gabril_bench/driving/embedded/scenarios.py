@@ -21,7 +21,7 @@ official "start seed for test"). The **unseen** split pairs every seen scenario 
 paper pairs every seen route with an unseen route of the same scenario type in another town and weather:
 
 * ``intersection``: a left turn across oncoming traffic instead of straight on (gaps needed in both directions),
-  sparser traffic and 65 s, ``night``.
+  sparser traffic without the timed crossing cars, ``night``.
 * ``merge``: a three-lane main road (two in the seen variant), denser and faster traffic, ``rain``.
 * ``highway``: four lanes (three seen), denser traffic, ``fog`` and a zoomed-out
   rendering (3.2 px/m instead of 4.0).
@@ -33,7 +33,8 @@ Route ids are ours (Bench2Drive ids belong to CARLA towns): 101-104 seen, 201-20
 Every scenario needs the observation (the trivial-policy floor, :mod:`.floor`): the ego's start is jittered
 per seed, braking leaders (intersection, merge, roundabout) halt at seed-drawn times, on the merge the car ahead
 brakes to a halt at seed-drawn delays once the ego is on the main road, the highway's broken-down cars are placed
-per seed, and routes run on well past the conflict.
+per seed, on the seen intersection priority cars are timed to the ego's approach (``crossing_trigger``), and
+routes run on well past the conflict.
 """
 
 from __future__ import annotations
