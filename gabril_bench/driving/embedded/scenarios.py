@@ -95,10 +95,11 @@ class ScenarioSpec:
             the junction: it has right of way and expects the stop sign to be obeyed, so entering without
             yielding is a collision whenever priority traffic is near (a blind creep across used to be braked
             for, and survived half its runs).
-        crossing_trigger: (intersection, straight on) once the ego's front is :data:`CROSSING_TRIGGER_M` before
-            its stop line, one priority car per direction is placed so that it reaches the ego's path when the
-            ego would at its current speed (a CARLA-style triggered scenario): a car that does not halt at the
-            line meets it; one that halts lets it pass, as every yielding driver does.
+        crossing_trigger: (intersection, straight on) once the ego's front is within :data:`CROSSING_TRIGGER_M`
+            of its stop line and it moves, :data:`CROSSING_PLATOON` priority cars per direction are placed so that
+            the first reaches the ego's path when the ego would, timed with its current speed and acceleration (a
+            CARLA-style triggered scenario): a car that does not halt at the line meets them; one that halts lets
+            them pass, as every yielding driver does.
     """
 
     name: str
