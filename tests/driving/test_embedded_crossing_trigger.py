@@ -71,3 +71,36 @@ def test_a_blind_wait_then_go_meets_them_too():
     pol = FloorPolicy("wait 5 s, then throttle 0.4", "blind", lambda: wait_then_go(50, 0.4))
     scores = [run_floor_policy(pol, spec, seed)["route_run"].driving_score for seed in range(400, 408)]
     assert np.mean(scores) <= 30.0, scores
+
+
+def _junction_network():
+    from highway_env.envs.intersection_env import IntersectionEnv
+
+    from gabril_bench.driving.embedded.scenarios import _stub
+
+    stub = _stub(np.random.default_rng(0))
+    IntersectionEnv._make_road(stub)
+    return stub.road.network
+
+
+def test_crossing_geometry_is_read_from_the_lane_network():
+    """The conflict points come from highway-env's junction (lane width 4, approaches 100 m, stop lines 11 m
+    from the centre): the ego's path x = 2 crosses the eastbound lane (y = 2) 100 + 13 m along it and the
+    westbound lane (y = -2) 100 + 9 m along it."""
+    pytest.importorskip("highway_env")
+    from gabril_bench.driving.embedded.scenarios import JUNCTION_HALF_WIDTH, crossing_geometry
+
+    geometry = crossing_geometry(_junction_network(), ("ir0", "il2", 0))
+    assert geometry.stop_line_y == JUNCTION_HALF_WIDTH
+    got = [(c.lane_index, c.exit_node, c.s_conflict, c.conflict_y) for c in geometry.lanes]
+    assert got == [(("o1", "ir1", 0), "o3", 113.0, 2.0), (("o3", "ir3", 0), "o1", 109.0, -2.0)]
+
+
+@pytest.mark.parametrize("ego_lane", [("ir0", "il1", 0), ("ir1", "il3", 0)])
+def test_crossing_geometry_refuses_other_ego_paths(ego_lane):
+    """A turning junction lane, or one that does not run towards -y, has no conflict points of this kind."""
+    pytest.importorskip("highway_env")
+    from gabril_bench.driving.embedded.scenarios import crossing_geometry
+
+    with pytest.raises(ValueError, match="crossing_trigger needs"):
+        crossing_geometry(_junction_network(), ego_lane)

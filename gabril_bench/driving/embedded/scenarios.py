@@ -619,7 +619,8 @@ def _warm_up(road, seconds: float, spawner: Callable | None, rng) -> None:
 # ---------------------------------------------------------------------------- intersection
 _INTERSECTION_EXITS = {"straight": 2, "left": 1, "right": 3}
 BRAKE_COMMIT = 5.0  # m/s^2: an NPC that would need more than this to stop at its line goes on
-# highway-env's junction: stop lines 11 m from the centre on every approach (lane width 4, right-turn radius 9)
+# highway-env's junction: stop lines 11 m from the centre on every approach (lane width 4, right-turn radius 9);
+# the timed crossing traffic reads it from the lane network (`crossing_geometry`), which a test checks against this
 JUNCTION_HALF_WIDTH = 11.0
 CROSSING_TRIGGER_M = 20.0  # ego front to its stop line from which the timed crossing cars are placed
 CROSSING_MIN_SPEED = 2.0  # m/s: the trigger waits until the ego moves (it times the cars to the ego's speed)
@@ -627,9 +628,61 @@ CROSSING_MIN_SPEED = 2.0  # m/s: the trigger waits until the ego moves (it times
 # junction for several seconds (a blind halt of fixed length then rarely ends in a gap)
 CROSSING_PLATOON = 4
 CROSSING_SPACING_M = 16.0
-# Where each priority approach's straight path crosses the ego's straight-on path (x = 2, southbound), as the
-# distance from the start of the approach lane: (lane, its exit, along-path distance to the ego's path, lane y).
-_CROSSING_CARS = ((("o1", "ir1", 0), "o3", 113.0, 2.0), (("o3", "ir3", 0), "o1", 109.0, -2.0))
+PRIORITY_APPROACHES = (1, 3)  # highway-env's priority road runs west-east: approaches o1 and o3
+
+
+@dataclass(frozen=True)
+class CrossingLane:
+    """One priority approach's straight path across the junction, as the timed crossing cars drive it."""
+
+    lane_index: tuple  # the approach lane the cars are placed on
+    exit_node: str  # where they drive to (straight on)
+    s_conflict: float  # metres from the start of the approach lane to the ego's path
+    conflict_y: float  # the y of the point where it crosses the ego's path
+
+
+@dataclass(frozen=True)
+class CrossingGeometry:
+    """Where the ego's straight-on path meets the priority traffic, read from the lane network."""
+
+    stop_line_y: float  # the ego's stop line (the start of its junction lane); the ego drives towards -y
+    lanes: tuple[CrossingLane, ...]
+
+
+def crossing_geometry(network, ego_junction_lane: tuple) -> CrossingGeometry:
+    """The conflict points of the ego's straight junction lane with each priority approach's straight path.
+
+    The timed crossing traffic is defined for an ego that crosses the junction straight on, southbound (the
+    route ``o0 -> ir0 -> il2``), and priority paths that run along x; any other layout raises ``ValueError``
+    rather than placing cars at the wrong distance."""
+    from highway_env.road.lane import StraightLane
+
+    def straight(index, axis: int):
+        lane = network.get_lane(index)
+        if not isinstance(lane, StraightLane) or abs(abs(float(lane.direction[axis])) - 1.0) > 1e-9:
+            raise ValueError(f"crossing_trigger needs a straight junction lane along {'xy'[axis]} at {index}, "
+                             f"found {type(lane).__name__} heading {np.round(lane.heading_at(0.0), 3)} rad")
+        return lane
+
+    ego_lane = straight(ego_junction_lane, axis=1)
+    if float(ego_lane.direction[1]) > 0.0:
+        raise ValueError(f"crossing_trigger needs the ego to drive towards -y across the junction, not along "
+                         f"{ego_lane.direction.tolist()} ({ego_junction_lane})")
+    # highway-env places its lanes with rotation matrices (coordinates off by 1e-15); the layout is in whole
+    # metres, so positions are rounded to a micrometre and the cars' timing does not carry that noise
+    def metres(x) -> float:
+        return round(float(x), 6)
+
+    ego_x, stop_line_y = (metres(c) for c in ego_lane.start)
+    lanes = []
+    for a in PRIORITY_APPROACHES:
+        approach = network.get_lane((f"o{a}", f"ir{a}", 0))
+        through = straight((f"ir{a}", f"il{(a + 2) % 4}", 0), axis=0)
+        conflict_y = metres(through.start[1])
+        s_in_junction = through.local_coordinates(np.array([ego_x, conflict_y]))[0]
+        lanes.append(CrossingLane((f"o{a}", f"ir{a}", 0), f"o{(a + 2) % 4}",
+                                  metres(approach.length + s_in_junction), conflict_y))
+    return CrossingGeometry(stop_line_y, tuple(lanes))
 
 
 def _stop_distance(v, lane) -> float:
@@ -693,15 +746,16 @@ def _time_to_cover(d: float, v: float, a: float) -> float:
     return (-v + math.sqrt(v * v + 2.0 * a * d)) / a
 
 
-def _crossing_trigger(road, ego, speeds: Sequence[float], ignores: Callable | None) -> Callable[[], None]:
+def _crossing_trigger(road, ego, geometry: CrossingGeometry, speeds: Sequence[float],
+                      ignores: Callable | None) -> Callable[[], None]:
     """The timed crossing platoons of ``ScenarioSpec.crossing_trigger``; call every step (fires once)."""
     cls = _vehicle_classes()["npc"]
     fired: list[bool] = []
     ego_half = float(ego.LENGTH) / 2
 
     def fire() -> None:
-        y = float(ego.position[1])  # the straight-on ego drives south along x = 2
-        to_line = y - ego_half - JUNCTION_HALF_WIDTH
+        y = float(ego.position[1])  # the straight-on ego drives towards -y
+        to_line = y - ego_half - geometry.stop_line_y
         # fires on the ego's way in, once it moves: a car halted before the line triggers it when it goes on
         if fired or to_line > CROSSING_TRIGGER_M or to_line < -1.0 or float(ego.speed) < CROSSING_MIN_SPEED:
             return
@@ -709,12 +763,13 @@ def _crossing_trigger(road, ego, speeds: Sequence[float], ignores: Callable | No
         v_ego = float(ego.speed)
         # an ego speeding up (a blind 'wait, then go') is timed with its acceleration; one braking as if it held on
         a_ego = float(np.clip(ego.action.get("acceleration", 0.0), 0.0, 4.0))
-        for (lane_index, exit_node, s_conflict, lane_y), v in zip(_CROSSING_CARS, speeds):
-            t = _time_to_cover(y - lane_y, v_ego, a_ego)  # when the ego's centre reaches that lane
+        for crossing, v in zip(geometry.lanes, speeds):
+            t = _time_to_cover(y - crossing.conflict_y, v_ego, a_ego)  # when the ego's centre reaches that lane
+            lane_index, exit_node = crossing.lane_index, crossing.exit_node
             lane = road.network.get_lane(lane_index)
-            v_car = float(min(v, s_conflict / t))  # a slow ego gets slower cars rather than none
+            v_car = float(min(v, crossing.s_conflict / t))  # a slow ego gets slower cars rather than none
             for k in range(CROSSING_PLATOON):
-                s0 = s_conflict - v_car * t - k * CROSSING_SPACING_M
+                s0 = crossing.s_conflict - v_car * t - k * CROSSING_SPACING_M
                 if s0 < 0.0:
                     break
                 if s0 > lane.length - 1.0:
@@ -777,7 +832,10 @@ def _build_intersection(spec: ScenarioSpec, rng: np.random.Generator) -> Scene:
     # drawn last, so that everything before the trigger is the scene without it
     if spec.crossing_trigger and spec.maneuver != "straight":
         raise ValueError(f"{spec.key}: crossing_trigger is defined for the straight-on route only")
-    trigger = _crossing_trigger(road, ego, rng.uniform(lo, hi, size=2), ignores) if spec.crossing_trigger else None
+    trigger = None
+    if spec.crossing_trigger:
+        geometry = crossing_geometry(road.network, route_lanes[1])
+        trigger = _crossing_trigger(road, ego, geometry, rng.uniform(lo, hi, size=2), ignores)
 
     def step_spawner(road_, rng_) -> None:
         spawner(road_, rng_)
