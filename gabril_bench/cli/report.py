@@ -163,6 +163,11 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
                 if stats:  # BC-normalised driving scores per split (no human reference for driving)
                     sections.append(render_stats_section(task_block, fmt=fmt, reps=bootstrap_reps,
                                                          seed=bootstrap_seed, problems=[]))
+            from ..report.driving_confusion import render_confusion_table
+
+            confusion = render_confusion_table(block, fmt=fmt)
+            if confusion:  # a confounded task and its normal task both in the store: side by side
+                sections.append(confusion)
             continue
         flagged = entry_flags(block)
         scores = score_table(block)
