@@ -1,4 +1,4 @@
-"""Training throughput side by side in one process, against the machine's measured matmul peak.
+"""Training throughput side by side in one process, against the machine's measured GEMM and convolution peaks.
 
     python scripts/bench_training.py                       # ours only
     python scripts/bench_training.py --official DIR        # and the official GABRIL-Atari loop
@@ -17,7 +17,8 @@ batch 512 on 84x84 single frames, rounds interleaved so machine noise hits them 
 
 It prints the cores, torch threads and load average, samples/s, the ratios to the official loop, and the FLOP
 rate each variant reaches (3 x the forward multiply-adds x 2, counted by hooks on every conv and linear layer)
-against fp32 and bf16 matmul peaks measured on the same device (2048^3 GEMM; 8192^3 on a GPU).
+against fp32 and bf16 peaks measured on the same device: the better of a 2048^3 GEMM (8192^3 on a GPU) and the
+best of three 3x3 convolutions (on an AMD EPYC, MKL's GEMM runs below oneDNN's convolutions).
 ``--eval`` adds the evaluation throughput of a BC policy on the device (16 MsPacman episodes x 300 steps,
 the evaluator's default layout); ``--project`` the wall time of one paper-budget cell from these rates
 (500 epochs over ``--frames`` training frames at the GABRIL rate, plus 100 evaluation episodes of at most
@@ -64,6 +65,31 @@ def matmul_peak(dtype: torch.dtype, device: torch.device, reps: int = 8) -> floa
         a @ b
     _sync(device)
     return 2 * n ** 3 * reps / (time.perf_counter() - t) / 1e9
+
+
+#: (batch, channels, size) of the 3x3 convolutions whose best rate stands for the convolution peak: the rate
+#: depends on the shape (measured on an AMD EPYC: 129-194 GFLOP/s fp32 over such shapes), so take the best.
+CONV_PEAK_SHAPES = ((64, 256, 16), (128, 64, 9), (64, 64, 20))
+
+
+def conv_peak(dtype: torch.dtype, device: torch.device, reps: int = 6) -> float:
+    """Best GFLOP/s of a few 3x3 convolutions (``CONV_PEAK_SHAPES``, channels_last) in ``dtype``.
+
+    The CPU's convolutions run on oneDNN, its GEMMs on MKL; on some CPUs (AMD EPYC, measured) MKL's GEMM is
+    slower than oneDNN's convolution, so a matmul alone understates what the encoder's kernels can reach."""
+    best = 0.0
+    for n, c, size in CONV_PEAK_SHAPES:
+        x = torch.randn(n, c, size, size, dtype=dtype, device=device).contiguous(memory_format=torch.channels_last)
+        w = torch.randn(c, c, 3, 3, dtype=dtype, device=device).contiguous(memory_format=torch.channels_last)
+        for _ in range(2):
+            F.conv2d(x, w, padding=1)
+        _sync(device)
+        t = time.perf_counter()
+        for _ in range(reps):
+            F.conv2d(x, w, padding=1)
+        _sync(device)
+        best = max(best, 2 * n * c * c * 9 * size * size * reps / (time.perf_counter() - t) / 1e9)
+    return best
 
 
 def forward_macs(model: nn.Module, x: torch.Tensor) -> int:
@@ -205,8 +231,11 @@ def main(argv: list[str] | None = None) -> None:
           f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     if load[0] > len(os.sched_getaffinity(0)) / 2:
         print("WARNING: load average above half the cores: these timings are not results")
-    peak32, peak16 = matmul_peak(torch.float32, device), matmul_peak(torch.bfloat16, device)
-    print(f"matmul peak: fp32 {peak32:.0f} GFLOP/s, bf16 {peak16:.0f} GFLOP/s")
+    mm32, mm16 = matmul_peak(torch.float32, device), matmul_peak(torch.bfloat16, device)
+    cv32, cv16 = conv_peak(torch.float32, device), conv_peak(torch.bfloat16, device)
+    peak32, peak16 = max(mm32, cv32), max(mm16, cv16)  # the better of the two kernel families is the limit
+    print(f"measured peak: fp32 {peak32:.0f} GFLOP/s (matmul {mm32:.0f}, 3x3 conv {cv32:.0f}), "
+          f"bf16 {peak16:.0f} GFLOP/s (matmul {mm16:.0f}, 3x3 conv {cv16:.0f})")
 
     data = _data(device)
     bc_step, bc_model = ours("bc", data, device)
