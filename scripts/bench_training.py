@@ -52,19 +52,24 @@ def _sync(device: torch.device) -> None:
         torch.cuda.synchronize(device)
 
 
+def _gflops(op, flop: float, device: torch.device, reps: int) -> float:
+    """GFLOP/s of ``op()`` (``flop`` per call) after two warm-up calls."""
+    for _ in range(2):
+        op()
+    _sync(device)
+    t = time.perf_counter()
+    for _ in range(reps):
+        op()
+    _sync(device)
+    return flop * reps / (time.perf_counter() - t) / 1e9
+
+
 def matmul_peak(dtype: torch.dtype, device: torch.device, reps: int = 8) -> float:
     """GFLOP/s of an n^3 GEMM in ``dtype`` on ``device`` (CPU: with the current thread count)."""
     n = 8192 if device.type == "cuda" else 2048
     a = torch.randn(n, n, dtype=dtype, device=device)
     b = torch.randn(n, n, dtype=dtype, device=device)
-    for _ in range(2):
-        a @ b
-    _sync(device)
-    t = time.perf_counter()
-    for _ in range(reps):
-        a @ b
-    _sync(device)
-    return 2 * n ** 3 * reps / (time.perf_counter() - t) / 1e9
+    return _gflops(lambda: a @ b, 2 * n ** 3, device, reps)
 
 
 #: (batch, channels, size) of the 3x3 convolutions whose best rate stands for the convolution peak: the rate
@@ -81,14 +86,8 @@ def conv_peak(dtype: torch.dtype, device: torch.device, reps: int = 6) -> float:
     for n, c, size in CONV_PEAK_SHAPES:
         x = torch.randn(n, c, size, size, dtype=dtype, device=device).contiguous(memory_format=torch.channels_last)
         w = torch.randn(c, c, 3, 3, dtype=dtype, device=device).contiguous(memory_format=torch.channels_last)
-        for _ in range(2):
-            F.conv2d(x, w, padding=1)
-        _sync(device)
-        t = time.perf_counter()
-        for _ in range(reps):
-            F.conv2d(x, w, padding=1)
-        _sync(device)
-        best = max(best, 2 * n * c * c * 9 * size * size * reps / (time.perf_counter() - t) / 1e9)
+        flop = 2 * n * c * c * 9 * size * size
+        best = max(best, _gflops(lambda: F.conv2d(x, w, padding=1), flop, device, reps))
     return best
 
 

@@ -147,6 +147,7 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
         if domain == "driving":
             try:
                 from ..report.driving import render_driving_report
+                from ..report.driving_confusion import render_confusion_table
             except ImportError:
                 sections.append("(driving report not available in this build)\n")
                 continue
@@ -163,8 +164,6 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
                 if stats:  # BC-normalised driving scores per split (no human reference for driving)
                     sections.append(render_stats_section(task_block, fmt=fmt, reps=bootstrap_reps,
                                                          seed=bootstrap_seed, problems=[]))
-            from ..report.driving_confusion import render_confusion_table
-
             confusion = render_confusion_table(block, fmt=fmt)
             if confusion:  # a confounded task and its normal task both in the store: side by side
                 sections.append(confusion)

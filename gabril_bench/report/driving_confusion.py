@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .tables import _display, _render, method_columns, order_methods
+from .driving import driving_summary
+from .tables import _display, _render, order_methods
 
 CONFOUNDED_MARK = "-confounded"
 
@@ -30,12 +31,6 @@ def confusion_pairs(tasks) -> list[tuple[str, str]]:
     return sorted((normal, t) for t in present if (normal := normal_task_of(t)) in present)
 
 
-def _seed_stats(block: pd.DataFrame) -> tuple[float, float, int]:
-    per_seed = block.groupby("train_seed")["score"].mean()
-    std = float(per_seed.std(ddof=1)) if len(per_seed) > 1 else float("nan")
-    return float(per_seed.mean()), std, len(per_seed)
-
-
 def _cell_text(stats: tuple[float, float, int] | None) -> str:
     if stats is None:
         return "-"
@@ -49,15 +44,16 @@ def render_confusion_table(df: pd.DataFrame, fmt: str = "markdown") -> str:
     pairs = confusion_pairs(df["task"].unique())
     if not pairs:
         return ""
-    df = df.assign(column=method_columns(df))
-    methods = order_methods(df["column"])
+    # the per-task driving summary already holds each (split, method column)'s seed mean, std and seed count
     stats: dict[tuple[str, str, str], tuple[float, float, int]] = {}
-    for (task, split, column), block in df.groupby(["task", "variant", "column"]):
-        stats[(task, split, column)] = _seed_stats(block)
+    for task, block in df[df["task"].isin({t for pair in pairs for t in pair})].groupby("task"):
+        for r in driving_summary(block).itertuples():
+            stats[(task, r.split, r.method)] = (r.driving_score, r.seed_std, r.seeds)
+    methods = order_methods({m for _, _, m in stats})
+    present = {(task, m) for task, _, m in stats}
     header = ["Scenario", "Split"]
     kinds = (("normal", 0), ("confounded", 1))
-    columns = [(m, kind, i) for kind, i in kinds for m in methods
-               if any((pair[i], s, m) in stats for pair in pairs for s in df["variant"].unique())]
+    columns = [(m, kind, i) for kind, i in kinds for m in methods if any((pair[i], m) in present for pair in pairs)]
     header += [f"{_display(m)}, {kind}" for m, kind, _ in columns]
     has_bc = "bc" in methods
     if has_bc:

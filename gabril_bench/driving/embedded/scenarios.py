@@ -676,12 +676,12 @@ def crossing_geometry(network, ego_junction_lane: tuple) -> CrossingGeometry:
     ego_x, stop_line_y = (metres(c) for c in ego_lane.start)
     lanes = []
     for a in PRIORITY_APPROACHES:
-        approach = network.get_lane((f"o{a}", f"ir{a}", 0))
+        approach_index = (f"o{a}", f"ir{a}", 0)
         through = straight((f"ir{a}", f"il{(a + 2) % 4}", 0), axis=0)
         conflict_y = metres(through.start[1])
         s_in_junction = through.local_coordinates(np.array([ego_x, conflict_y]))[0]
-        lanes.append(CrossingLane((f"o{a}", f"ir{a}", 0), f"o{(a + 2) % 4}",
-                                  metres(approach.length + s_in_junction), conflict_y))
+        lanes.append(CrossingLane(approach_index, f"o{(a + 2) % 4}",
+                                  metres(network.get_lane(approach_index).length + s_in_junction), conflict_y))
     return CrossingGeometry(stop_line_y, tuple(lanes))
 
 
@@ -765,8 +765,7 @@ def _crossing_trigger(road, ego, geometry: CrossingGeometry, speeds: Sequence[fl
         a_ego = float(np.clip(ego.action.get("acceleration", 0.0), 0.0, 4.0))
         for crossing, v in zip(geometry.lanes, speeds):
             t = _time_to_cover(y - crossing.conflict_y, v_ego, a_ego)  # when the ego's centre reaches that lane
-            lane_index, exit_node = crossing.lane_index, crossing.exit_node
-            lane = road.network.get_lane(lane_index)
+            lane = road.network.get_lane(crossing.lane_index)
             v_car = float(min(v, crossing.s_conflict / t))  # a slow ego gets slower cars rather than none
             for k in range(CROSSING_PLATOON):
                 s0 = crossing.s_conflict - v_car * t - k * CROSSING_SPACING_M
@@ -774,9 +773,9 @@ def _crossing_trigger(road, ego, geometry: CrossingGeometry, speeds: Sequence[fl
                     break
                 if s0 > lane.length - 1.0:
                     continue  # that car would already be in the junction
-                car = cls.make_on_lane(road, lane_index, longitudinal=s0, speed=v_car)
+                car = cls.make_on_lane(road, crossing.lane_index, longitudinal=s0, speed=v_car)
                 car.target_speed = v_car
-                car.plan_route_to(exit_node)
+                car.plan_route_to(crossing.exit_node)
                 if ignores is not None:
                     car.ignores = ignores
                 # the timed car replaces traffic where it is placed
