@@ -9,6 +9,10 @@ the root), ``new`` = the rollout tree (the default); both with 1 and 2 worker pr
 episodes; the script checks their digests agree.
 
     python scripts/synth_speed.py --games MsPacman,Breakout --episodes 2 --max-steps 300
+
+``--profile`` instead splits the default path's CPU time per game: ALE emulation (``act``), emulator snapshots
+(``cloneState``/``restoreState``) and everything else (the planner's Python, the gaze model, the recorded env
+steps), which says what bounds it.
 """
 
 from __future__ import annotations
@@ -87,6 +91,67 @@ def per_game(games: list[str], episodes: int, settings, variant=None) -> int:
     return 0 if same_all else 1
 
 
+class _TimedALE:
+    """Forwards to an ``ale_py.ALEInterface`` and sums the CPU time of each method it calls."""
+
+    def __init__(self, ale, seconds: dict[str, float], calls: dict[str, int]) -> None:
+        self._ale, self._seconds, self._calls = ale, seconds, calls
+
+    def __getattr__(self, name: str):
+        attr = getattr(self._ale, name)
+        if not callable(attr):
+            return attr
+
+        def timed(*args, **kwargs):
+            c0 = time.process_time()
+            try:
+                return attr(*args, **kwargs)
+            finally:
+                self._seconds[name] = self._seconds.get(name, 0.0) + time.process_time() - c0
+                self._calls[name] = self._calls.get(name, 0) + 1
+
+        return timed
+
+
+def profile(games: list[str], episodes: int, settings) -> int:
+    """Per game: where the default path's CPU time goes (the planner's and the probe's emulator calls are timed
+    through :class:`_TimedALE`; the recorded env's own steps fall under "rest")."""
+    from gabril_bench.synthetic import expert as expert_mod
+    from gabril_bench.synthetic.generate import record_episode
+
+    seconds: dict[str, float] = {}
+    calls: dict[str, int] = {}
+    plain_init = expert_mod.LookaheadExpert.__init__
+
+    def timed_init(self, ale, *args, **kwargs):
+        plain_init(self, _TimedALE(ale, seconds, calls), *args, **kwargs)
+
+    print("| game | steps | CPU s | emulation (act) | snapshots (clone + restore) | rest | frames emulated per step |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    tot = [0, 0.0, 0.0, 0.0]
+    expert_mod.LookaheadExpert.__init__ = timed_init
+    try:
+        for g in games:
+            seconds.clear()
+            calls.clear()
+            steps, cpu = 0, 0.0
+            for e in range(episodes):
+                c0 = time.process_time()
+                steps += len(record_episode(g, episode=e, settings=settings).actions)
+                cpu += time.process_time() - c0
+            emu = seconds.get("act", 0.0)
+            snap = seconds.get("cloneState", 0.0) + seconds.get("restoreState", 0.0)
+            tot = [tot[0] + steps, tot[1] + cpu, tot[2] + emu, tot[3] + snap]
+            print(f"| {g} | {steps} | {cpu:.1f} | {emu / cpu:.0%} | {snap / cpu:.0%} | {(cpu - emu - snap) / cpu:.0%} "
+                  f"| {calls.get('act', 0) / max(steps, 1):.0f} |", flush=True)
+    finally:
+        expert_mod.LookaheadExpert.__init__ = plain_init
+    n, cpu, emu, snap = tot
+    print(f"| all | {n} | {cpu:.1f} | {emu / cpu:.0%} | {snap / cpu:.0%} | {(cpu - emu - snap) / cpu:.0%} | |")
+    print(f"[conditions] end: {conditions()}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--games", default="MsPacman,Breakout")
@@ -100,6 +165,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="with --per-game: the extra planner column also uses PlannerConfig.common_tails")
     ap.add_argument("--per-game", action="store_true",
                     help="instead: one row per game, old and new path in this process one after the other")
+    ap.add_argument("--profile", action="store_true",
+                    help="instead: where the default path's CPU time goes, per game")
     args = ap.parse_args(argv)
 
     import ale_py
@@ -112,6 +179,8 @@ def main(argv: list[str] | None = None) -> int:
     settings = SynthSettings(max_steps=args.max_steps)
     print(f"[conditions] start: {conditions()}")
     print(f"{len(games)} games ({', '.join(games)}) x {args.episodes} episodes, max {args.max_steps} steps\n")
+    if args.profile:
+        return profile(games, args.episodes, settings)
     if args.per_game:
         variant = None
         if args.halving_depths or args.common_tails:
