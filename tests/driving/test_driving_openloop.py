@@ -2,23 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from _script_loader import load_script
 
 pytest.importorskip("highway_env")
-
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "driving_openloop.py"
 
 
 @pytest.fixture(scope="module")
 def openloop():
-    spec = importlib.util.spec_from_file_location("driving_openloop", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("driving_openloop")
 
 
 def _controls(rows):

@@ -2,21 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
 import time
-from pathlib import Path
 
 import pytest
-
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "synth_speed.py"
+from _script_loader import load_script
 
 
 @pytest.fixture(scope="module")
 def synth_speed():
-    spec = importlib.util.spec_from_file_location("synth_speed", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("synth_speed")
 
 
 class _FakeALE:
