@@ -101,15 +101,18 @@ class _TimedALE:
         attr = getattr(self._ale, name)
         if not callable(attr):
             return attr
+        seconds, calls = self._seconds, self._calls
 
         def timed(*args, **kwargs):
             c0 = time.process_time()
             try:
                 return attr(*args, **kwargs)
             finally:
-                self._seconds[name] = self._seconds.get(name, 0.0) + time.process_time() - c0
-                self._calls[name] = self._calls.get(name, 0) + 1
+                seconds[name] = seconds.get(name, 0.0) + time.process_time() - c0
+                calls[name] = calls.get(name, 0) + 1
 
+        # kept on the instance, so later calls skip __getattr__ (act runs ~100k times per game: keep it cheap)
+        setattr(self, name, timed)
         return timed
 
 
