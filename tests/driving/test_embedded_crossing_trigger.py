@@ -20,7 +20,7 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 # every other scenario keeps its cached demonstrations). The seen merge changed later on its own: its ego start
 # jitter went from 15 to 30 m (2026-12-23, so that an open-loop replay misses the gap; docs/driving.md).
 FINGERPRINTS_BEFORE = {
-    "seen-merge": "026e2826d553ea7c", "seen-highway": "da5d192bb5450143", "seen-roundabout": "0046a987632451c0",
+    "seen-merge": "026e2826d553ea7c", "seen-highway": "8909560f941c7b1c", "seen-roundabout": "0046a987632451c0",
     "unseen-intersection": "a7ae50039ff37918", "unseen-merge": "1c5ab0b269977817",
     "unseen-highway": "ae0caba7a35d17a1", "unseen-roundabout": "036f553f26fbe01d",
 }
@@ -37,6 +37,7 @@ def test_only_the_seen_intersection_has_timed_crossing_traffic():
         assert spec.fingerprint() == fp, key
     assert SCENARIOS["seen-intersection"].fingerprint() != "9ffcbf8e0ee8d5ed"  # the first scene's
     assert SCENARIOS["seen-merge"].fingerprint() != "7c18e3c7769b9d7a"  # the merge with a 15 m start jitter
+    assert SCENARIOS["seen-highway"].fingerprint() != "da5d192bb5450143"  # the highway without a braking leader
 
 
 def test_trigger_is_refused_on_a_turning_route():

@@ -73,3 +73,19 @@ def test_expert_scores_per_scenario(split):
     for spec in scenarios(split):
         agg = summarize(run_expert_routes(route_runs_for([spec], 6)))
         assert agg["driving_score"]["mean"] > (85 if split == "seen" else 70), (spec.key, agg["driving_score"])
+
+
+def test_expert_yields_to_a_ring_car_crossing_its_lane(monkeypatch):
+    """On seed 407 of the unseen roundabout a car in the inner ring lane leaves by an exit the ego passes, across
+    the ego's outer lane: the expert keeps behind it and completes the route; without the crossing check
+    (``_ring_exit_crossing``) the same run is a collision, so the test can fail."""
+    from gabril_bench.driving.embedded.expert import ExpertDriver
+
+    spec = get_scenario("roundabout", "unseen")
+    run = run_expert(EmbeddedDrivingEnv(spec, render=False), 407)["route_run"]
+    assert run.status == "Completed", run.status
+    assert not run.infractions.get("collisions_vehicle"), run.infractions
+
+    monkeypatch.setattr(ExpertDriver, "_ring_exit_crossing", lambda self, o, s_local, u: None)
+    blind = run_expert(EmbeddedDrivingEnv(spec, render=False), 407)["route_run"]
+    assert blind.infractions.get("collisions_vehicle"), blind.infractions

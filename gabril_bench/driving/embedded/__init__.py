@@ -16,7 +16,7 @@ See ``docs/driving.md`` (embedded part) for the protocol and the differences fro
 from __future__ import annotations
 
 #: Bumped whenever scenarios, expert, gaze model or rendering change what the generator writes.
-GENERATOR_VERSION = 3  # 3: floor redesign (merge run-out, inflow and braking car; roundabout inner-lane exits; expert room behind halted cars)
+GENERATOR_VERSION = 4  # 3: floor redesign (merge run-out, inflow and braking car; roundabout inner-lane exits; expert room behind halted cars); 4: the expert yields to ring cars about to cross its lane
 
 #: Agent (policy) steps per simulated second; the simulator integrates at SIMULATION_HZ.
 POLICY_HZ = 10

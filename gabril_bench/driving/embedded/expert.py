@@ -274,7 +274,38 @@ class ExpertDriver:
                     if gap < best[0]:
                         best = (gap, o.speed * math.cos(dh), o)
                     break
+        if self.kind == "roundabout":
+            for o in others:
+                crossing = self._ring_exit_crossing(o, s_local, u)
+                if crossing is not None and crossing - EGO_LENGTH < best[0]:
+                    dh = (o.heading - h_path + np.pi) % (2 * np.pi) - np.pi
+                    best = (crossing - EGO_LENGTH, float(o.speed) * math.cos(dh), o)
         return best
+
+    def _ring_exit_crossing(self, o, s_local: float, u: np.ndarray) -> float | None:
+        """How far ahead along the plan a car beside us in the other ring lane is, when it is about to cross our
+        lane (an inner-lane car leaving by an exit we pass, or an outer-lane one turning in): None otherwise.
+        Such a car steers across our lane without signalling it by its heading, so the cut-in prediction above
+        sees it only once it is in front of our bumper (seed 407 of the unseen roundabout was such a crash)."""
+        from highway_env.road.lane import CircularLane
+        rel = np.asarray(o.position, dtype=np.float64) - self.env.ego.position
+        if float(rel @ u) < -EGO_LENGTH / 2 or float(np.linalg.norm(rel)) > 30.0 or o.lane_index is None:
+            return None
+        lane = self._lane(self.state.plan_i)
+        if not (isinstance(lane, CircularLane) and isinstance(self.net.get_lane(o.lane_index), CircularLane)):
+            return None  # both on the ring (a car waiting at an entry gives way to us)
+        _, lat_o = lane_coordinates(lane, np.asarray([o.position]))
+        if abs(lat_o[0]) < PATH_HALF_WIDTH or abs(lat_o[0]) > 2.5 * PATH_HALF_WIDTH:
+            return None  # in our path (the leader logic's) or not in the neighbouring lane
+        dest = {getattr(o, "target_lane_index", None)} | set(self._route_lanes_of(o)[1:2])
+        for idx in dest - {None, o.lane_index}:
+            dl = self.net.get_lane(idx)
+            s_d, _ = dl.local_coordinates(o.position)
+            _, lat_p = lane_coordinates(lane, np.asarray([dl.position(max(s_d, 0.0) + 3.0, 0.0)]))
+            if abs(lat_p[0]) < PATH_HALF_WIDTH or np.sign(lat_p[0]) != np.sign(lat_o[0]):
+                ahead, _ = self._project(np.asarray([o.position]), s_local)
+                return float(ahead[0]) if np.isfinite(ahead[0]) else None
+        return None
 
     def _zone_conflict(self, zone: dict, s_route: float, s_local: float, v: float, others: list,
                        leader) -> tuple[bool, list]:
