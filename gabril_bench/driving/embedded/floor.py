@@ -28,9 +28,8 @@ FLOOR_MAX = 30.0
 #: The least the expert must score on every scenario.
 EXPERT_MIN = 90.0
 #: (policy name, scenario key) cells measured above the floor that the redesign has not fixed yet (docs/driving.md).
-#: The default floor test skips them; the committed table shows them. Empty, though at 8 runs docs/driving.md
-#: finds two cells over the line (the open-loop replay on the seen highway, the expert on the unseen
-#: roundabout): at the test's 2 runs they hold, and listing them would stop the test from checking them.
+#: The default floor test skips them; the committed table shows them. Empty: the table holds at 8 runs on all
+#: eight scenarios (docs/driving.md, "The trivial-policy floor").
 KNOWN_VIOLATIONS: frozenset[tuple[str, str]] = frozenset()
 #: Seed offset of the demonstration whose actions the open-loop replay plays back (another seed's run).
 REPLAY_SEED_OFFSET = 1000

@@ -31,7 +31,7 @@ paper pairs every seen route with an unseen route of the same scenario type in a
 Route ids are ours (Bench2Drive ids belong to CARLA towns): 101-104 seen, 201-204 unseen.
 
 Every scenario needs the observation (the trivial-policy floor, :mod:`.floor`): the ego's start is jittered
-per seed, braking leaders (intersection, merge, roundabout) halt at seed-drawn times, on the merge the car ahead
+per seed, braking leaders (intersection, merge, roundabout, seen highway) halt at seed-drawn times, on the merge the car ahead
 brakes to a halt at seed-drawn delays once the ego is on the main road, the highway's broken-down cars are placed
 per seed, on the seen intersection priority cars are timed to the ego's approach (``crossing_trigger``), and
 routes run on well past the conflict.
