@@ -288,6 +288,7 @@ class ExpertDriver:
         Such a car steers across our lane without signalling it by its heading, so the cut-in prediction above
         sees it only once it is in front of our bumper (seed 407 of the unseen roundabout was such a crash)."""
         from highway_env.road.lane import CircularLane
+
         rel = np.asarray(o.position, dtype=np.float64) - self.env.ego.position
         if float(rel @ u) < -EGO_LENGTH / 2 or float(np.linalg.norm(rel)) > 30.0 or o.lane_index is None:
             return None
@@ -297,8 +298,9 @@ class ExpertDriver:
         _, lat_o = lane_coordinates(lane, np.asarray([o.position]))
         if abs(lat_o[0]) < PATH_HALF_WIDTH or abs(lat_o[0]) > 2.5 * PATH_HALF_WIDTH:
             return None  # in our path (the leader logic's) or not in the neighbouring lane
-        dest = {getattr(o, "target_lane_index", None)} | set(self._route_lanes_of(o)[1:2])
-        for idx in dest - {None, o.lane_index}:
+        for idx in [getattr(o, "target_lane_index", None)] + self._route_lanes_of(o)[1:2]:
+            if idx is None or idx == o.lane_index:
+                continue
             dl = self.net.get_lane(idx)
             s_d, _ = dl.local_coordinates(o.position)
             _, lat_p = lane_coordinates(lane, np.asarray([dl.position(max(s_d, 0.0) + 3.0, 0.0)]))
