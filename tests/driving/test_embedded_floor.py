@@ -1,7 +1,7 @@
 """The trivial-policy floor of the embedded driving backend: blind policies score low, the expert high.
 
 The default test drives every scenario (seen and unseen) with a few blind policies at 2 runs each; the slow one
-runs the committed table's policies (``scripts/driving_floor.py``) at 3 runs.
+runs the committed table's policies (``scripts/driving_floor.py``) at its 8 runs.
 """
 
 from __future__ import annotations
@@ -63,13 +63,16 @@ def test_blind_policies_stay_below_the_floor():
 
 
 @pytest.mark.slow
-def test_committed_floor_at_three_runs():
+def test_committed_floor_at_eight_runs():
+    """The committed table's claim at its own 8 runs (about 8 minutes on 2 cores). Fewer runs are not a check of
+    it: an open-loop replay either collides or completes, so a 3-run mean swings by 30 (the unseen highway's replay
+    scores 33.0 on seeds 400-402 and 21.9 on 400-407)."""
     pytest.importorskip("highway_env")
     import torch
 
     torch.set_num_threads(1)
     pols = default_policies()
-    table = floor_table(_all_specs(), pols, runs=3)
+    table = floor_table(_all_specs(), pols, runs=8, jobs=2)
     assert floor_violations(table, pols, skip=KNOWN_VIOLATIONS) == []
     assert min(np.mean(v) for v in table["expert"].values()) >= EXPERT_MIN
 
