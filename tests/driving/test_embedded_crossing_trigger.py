@@ -18,7 +18,8 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 # Fingerprints of the scenarios before the change: only the seen intersection's may differ (its data are new;
 # every other scenario keeps its cached demonstrations). The seen merge changed later on its own: its ego start
-# jitter went from 15 to 30 m (2026-12-23, so that an open-loop replay misses the gap; docs/driving.md).
+# jitter went from 15 to 30 m (2026-12-23, so that an open-loop replay misses the gap; docs/driving.md), and the
+# seen highway got a braking leader (2026-12-24, for the same reason).
 FINGERPRINTS_BEFORE = {
     "seen-merge": "026e2826d553ea7c", "seen-highway": "8909560f941c7b1c", "seen-roundabout": "0046a987632451c0",
     "unseen-intersection": "a7ae50039ff37918", "unseen-merge": "1c5ab0b269977817",
