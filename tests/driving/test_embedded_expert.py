@@ -86,6 +86,6 @@ def test_expert_yields_to_a_ring_car_crossing_its_lane(monkeypatch):
     assert run.status == "Completed", run.status
     assert not run.infractions.get("collisions_vehicle"), run.infractions
 
-    monkeypatch.setattr(ExpertDriver, "_ring_exit_crossing", lambda self, o, s_local, u: None)
+    monkeypatch.setattr(ExpertDriver, "_ring_exit_crossing", lambda self, o, lane, s_local, u: None)
     blind = run_expert(EmbeddedDrivingEnv(spec, render=False), 407)["route_run"]
     assert blind.infractions.get("collisions_vehicle"), blind.infractions

@@ -44,6 +44,13 @@ CONFLICT_RADIUS, CONFLICT_SLACK = 4.3, 0.9
 A_GO = 2.8
 
 
+def _circular_lane_class():
+    """highway-env's ring lane class (imported lazily: highway-env is a heavy import)."""
+    from highway_env.road.lane import CircularLane
+
+    return CircularLane
+
+
 @dataclass
 class Target:
     """Something the expert attends to: a world position, a weight, and a stable key (vehicle id)."""
@@ -274,27 +281,26 @@ class ExpertDriver:
                     if gap < best[0]:
                         best = (gap, o.speed * math.cos(dh), o)
                     break
-        if self.kind == "roundabout":
+        ring_lane = self._lane(self.state.plan_i) if self.kind == "roundabout" else None
+        if isinstance(ring_lane, _circular_lane_class()):  # on the ring (None elsewhere)
             for o in others:
-                crossing = self._ring_exit_crossing(o, s_local, u)
+                crossing = self._ring_exit_crossing(o, ring_lane, s_local, u)
                 if crossing is not None and crossing - EGO_LENGTH < best[0]:
                     dh = (o.heading - h_path + np.pi) % (2 * np.pi) - np.pi
                     best = (crossing - EGO_LENGTH, float(o.speed) * math.cos(dh), o)
         return best
 
-    def _ring_exit_crossing(self, o, s_local: float, u: np.ndarray) -> float | None:
+    def _ring_exit_crossing(self, o, lane, s_local: float, u: np.ndarray) -> float | None:
         """How far ahead along the plan a car beside us in the other ring lane is, when it is about to cross our
-        lane (an inner-lane car leaving by an exit we pass, or an outer-lane one turning in): None otherwise.
-        Such a car steers across our lane without signalling it by its heading, so the cut-in prediction above
-        sees it only once it is in front of our bumper (seed 407 of the unseen roundabout was such a crash)."""
-        from highway_env.road.lane import CircularLane
-
+        lane (``lane``, the ring lane we are on; an inner-lane car leaving by an exit we pass, or an outer-lane one
+        turning in): None otherwise. Such a car steers across our lane without signalling it by its heading, so
+        the cut-in prediction above sees it only once it is in front of our bumper (seed 407 of the unseen
+        roundabout was such a crash)."""
         rel = np.asarray(o.position, dtype=np.float64) - self.env.ego.position
         if float(rel @ u) < -EGO_LENGTH / 2 or float(np.linalg.norm(rel)) > 30.0 or o.lane_index is None:
             return None
-        lane = self._lane(self.state.plan_i)
-        if not (isinstance(lane, CircularLane) and isinstance(self.net.get_lane(o.lane_index), CircularLane)):
-            return None  # both on the ring (a car waiting at an entry gives way to us)
+        if not isinstance(self.net.get_lane(o.lane_index), _circular_lane_class()):
+            return None  # only cars on the ring: one waiting at an entry gives way to us
         _, lat_o = lane_coordinates(lane, np.asarray([o.position]))
         if abs(lat_o[0]) < PATH_HALF_WIDTH or abs(lat_o[0]) > 2.5 * PATH_HALF_WIDTH:
             return None  # in our path (the leader logic's) or not in the neighbouring lane
