@@ -13,7 +13,7 @@ CHECKERS: dict[str, Callable[[], tuple[bool, str]]] = {}
 
 def _carla_server() -> tuple[bool, str]:
     try:
-        from .driving.carla_config import check_carla_server
+        from gabril_bench_tasks.carla.config import check_carla_server
     except ImportError:
         return False, "CARLA support is not installed in this build of gabril-bench"
     return check_carla_server()

@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from gabril_bench.driving.embedded.floor import (
+    from gabril_bench_tasks.driving.embedded.floor import (
         EXPERT_MIN,
         FLOOR_MAX,
         KNOWN_VIOLATIONS,
@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
         floor_violations,
         sweep_policies,
     )
-    from gabril_bench.driving.embedded.scenarios import SCENARIOS, scenarios
+    from gabril_bench_tasks.driving.embedded.scenarios import SCENARIOS, scenarios
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=8, help="runs per scenario (seeds 400, 401, ...)")

@@ -24,11 +24,11 @@ import argparse
 import dataclasses
 
 import numpy as np
+from gabril_bench_tasks.driving.embedded.env import BRAKE_THRESHOLD, EmbeddedDrivingEnv
+from gabril_bench_tasks.driving.embedded.expert import ExpertDriver
+from gabril_bench_tasks.driving.embedded.resolution import downscale
 
 from gabril_bench import registry
-from gabril_bench.driving.embedded.env import BRAKE_THRESHOLD, EmbeddedDrivingEnv
-from gabril_bench.driving.embedded.expert import ExpertDriver
-from gabril_bench.driving.embedded.resolution import downscale
 from gabril_bench.runner.data_request import cell_budget, data_request_for
 from gabril_bench.runner.grid import parse_seeds
 from gabril_bench.runner.store import ResultStore

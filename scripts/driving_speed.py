@@ -15,7 +15,7 @@ resets included), side by side in one run:
 
 * the simulator's raw rate on those runs (no rendering, fixed control);
 * ``run_policy`` with a fixed-control policy (rendering and stepping only), in one process and split over
-  ``--processes`` processes (forked, :func:`gabril_bench.driving.embedded.evaluate.run_policy`);
+  ``--processes`` processes (forked, :func:`gabril_bench_tasks.driving.embedded.evaluate.run_policy`);
 * the same with a policy of the real driving network's size (the official encoder at 180 x 320 and the policy
   head, 13.5 M parameters, fp32, randomly initialised), wrapped as the runner wraps a trained method
   (:func:`gabril_bench.training.engine.policy_fn`), batch of up to 8 runs, one torch thread per process.
@@ -38,7 +38,7 @@ CONTROL = np.array([0.3, 0, 0, 0, 0, 0, 0], np.float32)
 
 
 def _rate(spec, steps: int, *, render: bool, confounded: bool = False) -> float:
-    from gabril_bench.driving.embedded.env import EmbeddedDrivingEnv
+    from gabril_bench_tasks.driving.embedded.env import EmbeddedDrivingEnv
 
     env = EmbeddedDrivingEnv(spec, render=render, confounded=confounded)
     seed = 400
@@ -54,7 +54,7 @@ def _rate(spec, steps: int, *, render: bool, confounded: bool = False) -> float:
 
 def _render_ms(spec, steps: int) -> float:
     """Milliseconds of one rendered frame alone (no simulation in the timing), over the states of the raw run."""
-    from gabril_bench.driving.embedded.env import EmbeddedDrivingEnv
+    from gabril_bench_tasks.driving.embedded.env import EmbeddedDrivingEnv
 
     env = EmbeddedDrivingEnv(spec, render=False)
     seed, spent = 400, 0.0
@@ -73,7 +73,7 @@ def _render_ms(spec, steps: int) -> float:
 
 def per_scenario(steps: int) -> None:
     """The per-scenario table (simulator only / rendered / confounded rendered / one frame alone)."""
-    from gabril_bench.driving.embedded.scenarios import scenarios
+    from gabril_bench_tasks.driving.embedded.scenarios import scenarios
 
     print(f"<!-- python scripts/driving_speed.py --steps {steps}; load average {os.getloadavg()[0]:.2f} -->")
     print("| scenario | simulator only (steps/s) | with rendering (steps/s) | confounded rendering (steps/s) | "
@@ -122,7 +122,7 @@ def encoder_sized_policy():
 
 
 def _raw_runs(runs, max_steps: int) -> tuple[int, float]:
-    from gabril_bench.driving.embedded.env import EmbeddedDrivingEnv
+    from gabril_bench_tasks.driving.embedded.env import EmbeddedDrivingEnv
 
     steps, t0 = 0, time.perf_counter()
     for spec, seed in runs:
@@ -163,7 +163,7 @@ def headroom(processes: int) -> float:
 
 
 def _eval(policy, runs, max_steps: int, processes: int) -> tuple[int, float, list]:
-    from gabril_bench.driving.embedded.evaluate import run_policy
+    from gabril_bench_tasks.driving.embedded.evaluate import run_policy
 
     t0 = time.perf_counter()
     res = run_policy(policy, runs, max_steps=max_steps, processes=processes)
@@ -173,9 +173,8 @@ def _eval(policy, runs, max_steps: int, processes: int) -> tuple[int, float, lis
 def evaluation(max_steps: int, processes: int) -> None:
     """The evaluation table: raw simulator, one process and ``processes`` processes, with and without a network."""
     import torch
-
-    from gabril_bench.driving.embedded.evaluate import route_runs_for
-    from gabril_bench.driving.embedded.scenarios import scenarios
+    from gabril_bench_tasks.driving.embedded.evaluate import route_runs_for
+    from gabril_bench_tasks.driving.embedded.scenarios import scenarios
 
     cores = os.cpu_count() or 1
     load0 = os.getloadavg()[0]

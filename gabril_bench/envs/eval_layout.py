@@ -1,7 +1,7 @@
 """How an evaluation spreads over the cores: in-process, forked shares of the episodes, or env worker processes.
 
 Shared by the Atari evaluation (:mod:`.vector_eval`) and the embedded driving backend
-(:mod:`gabril_bench.driving.embedded.evaluate`); it imports neither, nor any simulator.
+(:mod:`gabril_bench_tasks.driving.embedded.evaluate`); it imports neither, nor any simulator.
 """
 
 from __future__ import annotations

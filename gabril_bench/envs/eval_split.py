@@ -1,7 +1,7 @@
 """Episode-parallel evaluation: the episodes split over this process and forked copies of it.
 
 :func:`run_forked` is the mechanism (any list of work items: Atari episodes here, embedded driving route runs
-in :mod:`gabril_bench.driving.embedded.evaluate`); :func:`run_split` applies it to Atari.
+in :mod:`gabril_bench_tasks.driving.embedded.evaluate`); :func:`run_split` applies it to Atari.
 
 Process k of K evaluates episodes k, k + K, k + 2K, ... with its own envs in-process
 (:func:`~.env_group.run_in_process`) and its own copy of the policy on one torch thread, so every core

@@ -243,7 +243,7 @@ def training_samples(ident: dict[str, Any], budget) -> float | None:
     if ident.get("source") == "synthetic" and "episodes_per_route" in ident:  # embedded driving
         cap = ident.get("max_demo_steps")
         if cap is None:  # whole routes (quick and paper budgets): at most each route's step limit
-            from ..driving.embedded.scenarios import BY_ROUTE_ID
+            from gabril_bench_tasks.driving.embedded.scenarios import BY_ROUTE_ID
 
             cap = max((BY_ROUTE_ID[r].max_steps for r in ident.get("train_routes", []) if r in BY_ROUTE_ID),
                       default=500)

@@ -14,7 +14,8 @@ Without a configured, reachable server these tasks are listed as unavailable and
 docs/driving.md, section CARLA).
 """
 
-from gabril_bench.driving.routes import SEEN_ROUTES, UNSEEN_ROUTES
+from gabril_bench_tasks.driving_common.routes import SEEN_ROUTES, UNSEEN_ROUTES
+
 from gabril_bench.registry import SuiteSpec, TaskSpec
 
 VERSION = "v0"

@@ -5,9 +5,9 @@ Options shared by both task classes (all in the task spec's ``options``):
 * ``held_gaze``: ``valid`` (default, official: every recorded gaze sample is used) or ``invalid`` (held
   samples marked missing); see :func:`gabril_bench.data.gabril_carla.read_gabril_carla`;
 * ``step_counting``: ``official_double`` (default, the official agent's two steps per tick) or ``single``;
-  see :mod:`gabril_bench.driving.carla_agent`;
+  see :mod:`gabril_bench_tasks.carla.agent`;
 * ``scoring``: ``official`` (default: the official statistics manager, min-speed penalty applied) or
-  ``bench2drive`` (dropped); see :mod:`gabril_bench.driving.score`.
+  ``bench2drive`` (dropped); see :mod:`gabril_bench_tasks.driving_common.score`.
 """
 
 from __future__ import annotations
@@ -25,9 +25,10 @@ class CarlaRouteTask:
     """Trains on the 200 demonstrations of the 10 seen routes; evaluates on the task's own route."""
 
     def __init__(self, spec):
+        from gabril_bench_tasks.carla.agent import DEFAULT_STEP_COUNTING, STEP_COUNTINGS
+        from gabril_bench_tasks.driving_common.score import DEFAULT_SCORING, SCORINGS
+
         from gabril_bench.data.gabril_carla import DEFAULT_HELD_GAZE, HELD_GAZE
-        from gabril_bench.driving.carla_agent import DEFAULT_STEP_COUNTING, STEP_COUNTINGS
-        from gabril_bench.driving.score import DEFAULT_SCORING, SCORINGS
 
         self.spec = spec
         self.route: str | None = spec.options.get("route")
@@ -48,7 +49,7 @@ class CarlaRouteTask:
                                "step_counting": self.step_counting, "scoring": self.scoring})
 
     def availability(self) -> tuple[bool, str]:
-        from gabril_bench.driving.carla_config import check_carla_server
+        from gabril_bench_tasks.carla.config import check_carla_server
 
         return check_carla_server()
 
@@ -66,8 +67,9 @@ class CarlaRouteTask:
                 "step_counting": self.step_counting, "scoring": self.scoring}
 
     def load_demos(self, request: DataRequest, progress: bool = True):
+        from gabril_bench_tasks.driving_common.routes import SEEN_ROUTES, TRAIN_SEEDS
+
         from gabril_bench.data.gabril_carla import read_gabril_carla
-        from gabril_bench.driving.routes import SEEN_ROUTES, TRAIN_SEEDS
 
         root = self._root(request)
         if not root.is_dir():
@@ -82,7 +84,7 @@ class CarlaRouteTask:
 
     def route_runs(self, episodes: int, seed: int) -> list[tuple[str, str, int]]:
         """``(split, route_id, run seed)`` of each evaluation run: seeds 400 + seed + e on this task's route."""
-        from gabril_bench.driving.routes import TEST_START_SEED
+        from gabril_bench_tasks.driving_common.routes import TEST_START_SEED
 
         assert self.route is not None
         return [(self.split, self.route, TEST_START_SEED + int(seed) + e) for e in range(int(episodes))]
@@ -90,8 +92,8 @@ class CarlaRouteTask:
     def evaluate(self, policy: PolicyFn, *, episodes: int, seed: int, max_steps: int | None = None,
                  progress: bool = True) -> list[EpisodeResult]:
         """One Leaderboard run per entry of :meth:`route_runs`, through the launcher."""
-        from gabril_bench.driving.carla_config import load_carla_config
-        from gabril_bench.driving.carla_launcher import launch_route
+        from gabril_bench_tasks.carla.config import load_carla_config
+        from gabril_bench_tasks.carla.launcher import launch_route
 
         checkpoint = getattr(policy, "checkpoint_path", None)
         if checkpoint is None:
@@ -136,7 +138,7 @@ class CarlaProtocolTask(CarlaRouteTask):
         return 2 * min(int(episodes), cls.runs_per_split_of(spec))
 
     def route_runs(self, episodes: int, seed: int) -> list[tuple[str, str, int]]:
-        from gabril_bench.driving.routes import TEST_START_SEED, route_ids
+        from gabril_bench_tasks.driving_common.routes import TEST_START_SEED, route_ids
 
         out = []
         for split, n in (("seen", (int(episodes) + 1) // 2), ("unseen", int(episodes) // 2)):

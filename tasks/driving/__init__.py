@@ -1,7 +1,7 @@
 """Embedded driving tasks (highway-env stand-ins for the paper's Bench2Drive routes), no CARLA server needed.
 
 Light module: specs only (no highway-env, pygame or torch imports). The task objects live in
-:mod:`gabril_bench_tasks.driving.task`; the backend in :mod:`gabril_bench.driving.embedded`.
+:mod:`gabril_bench_tasks.driving.task`; the backend in :mod:`gabril_bench_tasks.driving.embedded`.
 
 The paper's protocol is the default: ``driving-mixed-v0`` trains **one** model per method and seed on all four
 seen routes (the paper's single mixed model, ``Task_to_Route['Mixed_']``) and evaluates it on route runs of both

@@ -59,12 +59,12 @@ class EmbeddedDrivingTask:
     ``invalid``; see :func:`gabril_bench.data.gabril_carla.read_gabril_carla`) and ``scoring`` (``official``,
     the default: min-speed penalty applied; ``bench2drive``: dropped) and ``confounded`` (default False: the
     confounded variant, whose frames show the ego's previous control, in demonstrations and in evaluation; see
-    :func:`gabril_bench.driving.embedded.env.draw_control_indicator`) and ``frame_downscale`` (1, 2 or 4: frames
+    :func:`gabril_bench_tasks.driving.embedded.env.draw_control_indicator`) and ``frame_downscale`` (1, 2 or 4: frames
     averaged over blocks of that size in training and evaluation; default: the budget's, :data:`FRAME_DOWNSCALE`,
     once :meth:`for_budget` is called, else 1) and ``demo_noise`` (``none`` or ``dart``: the
     demonstrations are driven with execution noise, labels stay the expert's;
-    :mod:`gabril_bench.driving.embedded.demo_noise`) and ``expert_brake`` (``pwm`` or ``hysteresis``:
-    the demonstrating expert's brake encoding, :class:`gabril_bench.driving.embedded.expert.ExpertDriver`); both
+    :mod:`gabril_bench_tasks.driving.embedded.demo_noise`) and ``expert_brake`` (``pwm`` or ``hysteresis``:
+    the demonstrating expert's brake encoding, :class:`gabril_bench_tasks.driving.embedded.expert.ExpertDriver`); both
     default to the budget's :data:`DEMO_SETTINGS` once :meth:`for_budget` is called (``dart`` and ``hysteresis``
     at ``quick``), else to ``none`` and ``pwm``.
 
@@ -73,9 +73,10 @@ class EmbeddedDrivingTask:
     """
 
     def __init__(self, spec):
+        from gabril_bench_tasks.driving.embedded.scenarios import SCENARIO_NAMES
+        from gabril_bench_tasks.driving_common.score import DEFAULT_SCORING, SCORINGS
+
         from gabril_bench.data.gabril_carla import DEFAULT_HELD_GAZE, HELD_GAZE
-        from gabril_bench.driving.embedded.scenarios import SCENARIO_NAMES
-        from gabril_bench.driving.score import DEFAULT_SCORING, SCORINGS
 
         self.spec = spec
         self.split: str = spec.options["split"]
@@ -84,9 +85,9 @@ class EmbeddedDrivingTask:
         self.held_gaze: str = spec.options.get("held_gaze", DEFAULT_HELD_GAZE)
         self.scoring: str = spec.options.get("scoring", DEFAULT_SCORING)
         self.confounded: bool = bool(spec.options.get("confounded", False))
-        from gabril_bench.driving.embedded.demo_noise import NOISE_PRESETS
-        from gabril_bench.driving.embedded.expert import BRAKE_ENCODINGS
-        from gabril_bench.driving.embedded.resolution import check_factor
+        from gabril_bench_tasks.driving.embedded.demo_noise import NOISE_PRESETS
+        from gabril_bench_tasks.driving.embedded.expert import BRAKE_ENCODINGS
+        from gabril_bench_tasks.driving.embedded.resolution import check_factor
 
         self.expert_brake: str = spec.options.get("expert_brake", BudgetDemos.expert_brake)
         if self.expert_brake not in BRAKE_ENCODINGS:
@@ -140,7 +141,7 @@ class EmbeddedDrivingTask:
     # ----------------------------------------------------------------- scenarios
     def split_scenarios(self, split: str):
         """The scenarios this task evaluates on in ``split``."""
-        from gabril_bench.driving.embedded.scenarios import get_scenario, scenarios
+        from gabril_bench_tasks.driving.embedded.scenarios import get_scenario, scenarios
 
         return list(scenarios(split)) if self.scenario == "mixed" else [get_scenario(self.scenario, split)]
 
@@ -149,7 +150,7 @@ class EmbeddedDrivingTask:
 
     def train_scenarios(self):
         """The seen routes whose demonstrations train the model (the paired seen route for unseen tasks)."""
-        from gabril_bench.driving.embedded.scenarios import training_scenario
+        from gabril_bench_tasks.driving.embedded.scenarios import training_scenario
 
         seen = []
         for s in self.eval_scenarios():
@@ -160,8 +161,8 @@ class EmbeddedDrivingTask:
 
     # ----------------------------------------------------------------- protocol
     def info(self) -> TaskInfo:
-        from gabril_bench.driving.embedded import EVAL_START_SEED, FRAME_STACK, POLICY_HZ
-        from gabril_bench.driving.embedded.resolution import downscaled_size
+        from gabril_bench_tasks.driving.embedded import EVAL_START_SEED, FRAME_STACK, POLICY_HZ
+        from gabril_bench_tasks.driving.embedded.resolution import downscaled_size
 
         h, w = downscaled_size(self.downscale)
         return TaskInfo(
@@ -199,8 +200,8 @@ class EmbeddedDrivingTask:
         return episodes, cap
 
     def data_identity(self, request: DataRequest) -> dict[str, Any]:
-        from gabril_bench.driving.embedded import GENERATOR_VERSION
-        from gabril_bench.driving.embedded.generate import cache_dir, cache_key
+        from gabril_bench_tasks.driving.embedded import GENERATOR_VERSION
+        from gabril_bench_tasks.driving.embedded.generate import cache_dir, cache_key
 
         episodes, cap = self._settings(request)
         root = cache_dir("seen", seed=GENERATION_SEED, max_demo_steps=cap, out_dir=request.data_root,
@@ -219,7 +220,7 @@ class EmbeddedDrivingTask:
 
     def load_demos(self, request: DataRequest, progress: bool = True):
         """Demonstrations of the training routes (generated on first use, then cached), route-major."""
-        from gabril_bench.driving.embedded.generate import load_synthetic_driving, synthesize_driving
+        from gabril_bench_tasks.driving.embedded.generate import load_synthetic_driving, synthesize_driving
 
         ok, why = self.availability()
         if not ok:
@@ -232,7 +233,7 @@ class EmbeddedDrivingTask:
                                   expert_brake=self.expert_brake)
         demo = load_synthetic_driving(root, route_ids, episodes, held_gaze=self.held_gaze)
         if self.downscale != 1:
-            from gabril_bench.driving.embedded.resolution import downscale
+            from gabril_bench_tasks.driving.embedded.resolution import downscale
 
             demo.frames = downscale(demo.frames, self.downscale)
             demo.meta["frame_downscale"] = self.downscale
@@ -248,13 +249,17 @@ class EmbeddedDrivingTask:
 
         One batched policy call per step over up to 8 simultaneous runs; a CPU policy on T >= 2 torch threads has
         its runs split over T forked processes, one thread each (the same results run by run; see
-        :func:`gabril_bench.driving.embedded.evaluate.run_policy`). ``max_steps`` caps each run (default: the
+        :func:`gabril_bench_tasks.driving.embedded.evaluate.run_policy`). ``max_steps`` caps each run (default: the
         route's own timeout, 40-65 s of simulated time at 10 Hz).
         """
-        from gabril_bench.driving.embedded.evaluate import route_runs_for, run_policy, to_episode_results
+        from gabril_bench_tasks.driving.embedded.evaluate import (
+            route_runs_for,
+            run_policy,
+            to_episode_results,
+        )
 
         if self.downscale != 1:
-            from gabril_bench.driving.embedded.resolution import DownscaledPolicy
+            from gabril_bench_tasks.driving.embedded.resolution import DownscaledPolicy
 
             policy = DownscaledPolicy(policy, self.downscale)
         runs = [run for split, n in self._split_counts(episodes)

@@ -5,9 +5,8 @@ import json
 import cv2
 import numpy as np
 import pytest
-
-from gabril_bench.driving import carla_agent
-from gabril_bench.driving.carla_agent import (
+from gabril_bench_tasks.carla import agent as carla_agent
+from gabril_bench_tasks.carla.agent import (
     AgentGaveUp,
     AgentOptions,
     DrivingPolicyAdapter,
@@ -19,6 +18,7 @@ from gabril_bench.driving.carla_agent import (
     noop_control,
     preprocess_frame,
 )
+
 from gabril_bench.errors import ConfigError
 
 H, W = 1080, 1920

@@ -5,15 +5,15 @@ import subprocess
 import sys
 
 import pytest
-
-from gabril_bench.driving import carla_config
-from gabril_bench.driving.carla_config import (
+from gabril_bench_tasks.carla import config as carla_config
+from gabril_bench_tasks.carla.config import (
     CONFIG_FILE_ENV,
     ENV_VARS,
     CarlaConfig,
     check_carla_server,
     load_carla_config,
 )
+
 from gabril_bench.errors import ConfigError
 
 
@@ -182,9 +182,10 @@ def test_port_open_helper():
 def test_light_imports():
     code = (
         "import sys\n"
-        "import gabril_bench.driving, gabril_bench.driving.carla_config, gabril_bench.driving.carla_agent\n"
-        "import gabril_bench.driving.leaderboard_results, gabril_bench.driving.carla_launcher\n"
-        "from gabril_bench.driving.carla_config import check_carla_server\n"
+        "import gabril_bench_tasks.carla, gabril_bench_tasks.driving_common, gabril_bench_tasks.carla.config\n"
+        "import gabril_bench_tasks.carla.agent\n"
+        "import gabril_bench_tasks.carla.leaderboard_results, gabril_bench_tasks.carla.launcher\n"
+        "from gabril_bench_tasks.carla.config import check_carla_server\n"
         "check_carla_server()\n"
         "bad = [m for m in ('torch', 'cv2', 'carla', 'gymnasium', 'leaderboard', 'srunner') if m in sys.modules]\n"
         "assert not bad, bad\n"

@@ -9,16 +9,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from gabril_bench.driving import carla_launcher
-from gabril_bench.driving.carla_config import CarlaConfig
-from gabril_bench.driving.carla_launcher import (
+from gabril_bench_tasks.carla import launcher as carla_launcher
+from gabril_bench_tasks.carla.config import CarlaConfig
+from gabril_bench_tasks.carla.launcher import (
     AGENT_FILE,
     build_command,
     build_env,
     launch_route,
     write_agent_config,
 )
+
 from gabril_bench.errors import ConfigError, UnavailableError
 
 FAKE_EVALUATOR = textwrap.dedent('''
@@ -134,7 +134,7 @@ def test_command_line_plain(tmp_path):
         "--debug=0", "--record=", "--timeout=120",
     ]
     assert not any(a.startswith("--resume") for a in cmd)  # type=bool: "False" would mean True
-    assert AGENT_FILE.name == "carla_agent.py" and AGENT_FILE.is_file()
+    assert AGENT_FILE.name == "agent.py" and AGENT_FILE.is_file()
 
 
 def test_command_line_bench2drive_and_seeding_wrapper(tmp_path):
@@ -142,7 +142,7 @@ def test_command_line_bench2drive_and_seeding_wrapper(tmp_path):
     assert cfg.evaluator_kind == "bench2drive"
     cmd = build_command(cfg, route_id=3100, seed=401, agent_config="a.yaml", results_json="r.json")
     script = cfg.bench2drive_root / "leaderboard" / "leaderboard" / "leaderboard_evaluator.py"
-    assert cmd[:6] == ["py", "-m", "gabril_bench.driving.carla_launcher", f"--evaluator={script}",
+    assert cmd[:6] == ["py", "-m", "gabril_bench_tasks.carla.launcher", f"--evaluator={script}",
                        "--data-provider-seed=401", "--"]
     assert "--routes-subset=3100" in cmd and "--traffic-manager-seed=401" in cmd
     assert cmd[-1] == "--gpu-rank=0"

@@ -3,9 +3,9 @@
 import json
 
 import pytest
+from gabril_bench_tasks.carla.leaderboard_results import parse_results, parse_route_name, parse_route_record
+from gabril_bench_tasks.driving_common.score import INFRACTION_KEYS, aggregate_route_runs
 
-from gabril_bench.driving.leaderboard_results import parse_results, parse_route_name, parse_route_record
-from gabril_bench.driving.score import INFRACTION_KEYS, aggregate_route_runs
 from gabril_bench.errors import DataFormatError
 
 

@@ -1,8 +1,7 @@
 """The paper's Bench2Drive routes and seeds."""
 
 import pytest
-
-from gabril_bench.driving import routes
+from gabril_bench_tasks.driving_common import routes
 
 
 def test_route_tables():

@@ -1,10 +1,10 @@
 """CARLA route tasks: listed with what they need, skipped in grids without a server, evaluate via the launcher."""
 
 import pytest
+from gabril_bench_tasks.driving_common.score import RouteRun
 
 from gabril_bench import registry
 from gabril_bench.cli.main import main
-from gabril_bench.driving.score import RouteRun
 from gabril_bench.errors import DataNotFoundError
 from gabril_bench.task import DataRequest
 
@@ -59,7 +59,7 @@ def test_evaluate_runs_one_launcher_call_per_episode(monkeypatch, tmp_path):
         return RouteRun(route_id=route_id, seed=seed, route_completion=80.0,
                         infractions={"collisions_vehicle": 1}, route_length_m=500.0, duration_game_s=10.0)
 
-    monkeypatch.setattr("gabril_bench.driving.carla_launcher.launch_route", fake_launch)
+    monkeypatch.setattr("gabril_bench_tasks.carla.launcher.launch_route", fake_launch)
     task = registry.tasks.get("carla-unseen-route1852-v0").load()
 
     def policy(obs):

@@ -11,14 +11,14 @@ SCENARIOS = ("intersection", "merge", "highway", "roundabout")
 
 
 def _panel(rgb_or_gray: np.ndarray) -> np.ndarray:
-    from gabril_bench.driving.embedded.env import INDICATOR_BOX
+    from gabril_bench_tasks.driving.embedded.env import INDICATOR_BOX
 
     r0, r1, c0, c1 = INDICATOR_BOX
     return rgb_or_gray[..., r0:r1, c0:c1] if rgb_or_gray.ndim == 2 else rgb_or_gray[r0:r1, c0:c1]
 
 
 def _expected_gray(control: np.ndarray) -> np.ndarray:
-    from gabril_bench.driving.embedded.env import draw_control_indicator, to_gray
+    from gabril_bench_tasks.driving.embedded.env import draw_control_indicator, to_gray
 
     return _panel(to_gray(draw_control_indicator(np.zeros((180, 320, 3), np.uint8), control)))
 
@@ -45,9 +45,9 @@ def test_indicator_encodes_the_control():
 
 def test_demonstrations_show_the_previous_control_and_get_their_own_data_identity(tmp_path):
     pytest.importorskip("highway_env")
-    from gabril_bench.driving.embedded.env import to_gray
-    from gabril_bench.driving.embedded.generate import cache_dir, generate_episode
-    from gabril_bench.driving.embedded.scenarios import get_scenario
+    from gabril_bench_tasks.driving.embedded.env import to_gray
+    from gabril_bench_tasks.driving.embedded.generate import cache_dir, generate_episode
+    from gabril_bench_tasks.driving.embedded.scenarios import get_scenario
 
     spec = get_scenario("merge", "seen")
     ep = generate_episode(spec, 200, max_demo_steps=25, confounded=True)
@@ -63,7 +63,7 @@ def test_demonstrations_show_the_previous_control_and_get_their_own_data_identit
 
 def test_evaluation_shows_the_agents_previous_control():
     pytest.importorskip("highway_env")
-    from gabril_bench.driving.embedded.env import decode_policy_output
+    from gabril_bench_tasks.driving.embedded.env import decode_policy_output
 
     task = registry.tasks.get("driving-seen-highway-confounded-v0").load()
     info = task.info()

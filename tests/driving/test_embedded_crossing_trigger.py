@@ -11,8 +11,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-
-from gabril_bench.driving.embedded.floor import FloorPolicy, constant, run_floor_policy, wait_then_go
+from gabril_bench_tasks.driving.embedded.floor import FloorPolicy, constant, run_floor_policy, wait_then_go
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -28,7 +27,7 @@ FINGERPRINTS_BEFORE = {
 
 
 def test_only_the_seen_intersection_has_timed_crossing_traffic():
-    from gabril_bench.driving.embedded.scenarios import SCENARIOS
+    from gabril_bench_tasks.driving.embedded.scenarios import SCENARIOS
 
     assert SCENARIOS["seen-intersection"].crossing_trigger and SCENARIOS["seen-intersection"].priority_ignores_ego
     for key, fp in FINGERPRINTS_BEFORE.items():
@@ -43,8 +42,8 @@ def test_only_the_seen_intersection_has_timed_crossing_traffic():
 
 def test_trigger_is_refused_on_a_turning_route():
     pytest.importorskip("highway_env")
-    from gabril_bench.driving.embedded.env import EmbeddedDrivingEnv
-    from gabril_bench.driving.embedded.scenarios import SCENARIOS
+    from gabril_bench_tasks.driving.embedded.env import EmbeddedDrivingEnv
+    from gabril_bench_tasks.driving.embedded.scenarios import SCENARIOS
 
     spec = dataclasses.replace(SCENARIOS["unseen-intersection"], crossing_trigger=True)
     with pytest.raises(ValueError, match="straight-on route only"):
@@ -55,7 +54,7 @@ def test_trigger_is_refused_on_a_turning_route():
 def test_a_blind_creep_meets_the_crossing_cars(seed):
     """Seeds on which the creep completed the first scene (DS 68 and 76); the expert still completes them."""
     pytest.importorskip("highway_env")
-    from gabril_bench.driving.embedded.scenarios import SCENARIOS
+    from gabril_bench_tasks.driving.embedded.scenarios import SCENARIOS
 
     spec = SCENARIOS["seen-intersection"]
     creep = run_floor_policy(FloorPolicy("throttle 0.1", "blind", lambda: constant(0.1)), spec, seed)["route_run"]
@@ -69,7 +68,7 @@ def test_a_blind_wait_then_go_meets_them_too():
     """A blind 'wait 5 s, then throttle 0.4' completed 3 of 8 runs on the first scene (DS 38.3); the timed cars
     now account for the ego speeding up."""
     pytest.importorskip("highway_env")
-    from gabril_bench.driving.embedded.scenarios import SCENARIOS
+    from gabril_bench_tasks.driving.embedded.scenarios import SCENARIOS
 
     spec = SCENARIOS["seen-intersection"]
     pol = FloorPolicy("wait 5 s, then throttle 0.4", "blind", lambda: wait_then_go(50, 0.4))
@@ -78,9 +77,8 @@ def test_a_blind_wait_then_go_meets_them_too():
 
 
 def _junction_network():
+    from gabril_bench_tasks.driving.embedded.scenarios import _stub
     from highway_env.envs.intersection_env import IntersectionEnv
-
-    from gabril_bench.driving.embedded.scenarios import _stub
 
     stub = _stub(np.random.default_rng(0))
     IntersectionEnv._make_road(stub)
@@ -92,7 +90,7 @@ def test_crossing_geometry_is_read_from_the_lane_network():
     from the centre): the ego's path x = 2 crosses the eastbound lane (y = 2) 100 + 13 m along it and the
     westbound lane (y = -2) 100 + 9 m along it."""
     pytest.importorskip("highway_env")
-    from gabril_bench.driving.embedded.scenarios import JUNCTION_HALF_WIDTH, crossing_geometry
+    from gabril_bench_tasks.driving.embedded.scenarios import JUNCTION_HALF_WIDTH, crossing_geometry
 
     geometry = crossing_geometry(_junction_network(), ("ir0", "il2", 0))
     assert geometry.stop_line_y == JUNCTION_HALF_WIDTH
@@ -104,7 +102,7 @@ def test_crossing_geometry_is_read_from_the_lane_network():
 def test_crossing_geometry_refuses_other_ego_paths(ego_lane):
     """A turning junction lane, or one that does not run towards -y, has no conflict points of this kind."""
     pytest.importorskip("highway_env")
-    from gabril_bench.driving.embedded.scenarios import crossing_geometry
+    from gabril_bench_tasks.driving.embedded.scenarios import crossing_geometry
 
     with pytest.raises(ValueError, match="crossing_trigger needs"):
         crossing_geometry(_junction_network(), ego_lane)

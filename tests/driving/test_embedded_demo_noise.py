@@ -6,9 +6,9 @@ import dataclasses
 
 import numpy as np
 import pytest
+from gabril_bench_tasks.driving.embedded import POLICY_HZ
+from gabril_bench_tasks.driving.embedded.demo_noise import ExecutionNoise, NoisyExecution, noise_preset
 
-from gabril_bench.driving.embedded import POLICY_HZ
-from gabril_bench.driving.embedded.demo_noise import ExecutionNoise, NoisyExecution, noise_preset
 from gabril_bench.errors import ConfigError
 
 
@@ -62,8 +62,8 @@ def test_presets_and_a_clear_error_for_unknown_names():
 
 pytest.importorskip("highway_env")
 
-from gabril_bench.driving.embedded.generate import cache_key, generate_episode  # noqa: E402
-from gabril_bench.driving.embedded.scenarios import get_scenario  # noqa: E402
+from gabril_bench_tasks.driving.embedded.generate import cache_key, generate_episode  # noqa: E402
+from gabril_bench_tasks.driving.embedded.scenarios import get_scenario  # noqa: E402
 
 
 def test_no_noise_keeps_the_cache_key_and_noise_changes_it():

@@ -7,12 +7,12 @@ import pytest
 
 pytest.importorskip("highway_env")
 
-from gabril_bench.driving.embedded.env import (  # noqa: E402
+from gabril_bench_tasks.driving.embedded.env import (  # noqa: E402
     EGO_X,
     EmbeddedDrivingEnv,
     to_gray,
 )
-from gabril_bench.driving.embedded.scenarios import EGO_COLOR, get_scenario  # noqa: E402
+from gabril_bench_tasks.driving.embedded.scenarios import EGO_COLOR, get_scenario  # noqa: E402
 
 COAST = np.zeros(7, np.float32)
 

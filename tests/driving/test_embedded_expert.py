@@ -7,9 +7,9 @@ import pytest
 
 pytest.importorskip("highway_env")
 
-from gabril_bench.driving.embedded.env import EmbeddedDrivingEnv, decode_policy_output  # noqa: E402
-from gabril_bench.driving.embedded.expert import run_expert  # noqa: E402
-from gabril_bench.driving.embedded.scenarios import get_scenario  # noqa: E402
+from gabril_bench_tasks.driving.embedded.env import EmbeddedDrivingEnv, decode_policy_output  # noqa: E402
+from gabril_bench_tasks.driving.embedded.expert import run_expert  # noqa: E402
+from gabril_bench_tasks.driving.embedded.scenarios import get_scenario  # noqa: E402
 
 
 def _random_run(spec, seed):
@@ -36,7 +36,7 @@ def test_expert_completes_a_seen_route_without_collision(name):
 
 def test_expert_stops_and_yields_at_the_junction():
     """The expert halts at the stop line (no stop infraction) and waits there while traffic crosses."""
-    from gabril_bench.driving.embedded.expert import ExpertDriver
+    from gabril_bench_tasks.driving.embedded.expert import ExpertDriver
 
     spec = get_scenario("intersection", "seen")
     env = EmbeddedDrivingEnv(spec, render=False)
@@ -67,8 +67,8 @@ def test_running_the_stop_sign_is_an_infraction():
 @pytest.mark.slow
 @pytest.mark.parametrize("split", ["seen", "unseen"])
 def test_expert_scores_per_scenario(split):
-    from gabril_bench.driving.embedded.evaluate import route_runs_for, run_expert_routes, summarize
-    from gabril_bench.driving.embedded.scenarios import scenarios
+    from gabril_bench_tasks.driving.embedded.evaluate import route_runs_for, run_expert_routes, summarize
+    from gabril_bench_tasks.driving.embedded.scenarios import scenarios
 
     for spec in scenarios(split):
         agg = summarize(run_expert_routes(route_runs_for([spec], 6)))
@@ -79,7 +79,7 @@ def test_expert_yields_to_a_ring_car_crossing_its_lane(monkeypatch):
     """On seed 407 of the unseen roundabout a car in the inner ring lane leaves by an exit the ego passes, across
     the ego's outer lane: the expert keeps behind it and completes the route; without the crossing check
     (``_ring_exit_crossing``) the same run is a collision, so the test can fail."""
-    from gabril_bench.driving.embedded.expert import ExpertDriver
+    from gabril_bench_tasks.driving.embedded.expert import ExpertDriver
 
     spec = get_scenario("roundabout", "unseen")
     run = run_expert(EmbeddedDrivingEnv(spec, render=False), 407)["route_run"]

@@ -9,10 +9,11 @@ import pytest
 
 pytest.importorskip("highway_env")
 
-from gabril_bench.driving.embedded.env import EmbeddedDrivingEnv  # noqa: E402
-from gabril_bench.driving.embedded.expert import ExpertDriver  # noqa: E402
-from gabril_bench.driving.embedded.generate import cache_key  # noqa: E402
-from gabril_bench.driving.embedded.scenarios import get_scenario  # noqa: E402
+from gabril_bench_tasks.driving.embedded.env import EmbeddedDrivingEnv  # noqa: E402
+from gabril_bench_tasks.driving.embedded.expert import ExpertDriver  # noqa: E402
+from gabril_bench_tasks.driving.embedded.generate import cache_key  # noqa: E402
+from gabril_bench_tasks.driving.embedded.scenarios import get_scenario  # noqa: E402
+
 from gabril_bench.errors import ConfigError  # noqa: E402
 
 

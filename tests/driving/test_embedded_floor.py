@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from gabril_bench.driving.embedded.floor import (
+from gabril_bench_tasks.driving.embedded.floor import (
     EXPERT_MIN,
     FLOOR_MAX,
     KNOWN_VIOLATIONS,
@@ -25,7 +24,7 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
 def _all_specs():
-    from gabril_bench.driving.embedded.scenarios import scenarios
+    from gabril_bench_tasks.driving.embedded.scenarios import scenarios
 
     return list(scenarios("seen")) + list(scenarios("unseen"))
 
@@ -83,7 +82,7 @@ def test_brake_labels_are_learnable_through_the_official_decoder():
     completes the routes (the speed control closes the loop): an exact fit of the labels is drivable (a finite
     learner may still fall short of it)."""
     pytest.importorskip("highway_env")
-    from gabril_bench.driving.embedded.scenarios import SCENARIOS
+    from gabril_bench_tasks.driving.embedded.scenarios import SCENARIOS
 
     pols = [FloorPolicy("expert", "expert"), FloorPolicy("decoded", "expert-decoded")]
     table = floor_table([SCENARIOS["seen-highway"], SCENARIOS["seen-intersection"]], pols, runs=1)
@@ -94,7 +93,7 @@ def test_brake_labels_are_learnable_through_the_official_decoder():
 def test_forked_floor_table_equals_the_sequential_one():
     """-j 2 splits the route runs over a fork; runs are deterministic per seed, so the table is the same."""
     pytest.importorskip("highway_env")
-    from gabril_bench.driving.embedded.scenarios import SCENARIOS
+    from gabril_bench_tasks.driving.embedded.scenarios import SCENARIOS
 
     pols = [FloorPolicy("throttle 0.6", "blind", lambda: constant(0.6)),
             FloorPolicy("go 4 s, brake 4 s, go", "blind", lambda: go_stop_go(0.5, 40, 40))]

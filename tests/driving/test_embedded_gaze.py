@@ -7,10 +7,10 @@ import pytest
 
 pytest.importorskip("highway_env")
 
-from gabril_bench.driving.embedded.env import EmbeddedDrivingEnv  # noqa: E402
-from gabril_bench.driving.embedded.expert import ExpertDriver  # noqa: E402
-from gabril_bench.driving.embedded.gaze_model import SyntheticDrivingGaze, to_carla_gaze  # noqa: E402
-from gabril_bench.driving.embedded.scenarios import get_scenario  # noqa: E402
+from gabril_bench_tasks.driving.embedded.env import EmbeddedDrivingEnv  # noqa: E402
+from gabril_bench_tasks.driving.embedded.expert import ExpertDriver  # noqa: E402
+from gabril_bench_tasks.driving.embedded.gaze_model import SyntheticDrivingGaze, to_carla_gaze  # noqa: E402
+from gabril_bench_tasks.driving.embedded.scenarios import get_scenario  # noqa: E402
 
 
 def _record(name: str, seed: int, steps: int):

@@ -9,12 +9,13 @@ import pytest
 
 pytest.importorskip("highway_env")
 
-from gabril_bench.data.gabril_carla import read_gabril_carla  # noqa: E402
-from gabril_bench.data.safe_load import safe_load  # noqa: E402
-from gabril_bench.driving.embedded.generate import (  # noqa: E402
+from gabril_bench_tasks.driving.embedded.generate import (  # noqa: E402
     load_synthetic_driving,
     synthesize_driving,
 )
+
+from gabril_bench.data.gabril_carla import read_gabril_carla  # noqa: E402
+from gabril_bench.data.safe_load import safe_load  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,8 @@ import pytest
 pytest.importorskip("highway_env")
 pytest.importorskip("pygame")
 
-from gabril_bench.driving.embedded.evaluate import eval_processes, route_runs_for, run_policy  # noqa: E402
-from gabril_bench.driving.embedded.scenarios import get_scenario  # noqa: E402
+from gabril_bench_tasks.driving.embedded.evaluate import eval_processes, route_runs_for, run_policy  # noqa: E402
+from gabril_bench_tasks.driving.embedded.scenarios import get_scenario  # noqa: E402
 
 needs_fork = pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
 

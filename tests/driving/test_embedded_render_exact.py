@@ -16,10 +16,10 @@ import pytest
 pytest.importorskip("highway_env")
 pytest.importorskip("pygame")
 
-from gabril_bench.driving.embedded import FRAME_H, FRAME_W  # noqa: E402
-from gabril_bench.driving.embedded import env as env_mod  # noqa: E402
-from gabril_bench.driving.embedded.env import EmbeddedDrivingEnv, draw_control_indicator  # noqa: E402
-from gabril_bench.driving.embedded.scenarios import get_scenario  # noqa: E402
+from gabril_bench_tasks.driving.embedded import FRAME_H, FRAME_W  # noqa: E402
+from gabril_bench_tasks.driving.embedded import env as env_mod  # noqa: E402
+from gabril_bench_tasks.driving.embedded.env import EmbeddedDrivingEnv, draw_control_indicator  # noqa: E402
+from gabril_bench_tasks.driving.embedded.scenarios import get_scenario  # noqa: E402
 
 
 def _reference_post_process(img: np.ndarray, visual: str, ego_px: np.ndarray) -> np.ndarray:

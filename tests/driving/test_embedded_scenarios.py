@@ -9,8 +9,8 @@ import pytest
 
 pytest.importorskip("highway_env")
 
-from gabril_bench.driving.embedded import EVAL_START_SEED  # noqa: E402
-from gabril_bench.driving.embedded.env import (  # noqa: E402
+from gabril_bench_tasks.driving.embedded import EVAL_START_SEED  # noqa: E402
+from gabril_bench_tasks.driving.embedded.env import (  # noqa: E402
     A_BRAKE,
     A_THROTTLE,
     K_DRAG,
@@ -18,7 +18,7 @@ from gabril_bench.driving.embedded.env import (  # noqa: E402
     control_to_dynamics,
     decode_policy_output,
 )
-from gabril_bench.driving.embedded.scenarios import (  # noqa: E402
+from gabril_bench_tasks.driving.embedded.scenarios import (  # noqa: E402
     BY_ROUTE_ID,
     SCENARIO_NAMES,
     build_scene,

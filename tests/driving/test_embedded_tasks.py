@@ -21,7 +21,7 @@ def test_spec_module_is_light():
             "print(len(d.TASKS), bad); assert not bad")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
-    code = "import sys, gabril_bench.driving.embedded; assert 'highway_env' not in sys.modules and 'numpy' not in sys.modules"
+    code = "import sys, gabril_bench_tasks.driving.embedded; assert 'highway_env' not in sys.modules and 'numpy' not in sys.modules"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
 
@@ -87,7 +87,7 @@ def test_load_demos_smoke(tmp_path):
     assert demo.lengths[0] == 150 and demo.actions.shape == (150, 7)
     assert demo.meta["source"] == "synthetic" and demo.meta["routes"] == [102]
     assert demo.gaze_valid.all() and demo.meta["held_gaze"] == "valid"  # official: held samples are gaze
-    from gabril_bench.driving.embedded.generate import load_synthetic_driving
+    from gabril_bench_tasks.driving.embedded.generate import load_synthetic_driving
 
     held = load_synthetic_driving(Path(demo.meta["path"]), [102], 1, held_gaze="invalid").gaze_valid
     assert 0.8 < held.mean() < 1.0  # the option: blinks and dropouts held by the recorder are marked missing

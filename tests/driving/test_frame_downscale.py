@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from gabril_bench_tasks.driving.embedded.resolution import DownscaledPolicy, downscale
 
 from gabril_bench import registry
-from gabril_bench.driving.embedded.resolution import DownscaledPolicy, downscale
 from gabril_bench.errors import ConfigError
 from gabril_bench.nets.encoder import Decoder, Encoder, decoder_output_paddings, latent_shape
 from gabril_bench.task import DataRequest

@@ -11,11 +11,11 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from gabril_bench_tasks.driving_common.routes import SEEN_ROUTES, UNSEEN_ROUTES
+from gabril_bench_tasks.driving_common.score import RouteRun
 
 from gabril_bench import registry
 from gabril_bench.cli.main import main
-from gabril_bench.driving.routes import SEEN_ROUTES, UNSEEN_ROUTES
-from gabril_bench.driving.score import RouteRun
 from gabril_bench.errors import ConfigError
 from gabril_bench.registry import TaskSpec
 from gabril_bench.report.driving import render_driving_report
@@ -39,7 +39,7 @@ def fake_launcher(monkeypatch):
                         infractions={"min_speed_infractions": [50.0]}, route_length_m=500.0, duration_game_s=10.0,
                         min_speed_penalty=kw.get("scoring", "official") == "official")
 
-    monkeypatch.setattr("gabril_bench.driving.carla_launcher.launch_route", launch)
+    monkeypatch.setattr("gabril_bench_tasks.carla.launcher.launch_route", launch)
     return calls
 
 
@@ -163,7 +163,7 @@ def test_embedded_protocol_cells_ask_for_the_budgets_runs_on_each_split(tmp_path
 
 
 def test_embedded_bench2drive_scoring_option_drops_min_speed():
-    from gabril_bench.driving.embedded.evaluate import to_episode_results
+    from gabril_bench_tasks.driving.embedded.evaluate import to_episode_results
 
     def result():
         run = RouteRun(route_id="101", seed=400, route_completion=100.0,

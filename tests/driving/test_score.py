@@ -3,8 +3,7 @@
 import math
 
 import pytest
-
-from gabril_bench.driving.score import (
+from gabril_bench_tasks.driving_common.score import (
     DEFAULT_SCORING,
     INFRACTION_KEYS,
     SCORINGS,

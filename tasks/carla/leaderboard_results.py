@@ -10,9 +10,9 @@ Layout (``statistics_manager.Results.to_json``)::
                                   ...}, ...]},
      "entry_status": "Finished", "eligible": true, "sensors": [...], "values": [...], "labels": [...]}
 
-Each record becomes a :class:`~gabril_bench.driving.score.RouteRun`. Infractions are lists of event
+Each record becomes a :class:`~gabril_bench_tasks.driving_common.score.RouteRun`. Infractions are lists of event
 messages; the percentages of ``outside_route_lanes`` and ``min_speed_infractions`` are parsed from them.
-The driving score is recomputed with :func:`~gabril_bench.driving.score.driving_score` and compared
+The driving score is recomputed with :func:`~gabril_bench_tasks.driving_common.score.driving_score` and compared
 with ``score_composed``: a difference is flagged in ``RouteRun.score_check`` (and warned about), never
 raised. A match only with the min-speed penalty off (a file written by Bench2Drive's statistics manager) is
 accepted as ``"ok-bench2drive"``. Either way the run is then **scored by ``scoring``**, not by the rule the
@@ -31,8 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import DataFormatError
-from .score import (
+from gabril_bench_tasks.driving_common.score import (
     DEFAULT_SCORING,
     INFRACTION_KEYS,
     RouteRun,
@@ -42,6 +41,8 @@ from .score import (
     parse_min_speed_message,
     parse_outside_lanes_message,
 )
+
+from gabril_bench.errors import DataFormatError
 
 _ROUTE_ID_RE = re.compile(r"^RouteScenario_(?P<id>.+?)(?:_rep(?P<rep>\d+))?$")
 

@@ -22,7 +22,7 @@ camera: the ego always points right and sits at (0.18 W, 0.5 H), so the road ahe
 RGB frame. Observations are the channel mean truncated to uint8 (as the official CARLA loader grayscales),
 stacked as ``(2, 180, 320)``, current frame last, the first frame repeated at reset.
 
-**Scoring** (Leaderboard 2.0 keys, see :mod:`gabril_bench.driving.score`): route completion is the progress
+**Scoring** (Leaderboard 2.0 keys, see :mod:`gabril_bench_tasks.driving_common.score`): route completion is the progress
 along the route centre line over its length (0-100). A collision with a vehicle (``collisions_vehicle``) or
 with the ramp barrier or the road edge (``collisions_layout``: the ego's centre more than 2.5 m beyond the edge
 of every lane) **ends the run** (CARLA would let it go on). ``outside_route_lanes`` is the distance driven off the
@@ -701,8 +701,8 @@ class EmbeddedDrivingEnv:
         return out
 
     def route_run(self):
-        """This run as a :class:`gabril_bench.driving.score.RouteRun` (the Leaderboard 2.0 driving score)."""
-        from ..score import RouteRun
+        """This run as a :class:`gabril_bench_tasks.driving_common.score.RouteRun` (the Leaderboard 2.0 driving score)."""
+        from gabril_bench_tasks.driving_common.score import RouteRun
 
         return RouteRun(
             route_id=str(self.spec.route_id), seed=self.seed, route_completion=self.route_completion,

@@ -7,7 +7,7 @@ are split over forked processes, one per torch thread (:func:`run_policy`), as t
 
 Seeds: a task evaluation with base ``seed`` runs route runs with environment seeds ``400 + seed + r`` where r is
 the run index on that route (the official "start seed for test" is 400 for both splits; the official repository
-does not record the seed list, so consecutive seeds are our choice, as in ``gabril_bench.driving.routes``).
+does not record the seed list, so consecutive seeds are our choice, as in ``gabril_bench_tasks.driving_common.routes``).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ def run_policy(policy: PolicyFn, runs: Sequence[tuple[ScenarioSpec, int]], *, ma
 
     ``confounded``: every frame shows the policy's own previous decoded control (the confounded variant).
 
-    Each dict holds ``route_run`` (:class:`gabril_bench.driving.score.RouteRun`), ``steps`` and ``wall_s``.
+    Each dict holds ``route_run`` (:class:`gabril_bench_tasks.driving_common.score.RouteRun`), ``steps`` and ``wall_s``.
     ``max_steps`` caps a run below its route timeout (it then ends with ``route_timeout``).
 
     ``processes``: K > 1 splits the runs over this process and K - 1 forked copies of it (run k on process
@@ -188,7 +188,7 @@ def run_expert_routes(runs: Sequence[tuple[ScenarioSpec, int]], *, render: bool 
 
 def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Leaderboard-style aggregate plus steps/s."""
-    from ..score import aggregate_route_runs
+    from gabril_bench_tasks.driving_common.score import aggregate_route_runs
 
     agg = aggregate_route_runs([r["route_run"] for r in results])
     steps = sum(r["steps"] for r in results)
@@ -201,9 +201,9 @@ def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
 def to_episode_results(results: Sequence[dict[str, Any]], *, scoring: str = "official"):
     """``EpisodeResult`` per run: score = driving score (0-100) under ``scoring`` ("official": min-speed penalty
     applied, the default; "bench2drive": dropped); extra has RC, infractions, route, status, scoring ..."""
-    from gabril_bench.task import EpisodeResult
+    from gabril_bench_tasks.driving_common.score import min_speed_penalty_for
 
-    from ..score import min_speed_penalty_for
+    from gabril_bench.task import EpisodeResult
 
     penalty = min_speed_penalty_for(scoring)
     out = []
@@ -223,7 +223,7 @@ def to_episode_results(results: Sequence[dict[str, Any]], *, scoring: str = "off
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    """``python -m gabril_bench.driving.embedded.evaluate [--split seen] [--runs 4]``: expert vs random table."""
+    """``python -m gabril_bench_tasks.driving.embedded.evaluate [--split seen] [--runs 4]``: expert vs random table."""
     import argparse
 
     from .scenarios import scenarios

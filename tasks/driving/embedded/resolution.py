@@ -21,7 +21,7 @@ FACTORS = (1, 2, 4)
 
 def check_factor(factor: Any, where: str) -> int:
     """``factor`` as an int from :data:`FACTORS`, else a ConfigError that names ``where``."""
-    from ...errors import ConfigError
+    from gabril_bench.errors import ConfigError
 
     if isinstance(factor, bool) or not isinstance(factor, (int, np.integer)) or int(factor) not in FACTORS:
         raise ConfigError(f"{where}: frame_downscale must be one of {', '.join(map(str, FACTORS))} "

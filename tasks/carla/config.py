@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from ..errors import ConfigError
+from gabril_bench.errors import ConfigError
 
 CONFIG_FILE_ENV = "GABRIL_BENCH_CARLA_CONFIG"
 

@@ -1,6 +1,6 @@
 """Leaderboard 2.0 agent that drives with a gabril-bench policy.
 
-The evaluator loads this file by path (``--agent=.../carla_agent.py``), calls :func:`get_entry_point`
+The evaluator loads this file by path (``--agent=.../agent.py``), calls :func:`get_entry_point`
 and builds ``GabrilAgent(host, port, debug)``, then ``setup(path_to_conf_file)``, ``sensors()``,
 ``run_step(input_data, timestamp)`` every tick and ``destroy()``. ``GabrilAgent`` derives from
 ``leaderboard.autoagents.autonomous_agent.AutonomousAgent`` when that is importable (it is built on
@@ -393,7 +393,7 @@ class _GabrilAgentMixin:
             if not self.options.checkpoint:
                 raise ConfigError(
                     f"the agent config {path or '(none)'} names no 'checkpoint': add 'checkpoint: <path>' "
-                    f"(written by gabril_bench.driving.carla_launcher)"
+                    f"(written by gabril_bench_tasks.carla.launcher)"
                 )
             loader = self._injected_loader or _import_object(self.options.loader or DEFAULT_LOADER)
             policy = loader(self.options.checkpoint, **dict(self.options.policy_options))

@@ -4,13 +4,13 @@
 
     python ${LEADERBOARD_ROOT}/leaderboard/leaderboard_evaluator.py --routes=<bench2drive220.xml>
         --routes-subset=<route_id> --repetitions=1 --track=SENSORS --checkpoint=<out>/results.json
-        --debug-checkpoint=<out>/live_results.txt --agent=<gabril_bench/driving/carla_agent.py>
+        --debug-checkpoint=<out>/live_results.txt --agent=<tasks/carla/agent.py>
         --agent-config=<out>/agent_config.yaml --host=<h> --port=<p> --traffic-manager-port=<tm>
         --traffic-manager-seed=<seed> --debug=0 --record= --timeout=<s> [--gpu-rank=<n>]
 
 with ``CARLA_ROOT``, ``LEADERBOARD_ROOT``, ``SCENARIO_RUNNER_ROOT`` and a ``PYTHONPATH`` holding the
 CARLA PythonAPI (and its egg, when there is one), ScenarioRunner and the leaderboard, then parses
-``results.json`` into a :class:`~gabril_bench.driving.score.RouteRun`.
+``results.json`` into a :class:`~gabril_bench_tasks.driving_common.score.RouteRun`.
 
 ``--resume`` is left out on purpose: the evaluators declare it ``type=bool``, so any non-empty value,
 "False" included, would turn resuming on. ``--gpu-rank`` exists only in Bench2Drive's evaluator.
@@ -33,11 +33,13 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..errors import DataFormatError, UnavailableError
-from .carla_config import CarlaConfig, check_carla_server
-from .score import DEFAULT_SCORING, RouteRun, min_speed_penalty_for
+from gabril_bench_tasks.driving_common.score import DEFAULT_SCORING, RouteRun, min_speed_penalty_for
 
-AGENT_FILE = Path(__file__).with_name("carla_agent.py")
+from gabril_bench.errors import DataFormatError, UnavailableError
+
+from .config import CarlaConfig, check_carla_server
+
+AGENT_FILE = Path(__file__).with_name("agent.py")
 EVALUATOR_MODULE = "leaderboard.leaderboard_evaluator"
 RESULTS_NAME = "results.json"
 LIVE_RESULTS_NAME = "live_results.txt"
@@ -114,7 +116,7 @@ def build_command(
     args = evaluator_arguments(config, route_id=route_id, seed=seed, agent_config=agent_config,
                                results_json=results_json, live_results=live_results, agent_file=agent_file)
     if config.seed_data_provider:
-        return [python, "-m", "gabril_bench.driving.carla_launcher", f"--evaluator={script}",
+        return [python, "-m", "gabril_bench_tasks.carla.launcher", f"--evaluator={script}",
                 f"--data-provider-seed={int(seed)}", "--", *args]
     return [python, str(script), *args]
 
@@ -154,10 +156,10 @@ def build_env(config: CarlaConfig, base_env: Mapping[str, str] | None = None) ->
 
 
 def write_agent_config(path: str | Path, checkpoint: str | Path, **options: Any) -> Path:
-    """Write the agent's YAML conf (``checkpoint`` plus :class:`~.carla_agent.AgentOptions` fields)."""
+    """Write the agent's YAML conf (``checkpoint`` plus :class:`~.agent.AgentOptions` fields)."""
     import yaml
 
-    from .carla_agent import AgentOptions
+    from .agent import AgentOptions
 
     data = {"checkpoint": str(checkpoint), **options}
     AgentOptions.from_mapping(data, source="agent options")  # validate before the simulator starts
@@ -214,7 +216,7 @@ def launch_route(
     for stale in (results_json, agent_log):  # never read a previous run's files
         if stale.exists():
             stale.unlink()
-    from .carla_agent import DEFAULT_STEP_COUNTING
+    from .agent import DEFAULT_STEP_COUNTING
 
     # Written explicitly (not left to the agent's default) so every conf records how its steps were counted.
     options = {"agent_log": str(agent_log), "route_id": str(route_id), "seed": int(seed),
@@ -285,8 +287,8 @@ def seed_data_provider_patch(evaluator_module: Any, seed: int) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m gabril_bench.driving.carla_launcher --evaluator=... --data-provider-seed=N -- ARGS``."""
-    parser = argparse.ArgumentParser(prog="python -m gabril_bench.driving.carla_launcher",
+    """``python -m gabril_bench_tasks.carla.launcher --evaluator=... --data-provider-seed=N -- ARGS``."""
+    parser = argparse.ArgumentParser(prog="python -m gabril_bench_tasks.carla.launcher",
                                      description="Run a leaderboard_evaluator.py with CarlaDataProvider seeding.")
     parser.add_argument("--evaluator", required=True, help="path to leaderboard/leaderboard_evaluator.py")
     parser.add_argument("--data-provider-seed", type=int, required=True)

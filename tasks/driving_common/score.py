@@ -272,7 +272,7 @@ class RouteRun:
 
     def to_episode_result(self, episode: int, *, fps: float = 20.0):
         """This run as a :class:`gabril_bench.task.EpisodeResult` (score = driving score, length = ticks)."""
-        from ..task import EpisodeResult
+        from gabril_bench.task import EpisodeResult
 
         return EpisodeResult(
             episode=episode,
