@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Regenerate the shipped synthetic data (gabril_bench/synthetic/bundled/) and check it is byte-identical.
+"""Regenerate the shipped synthetic data (tasks/atari/synthetic/bundled/) and check it is byte-identical.
 
 A generator change that claims to leave the data unchanged (a speedup) must pass this: it regenerates every
 bundled game with the current code into a scratch folder (``--jobs`` worker processes) and compares the
@@ -27,8 +27,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=None, help="worker processes (default: available cores)")
     args = ap.parse_args(argv)
 
-    from gabril_bench.synthetic.bundle import BUNDLE_DIR
-    from gabril_bench.synthetic.generate import synthesize_game
+    from gabril_bench_tasks.atari.synthetic.bundle import BUNDLE_DIR
+    from gabril_bench_tasks.atari.synthetic.generate import synthesize_game
 
     out = Path(tempfile.mkdtemp(prefix="gb-bundle-check-"))
     ok = True

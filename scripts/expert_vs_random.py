@@ -2,7 +2,7 @@
 """Compare the synthetic look-ahead expert with a uniform-random policy, per game, on the same env seeds.
 
 Prints a markdown table: expert mean +- std vs random mean +- std over the same N episodes (env seeds from
-``gabril_bench.synthetic.generate.episode_seeds``), P(a_t == a_{t-1}) of both, and the expert's agent steps/s
+``gabril_bench_tasks.atari.synthetic.generate.episode_seeds``), P(a_t == a_{t-1}) of both, and the expert's agent steps/s
 (wall clock) and steps per CPU-second (its worker's CPU time: comparable on a loaded machine).
 
     /work/venv/bin/python scripts/expert_vs_random.py --games all --episodes 3 --max-steps 1000 --jobs 2
@@ -22,8 +22,8 @@ import numpy as np
 
 
 def _one(game: str, episode: int, policy: str, seed: int, max_steps: int, planner: dict) -> dict:
-    from gabril_bench.synthetic.expert import PlannerConfig
-    from gabril_bench.synthetic.generate import SynthSettings, play_episode
+    from gabril_bench_tasks.atari.synthetic.expert import PlannerConfig
+    from gabril_bench_tasks.atari.synthetic.generate import SynthSettings, play_episode
 
     settings = SynthSettings(seed=seed, max_steps=max_steps, planner=PlannerConfig(**planner))
     out = play_episode(game, episode=episode, settings=settings, policy=policy)
@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
         planner.update(halving_depths=tuple(int(d) for d in args.halving_depths.split(",")),
                        halving_keep=args.halving_keep)
 
-    from gabril_bench.synthetic.cli import parse_games
+    from gabril_bench_tasks.atari.synthetic.cli import parse_games
 
     games = parse_games(args.games)
     tasks = [(g, e, p) for g in games for p in ("expert", "random") for e in range(args.episodes)]

@@ -39,8 +39,9 @@ def window_means(diff: np.ndarray, xy: np.ndarray, r: int) -> np.ndarray:
 
 
 def analyse(path: Path, radius: int, rng: np.random.Generator) -> dict:
+    from gabril_bench_tasks.atari.synthetic.generate import aux_path
+
     from gabril_bench.data.gabril_atari import read_gabril_atari
-    from gabril_bench.synthetic.generate import aux_path
 
     demo = read_gabril_atari(path)
     aux = np.load(aux_path(path)) if aux_path(path).is_file() else None
@@ -81,8 +82,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
 
+    from gabril_bench_tasks.atari.synthetic.cli import parse_games
+
     from gabril_bench.data.gabril_atari import find_gabril_atari
-    from gabril_bench.synthetic.cli import parse_games
 
     rng = np.random.default_rng(args.seed)
     rows = []

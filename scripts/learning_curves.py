@@ -65,10 +65,11 @@ def validate(method, data, precision: str) -> dict[str, float]:
 
 
 def run_curve(game: str, seed: int, args, writer, fh) -> None:
+    from gabril_bench_tasks.atari.synthetic.generate import ensure_synthetic_dataset
+
     from gabril_bench import registry
     from gabril_bench.data.gabril_atari import read_gabril_atari
     from gabril_bench.method import Artefacts, Batch
-    from gabril_bench.synthetic.generate import ensure_synthetic_dataset
     from gabril_bench.training.data import build_training_data
     from gabril_bench.training.engine import gather_extras, optimisation_step, policy_fn, seed_everything
 

@@ -1,4 +1,4 @@
-"""Rebuild the synthetic data shipped with the package (gabril_bench/synthetic/bundled/).
+"""Rebuild the synthetic data shipped with the package (tasks/atari/synthetic/bundled/).
 
 The quickstart (MsPacman) and the ``ci`` suite (Breakout) train on synthetic demonstrations; shipping them
 saves the minutes the expert needs to generate them. After any change that bumps ``GENERATOR_VERSION`` or
@@ -16,8 +16,8 @@ import argparse
 import shutil
 import tempfile
 
-from gabril_bench.synthetic.bundle import BUNDLE_DIR, write_bundle
-from gabril_bench.synthetic.generate import SynthSettings, ensure_synthetic_dataset, settings_hash
+from gabril_bench_tasks.atari.synthetic.bundle import BUNDLE_DIR, write_bundle
+from gabril_bench_tasks.atari.synthetic.generate import SynthSettings, ensure_synthetic_dataset, settings_hash
 
 
 def main() -> None:

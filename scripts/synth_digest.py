@@ -24,9 +24,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     import ale_py
-
-    from gabril_bench.synthetic.cli import parse_games
-    from gabril_bench.synthetic.generate import SynthSettings, episode_digest, record_episode
+    from gabril_bench_tasks.atari.synthetic.cli import parse_games
+    from gabril_bench_tasks.atari.synthetic.generate import SynthSettings, episode_digest, record_episode
 
     ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Error)
     settings = SynthSettings(seed=args.seed, max_steps=args.max_steps)

@@ -7,7 +7,7 @@ bits) therefore continues differently from the same emulator state depending on 
 before, so the rollout tree, which emulates fewer frames than the original planner, would change its data.
 This plays random windows of ``--steps`` agent steps and, for each, continues the same state twice (the second
 time with the generator moved on by the first); a game is listed when any pair of continuations differs.
-Games found are kept in ``gabril_bench.synthetic.generate.RNG_DEPENDENT_GAMES``.
+Games found are kept in ``gabril_bench_tasks.atari.synthetic.generate.RNG_DEPENDENT_GAMES``.
 
     python scripts/synth_rng_check.py --games all --windows 60
 """
@@ -22,8 +22,9 @@ import numpy as np
 
 def diverging_windows(game: str, windows: int, steps: int, seed: int = 0) -> int:
     """Windows (out of ``windows``) in which two continuations of one state, differing only in ALE's RNG, differ."""
+    from gabril_bench_tasks.atari.synthetic.generate import episode_seeds
+
     from gabril_bench.envs.atari import make_atari_env
-    from gabril_bench.synthetic.generate import episode_seeds
 
     env = make_atari_env(game)
     try:
@@ -63,9 +64,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     import ale_py
-
-    from gabril_bench.synthetic.cli import parse_games
-    from gabril_bench.synthetic.generate import RNG_DEPENDENT_GAMES
+    from gabril_bench_tasks.atari.synthetic.cli import parse_games
+    from gabril_bench_tasks.atari.synthetic.generate import RNG_DEPENDENT_GAMES
 
     ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Error)
     found = []

@@ -38,7 +38,7 @@ def conditions() -> str:
         threads = torch.get_num_threads()
     except ImportError:
         threads = "n/a"
-    from gabril_bench.synthetic.generate import available_cores
+    from gabril_bench_tasks.atari.synthetic.generate import available_cores
 
     one, five, fifteen = os.getloadavg()
     return (f"{available_cores()} cores available ({os.cpu_count()} online), torch threads {threads}, "
@@ -50,7 +50,11 @@ def per_game(games: list[str], episodes: int, settings, variant=None) -> int:
 
     ``variant``: settings with an opt-in planner variant (``variant_depths``, ``common_tails``); adds that
     planner's columns (it changes the data, so it is compared on speed and return only)."""
-    from gabril_bench.synthetic.generate import RNG_DEPENDENT_GAMES, episode_digest, record_episode
+    from gabril_bench_tasks.atari.synthetic.generate import (
+        RNG_DEPENDENT_GAMES,
+        episode_digest,
+        record_episode,
+    )
 
     paths = ["old", "new"] + (["variant"] if variant is not None else [])
     extra = " variant steps per CPU-s | variant / old | return old / variant |" if variant is not None else ""
@@ -119,8 +123,8 @@ class _TimedALE:
 def profile(games: list[str], episodes: int, settings) -> int:
     """Per game: where the default path's CPU time goes (the planner's and the probe's emulator calls are timed
     through :class:`_TimedALE`; the recorded env's own steps fall under "rest")."""
-    from gabril_bench.synthetic import expert as expert_mod
-    from gabril_bench.synthetic.generate import record_episode
+    from gabril_bench_tasks.atari.synthetic import expert as expert_mod
+    from gabril_bench_tasks.atari.synthetic.generate import record_episode
 
     seconds: dict[str, float] = {}
     calls: dict[str, int] = {}
@@ -173,9 +177,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     import ale_py
-
-    from gabril_bench.synthetic.cli import parse_games
-    from gabril_bench.synthetic.generate import SynthSettings, _record_episodes, episode_digest
+    from gabril_bench_tasks.atari.synthetic.cli import parse_games
+    from gabril_bench_tasks.atari.synthetic.generate import SynthSettings, _record_episodes, episode_digest
 
     ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Error)
     games = parse_games(args.games)
@@ -189,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.halving_depths or args.common_tails:
             import dataclasses
 
-            from gabril_bench.synthetic.expert import PlannerConfig
+            from gabril_bench_tasks.atari.synthetic.expert import PlannerConfig
 
             depths = tuple(int(d) for d in args.halving_depths.split(",")) if args.halving_depths else ()
             variant = dataclasses.replace(settings, planner=PlannerConfig(

@@ -13,9 +13,9 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+from gabril_bench_tasks.atari.synthetic.action_stats import action_statistics
 
 from gabril_bench.data.gabril_atari import read_gabril_atari
-from gabril_bench.synthetic.action_stats import action_statistics
 
 COLUMNS = ["noop_share", "episodes_opening_with_noop", "opening_noop_steps", "p_repeat", "mean_run_length",
            "prev_action_accuracy", "majority_accuracy"]
@@ -44,8 +44,8 @@ def main() -> None:
     args = p.parse_args()
     rows = []
     if args.games:
-        from gabril_bench.synthetic.expert import PlannerConfig
-        from gabril_bench.synthetic.generate import ensure_synthetic_dataset
+        from gabril_bench_tasks.atari.synthetic.expert import PlannerConfig
+        from gabril_bench_tasks.atari.synthetic.generate import ensure_synthetic_dataset
 
         planner = PlannerConfig(human_idle=False) if args.generator_v1 else None
         for game in args.games.split(","):

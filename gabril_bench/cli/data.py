@@ -4,6 +4,9 @@ Each action is a sub-subcommand. To add one, write ``_register_<action>(actions)
 parser to ``actions`` and sets ``func``, and append it to :data:`ACTIONS`. Keep heavy imports (torch,
 cv2, ale-py) inside the ``func``; this module is imported for every ``gabril-bench`` call.
 
+Task families contribute actions of their own through the ``gabril_bench.commands`` entry-point group
+(:mod:`gabril_bench.extensions`), listed after the built-in ones: the Atari tasks add ``synthesize``.
+
 ``inspect`` reads a data set in any supported format (or a whole data root) and prints its summary;
 ``import`` installs published data sets into the data root; ``list`` shows what the data root holds.
 """
@@ -18,7 +21,6 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError, DataFormatError, DataNotFoundError, GabrilBenchError
-from ..synthetic.cli import register_synthesize
 from .argtypes import positive_int
 from .data_import import register_import, register_list
 
@@ -35,12 +37,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     actions = p.add_subparsers(dest="data_action", metavar="ACTION")
     for add in ACTIONS:
         add(actions)
+    _add_contributed(actions)
 
     def _no_action(args: argparse.Namespace) -> int:
         p.print_help()
         return 2
 
     p.set_defaults(func=_no_action)
+
+
+def _add_contributed(actions: argparse._SubParsersAction) -> None:
+    """Add the actions task families declare in the ``gabril_bench.commands`` group (skipping broken ones)."""
+    from ..extensions import COMMANDS_GROUP, load_group, warn_broken
+
+    for c in load_group(COMMANDS_GROUP):
+        try:
+            if c.name in actions.choices:
+                raise ValueError(f"`gabril-bench data {c.name}` exists already")
+            c.obj(actions)
+        except Exception as exc:  # a broken plugin must not take `gabril-bench` down
+            warn_broken(COMMANDS_GROUP, c.name, c.value, c.distribution, exc)
 
 
 # ------------------------------------------------------------------------------------ inspect
@@ -243,6 +259,5 @@ def format_summary(info: dict[str, Any]) -> str:
     return "\n".join(f"{k + ':':<{width}} {v}" for k, v in rows)
 
 
-#: The ``data`` actions, in --help order. Append new ``_register_<action>`` functions here.
-ACTIONS: list[Callable[[argparse._SubParsersAction], None]] = [_register_inspect, register_import, register_list,
-                                                                register_synthesize]
+#: The built-in ``data`` actions, in --help order. Append new ``_register_<action>`` functions here.
+ACTIONS: list[Callable[[argparse._SubParsersAction], None]] = [_register_inspect, register_import, register_list]

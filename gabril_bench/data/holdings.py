@@ -4,7 +4,7 @@ Real data: units installed by :mod:`~gabril_bench.data.importer` (from their man
 placed by hand in the layouts :func:`~gabril_bench.data.catalog.find_layouts` knows (from their file
 names). Synthetic data: the caches the suite generates on demand, ``<root>/synthetic/v<ver>/<hash>/``
 (Atari) and ``<root>/synthetic-driving/v<ver>/<hash>/`` (embedded driving), and the pre-generated
-synthetic data shipped inside the package.
+synthetic data the task families ship inside their packages (:mod:`~gabril_bench.data.shipped`).
 """
 
 from __future__ import annotations
@@ -38,13 +38,10 @@ def holdings(root: str | os.PathLike) -> dict[str, Any]:
 
 
 def _bundled() -> list[dict[str, Any]]:
-    """Synthetic data shipped inside the package (copied into the cache on first use)."""
-    from ..synthetic.bundle import BUNDLE_DIR
+    """Synthetic data the task families ship inside their packages (copied into the cache on first use)."""
+    from .shipped import shipped_data
 
-    if not BUNDLE_DIR.is_dir():
-        return []
-    return [{"key": d.name, "games": sorted(g.name for g in d.iterdir() if g.is_dir()), "path": str(d)}
-            for d in sorted(BUNDLE_DIR.iterdir()) if d.is_dir()]
+    return shipped_data()
 
 
 def _real_entry(fmt: str, group: Path) -> dict[str, Any]:

@@ -1,7 +1,8 @@
 """Small demonstration sets in the real GABRIL Atari layout, played in the real ALE environment.
 
 For tests and plugin CI: a random-but-persistent policy (each action held for a few steps) and
-gaze that follows the frame's largest change. Not an expert; see ``gabril_bench.synthetic`` for that.
+gaze that follows the frame's largest change. Not an expert; the Atari tasks' generator
+(``gabril_bench_tasks.atari.synthetic``) is one.
 """
 
 from __future__ import annotations

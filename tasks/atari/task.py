@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from gabril_bench.errors import DataNotFoundError
-from gabril_bench.task import DataRequest, EpisodeResult, PolicyFn, TaskInfo
+from gabril_bench.task import DataRequest, EpisodeResult, PolicyFn, TaskBase, TaskInfo
 
 # Synthetic demonstrations per budget: (episodes, agent-step cap per episode).
 SYNTHETIC_SETTINGS = {"smoke": (2, 150), "quick": (6, 1000), "starter": (6, 1000), "ci": (6, 1000),
@@ -14,7 +14,7 @@ SYNTHETIC_SETTINGS = {"smoke": (2, 150), "quick": (6, 1000), "starter": (6, 1000
 FRAME_STACK = 1  # the official Atari default (docs/fidelity.md#atari-preprocessing)
 
 
-class AtariTask:
+class AtariTask(TaskBase):
     """One game in one variant. Real data wins when present under the data root."""
 
     def __init__(self, spec):
@@ -68,7 +68,7 @@ class AtariTask:
                     "num_episodes": request.num_episodes, "gaze_fraction": request.gaze_fraction,
                     "missing_gaze": missing_gaze_rule(path, self.missing_gaze)}
         try:
-            from gabril_bench.synthetic.generate import GENERATOR_VERSION
+            from gabril_bench_tasks.atari.synthetic.generate import GENERATOR_VERSION
         except ImportError:
             GENERATOR_VERSION = "missing"
         return {"source": "synthetic", "generator": GENERATOR_VERSION, **self._synthetic_settings(request),
@@ -82,7 +82,7 @@ class AtariTask:
         synthetic = path is None
         if synthetic:
             try:
-                from gabril_bench.synthetic.generate import ensure_synthetic_dataset
+                from gabril_bench_tasks.atari.synthetic.generate import ensure_synthetic_dataset
             except ImportError:
                 root = data_root(request.data_root)
                 raise DataNotFoundError(

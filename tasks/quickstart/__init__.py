@@ -13,7 +13,7 @@ run BC and one more method in under 5 minutes on a 2-core CI runner, data includ
 from gabril_bench.registry import SuiteSpec
 
 QUICKSTART_GAMES = ("Seaquest",)
-QUICKSTART_BUDGET = "starter"  # its data ships with the package (gabril_bench/synthetic/bundle.py)
+QUICKSTART_BUDGET = "starter"  # its data ships with the package (tasks/atari/synthetic/bundle.py)
 #: Other shipped data: MsPacman at ``quick``, the game of the phenomenon study (docs/phenomenon.md).
 EXTRA_BUNDLED = (("MsPacman", "quick"),)
 CI_GAMES = ("Breakout",)  # BC's held-out accuracy rises fastest on it (docs/ci-recipe.md)

@@ -15,8 +15,7 @@ import os
 import time
 
 import pytest
-
-from gabril_bench.synthetic.generate import SynthSettings, episode_digest, record_episode
+from gabril_bench_tasks.atari.synthetic.generate import SynthSettings, episode_digest, record_episode
 
 GAMES = ("MsPacman", "Breakout")
 MAX_STEPS = int(os.environ.get("GABRIL_BENCH_SYNTH_STEPS", "200"))

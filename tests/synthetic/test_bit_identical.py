@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from gabril_bench_tasks.atari.synthetic.expert import LookaheadExpert, PlannerConfig
+from gabril_bench_tasks.atari.synthetic.gaze_model import probe_controllable
+from gabril_bench_tasks.atari.synthetic.generate import SynthSettings, episode_digest, record_episode
 
 from gabril_bench.envs.atari import make_atari_env
-from gabril_bench.synthetic.expert import LookaheadExpert, PlannerConfig
-from gabril_bench.synthetic.gaze_model import probe_controllable
-from gabril_bench.synthetic.generate import SynthSettings, episode_digest, record_episode
 
 FIXTURE = json.loads((Path(__file__).parents[1] / "fixtures" / "synthetic-digests.json").read_text())
 
@@ -70,7 +70,7 @@ def test_tree_and_plain_planner_take_the_same_actions_and_the_tree_saves_emulati
 
 def test_tree_reads_equal_fresh_emulation():
     """Every step read from the tree (shared prefix, transposition or new) is what emulating it again gives."""
-    from gabril_bench.synthetic.rollout_tree import RolloutTree
+    from gabril_bench_tasks.atari.synthetic.rollout_tree import RolloutTree
 
     env = make_atari_env("Seaquest")  # 18 actions: FIRE variants often reach the same state as their moves
     try:
@@ -110,7 +110,7 @@ def test_tree_reads_equal_fresh_emulation():
 
 def test_recording_probes_on_the_planners_tree(monkeypatch):
     """record_episode hands the expert's tree to the gaze probe (else the probe silently emulates on its own)."""
-    from gabril_bench.synthetic import gaze_model
+    from gabril_bench_tasks.atari.synthetic import gaze_model
 
     calls = []
     real = gaze_model._probe_on_tree

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+from gabril_bench_tasks.atari.synthetic import generate
+from gabril_bench_tasks.atari.synthetic.bundle import bundled_file
+from gabril_bench_tasks.atari.synthetic.generate import SynthSettings, ensure_synthetic_dataset, settings_hash
 from gabril_bench_tasks.atari.task import SYNTHETIC_SETTINGS
 from gabril_bench_tasks.quickstart import BUNDLED, QUICKSTART_BUDGET, QUICKSTART_GAMES
 
 from gabril_bench.data.gabril_atari import read_gabril_atari
-from gabril_bench.synthetic import generate
-from gabril_bench.synthetic.bundle import bundled_file
-from gabril_bench.synthetic.generate import SynthSettings, ensure_synthetic_dataset, settings_hash
 
 
 def _quickstart_settings():
@@ -45,7 +45,7 @@ def test_quickstart_data_comes_from_the_bundle_without_generating(tmp_path, monk
 
 
 def test_a_larger_cached_file_serves_a_smaller_request(tmp_path):
-    from gabril_bench.synthetic.expert import PlannerConfig
+    from gabril_bench_tasks.atari.synthetic.expert import PlannerConfig
 
     cheap = PlannerConfig(horizon=8, n_mutations=1, max_first_actions=3)
     big = ensure_synthetic_dataset("Breakout", episodes=2, max_steps=12, data_root=tmp_path, progress=False,

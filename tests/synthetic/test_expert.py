@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+from gabril_bench_tasks.atari.synthetic.expert import LookaheadExpert, PlannerConfig
+from gabril_bench_tasks.atari.synthetic.gaze_model import probe_controllable
 
 from gabril_bench.envs.atari import make_atari_env
-from gabril_bench.synthetic.expert import LookaheadExpert, PlannerConfig
-from gabril_bench.synthetic.gaze_model import probe_controllable
 
 
 def test_planning_and_probing_leave_the_env_untouched():
@@ -51,7 +51,7 @@ def test_probe_finds_the_breakout_paddle():
 
 def test_extend_macros_is_opt_in_and_skips_decisions():
     """extend_macros (changes the data) is off by default and then absent from the settings hash."""
-    from gabril_bench.synthetic.generate import SynthSettings, play_episode, settings_hash
+    from gabril_bench_tasks.atari.synthetic.generate import SynthSettings, play_episode, settings_hash
 
     assert "extend_macros" not in PlannerConfig().to_dict()
     assert settings_hash(SynthSettings()) != settings_hash(SynthSettings(planner=PlannerConfig(extend_macros=2)))
@@ -78,8 +78,7 @@ def test_halving_is_opt_in_needs_the_tree_and_emulates_less():
     """halving_depths (changes the data) is off by default, then absent from the settings hash; when on, the
     planner rolls out fewer steps than the full planner on the same decisions and still plays valid actions."""
     import pytest
-
-    from gabril_bench.synthetic.generate import SynthSettings, settings_hash
+    from gabril_bench_tasks.atari.synthetic.generate import SynthSettings, settings_hash
 
     assert "halving_depths" not in PlannerConfig().to_dict()
     halving = PlannerConfig(halving_depths=(8, 16), halving_keep=0.5)
@@ -108,7 +107,7 @@ def test_common_tails_is_opt_in_and_shares_the_continuation_draws():
     """common_tails (changes the data) is off by default, then absent from the settings hash; when on, the
     per-action candidates of a decision hold their first action equally long and then continue alike: after
     the first macro whose draw is not a repeat, all of them take the same actions."""
-    from gabril_bench.synthetic.generate import SynthSettings, settings_hash
+    from gabril_bench_tasks.atari.synthetic.generate import SynthSettings, settings_hash
 
     assert "common_tails" not in PlannerConfig().to_dict()
     assert settings_hash(SynthSettings()) != settings_hash(SynthSettings(planner=PlannerConfig(common_tails=True)))

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from gabril_bench.synthetic.gaze_model import GazeConfig, GazeModel, blobs
+from gabril_bench_tasks.atari.synthetic.gaze_model import GazeConfig, GazeModel, blobs
 
 
 def _scene(t: int) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:

@@ -6,13 +6,9 @@ import json
 
 import numpy as np
 import pytest
-
-from gabril_bench.data.gabril_atari import gabril_atari_path, read_gabril_atari, sidecar_path
-from gabril_bench.data.safe_load import load_array_dict
-from gabril_bench.envs.atari_games import GAMES, NUM_ACTIONS
-from gabril_bench.synthetic import generate
-from gabril_bench.synthetic.expert import PlannerConfig
-from gabril_bench.synthetic.generate import (
+from gabril_bench_tasks.atari.synthetic import generate
+from gabril_bench_tasks.atari.synthetic.expert import PlannerConfig
+from gabril_bench_tasks.atari.synthetic.generate import (
     GENERATOR_VERSION,
     SynthSettings,
     aux_path,
@@ -20,6 +16,10 @@ from gabril_bench.synthetic.generate import (
     is_complete,
     synthesize_game,
 )
+
+from gabril_bench.data.gabril_atari import gabril_atari_path, read_gabril_atari, sidecar_path
+from gabril_bench.data.safe_load import load_array_dict
+from gabril_bench.envs.atari_games import GAMES, NUM_ACTIONS
 
 STEPS = 30
 CHEAP = PlannerConfig(horizon=8, n_mutations=1, max_first_actions=3)  # plumbing tests need no good play

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from gabril_bench.synthetic.action_stats import action_statistics
-from gabril_bench.synthetic.expert import PlannerConfig, movement_keys
-from gabril_bench.synthetic.generate import SynthSettings, play_episode, synthesize_game
+from gabril_bench_tasks.atari.synthetic.action_stats import action_statistics
+from gabril_bench_tasks.atari.synthetic.expert import PlannerConfig, movement_keys
+from gabril_bench_tasks.atari.synthetic.generate import SynthSettings, play_episode, synthesize_game
 
 CHEAP = dict(horizon=8, n_mutations=1, max_first_actions=4)
 # MsPacman's opening (~45 agent steps of music) ignores every input: every candidate plan scores the same.

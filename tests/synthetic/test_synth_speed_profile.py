@@ -41,7 +41,7 @@ def test_timed_ale_forwards_calls_and_sums_their_cpu_time(synth_speed):
 @pytest.mark.slow
 def test_profile_splits_a_real_episode(synth_speed, capsys):
     pytest.importorskip("ale_py")
-    from gabril_bench.synthetic.generate import SynthSettings
+    from gabril_bench_tasks.atari.synthetic.generate import SynthSettings
 
     assert synth_speed.profile(["Breakout"], 1, SynthSettings(max_steps=20)) == 0
     rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| Breakout")]

@@ -1,7 +1,8 @@
 """``gabril-bench data synthesize``: write synthetic expert demonstrations with gaze (light module).
 
-Registered by :mod:`gabril_bench.cli.data` through :func:`register_synthesize`. Heavy imports (ale-py, cv2,
-torch) happen inside :func:`run_synthesize` and in the worker processes.
+Contributed to :mod:`gabril_bench.cli.data` through the ``gabril_bench.commands`` entry point
+``synthesize = gabril_bench_tasks.atari.synthetic.cli:register_synthesize`` (pyproject.toml). Heavy imports (ale-py,
+cv2, torch) happen inside :func:`run_synthesize` and in the worker processes.
 """
 
 from __future__ import annotations
@@ -11,8 +12,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..cli.argtypes import nonnegative_int, positive_int
-from ..errors import ConfigError
+from gabril_bench.cli.argtypes import nonnegative_int, positive_int
+from gabril_bench.errors import ConfigError
 
 __all__ = ["register_synthesize", "run_synthesize", "parse_games"]
 
@@ -44,7 +45,7 @@ def register_synthesize(actions: argparse._SubParsersAction) -> None:
 
 def parse_games(spec: str) -> list[str]:
     """``"all"`` or a comma-separated list -> canonical game names (unknown names raise ConfigError)."""
-    from ..envs.atari_games import GAMES, canonical_game
+    from gabril_bench.envs.atari_games import GAMES, canonical_game
 
     if spec.strip().lower() == "all":
         return list(GAMES)
@@ -83,8 +84,9 @@ def run_synthesize(args: argparse.Namespace) -> int:
     import threading
     from concurrent.futures import ProcessPoolExecutor
 
-    from ..data.gabril_atari import sidecar_path
-    from ..progress import progress_bar
+    from gabril_bench.data.gabril_atari import sidecar_path
+    from gabril_bench.progress import progress_bar
+
     from .generate import _settings, available_cores, record_episode, write_records
 
     games = parse_games(args.games)

@@ -131,7 +131,7 @@ def probe_controllable(ale: Any, action_set: Any, actions: list[int], *, steps: 
     games that react to input late. Each screen is the max of the last two raw grey frames (as the recorded
     observations are, which also removes sprite flicker). The emulator is restored to its state on entry.
 
-    ``tree``: the expert's :class:`~gabril_bench.synthetic.rollout_tree.RolloutTree` on the same ``ale`` (and
+    ``tree``: the expert's :class:`~gabril_bench_tasks.atari.synthetic.rollout_tree.RolloutTree` on the same ``ale`` (and
     action set), to share the held steps with the planner's rollouts (the planner's per-action candidates start
     with the same holds); the map is the same with or without it.
     """

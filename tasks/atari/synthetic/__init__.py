@@ -2,10 +2,10 @@
 
 This package module is light (no numpy/ale-py/torch at import). The API lives in:
 
-* :mod:`gabril_bench.synthetic.generate`: :func:`synthesize_game`, :func:`ensure_synthetic_dataset`;
-* :mod:`gabril_bench.synthetic.expert`: the look-ahead planner (:class:`LookaheadExpert`);
-* :mod:`gabril_bench.synthetic.gaze_model`: the synthetic eye tracker (:class:`GazeModel`);
-* :mod:`gabril_bench.synthetic.cli`: ``gabril-bench data synthesize``.
+* :mod:`gabril_bench_tasks.atari.synthetic.generate`: :func:`synthesize_game`, :func:`ensure_synthetic_dataset`;
+* :mod:`gabril_bench_tasks.atari.synthetic.expert`: the look-ahead planner (:class:`LookaheadExpert`);
+* :mod:`gabril_bench_tasks.atari.synthetic.gaze_model`: the synthetic eye tracker (:class:`GazeModel`);
+* :mod:`gabril_bench_tasks.atari.synthetic.cli`: ``gabril-bench data synthesize``.
 
 ``synthesize_game`` and ``ensure_synthetic_dataset`` are also reachable here; they import lazily.
 See docs/synthetic-data.md for the model, its parameters and measured quality.

@@ -3,7 +3,7 @@
 Generating the quickstart's demonstrations takes minutes on a 2-core machine (the expert plans on the
 emulator); the same bytes, gzip-compressed, are about 1 MB a game. A bundle is the three files of one
 cached data set (``.pt`` gzip-compressed, ``.meta.json``, ``.gaze-aux.npz``) under
-``gabril_bench/synthetic/bundled/<settings-hash>/<Game>/``. It is used only when its settings hash equals the
+``tasks/atari/synthetic/bundled/<settings-hash>/<Game>/``. It is used only when its settings hash equals the
 one the current generator computes, so a generator change (a new ``GENERATOR_VERSION``) makes the bundle
 inert and the data is generated instead; ``tests/synthetic/test_bundle.py`` keeps the bundle current.
 
@@ -17,8 +17,9 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
+from typing import Any
 
-__all__ = ["BUNDLE_DIR", "bundled_file", "install_bundled", "write_bundle"]
+__all__ = ["BUNDLE_DIR", "bundled_file", "install_bundled", "write_bundle", "shipped_data"]
 
 BUNDLE_DIR = Path(__file__).resolve().parent / "bundled"
 
@@ -37,6 +38,14 @@ def bundled_file(settings_hash: str, game: str, episodes: int) -> Path | None:
         if n >= episodes and (best is None or n < best[0]):
             best = (n, p)
     return best[1] if best else None
+
+
+def shipped_data() -> list[dict[str, Any]]:
+    """The bundles, for ``gabril-bench data list`` (the ``gabril_bench.shipped_data`` entry point ``atari``)."""
+    if not BUNDLE_DIR.is_dir():
+        return []
+    return [{"key": d.name, "games": sorted(g.name for g in d.iterdir() if g.is_dir()), "path": str(d)}
+            for d in sorted(BUNDLE_DIR.iterdir()) if d.is_dir()]
 
 
 def _copy_atomic(src: Path, dst: Path, *, gunzip: bool = False) -> None:

@@ -32,7 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError
+from gabril_bench.errors import ConfigError
+
 from .expert import LookaheadExpert, PlannerConfig
 from .gaze_model import GazeConfig, GazeModel, probe_controllable
 
@@ -151,7 +152,7 @@ def record_episode(game: str, *, episode: int, settings: SynthSettings,
     :class:`~.rollout_tree.RolloutTree`): the same bytes, more emulation; kept for comparisons. Games in
     :data:`RNG_DEPENDENT_GAMES` always run it.
     """
-    from ..envs.atari import make_atari_env
+    from gabril_bench.envs.atari import make_atari_env
 
     env_seed, planner_seed, gaze_seed = episode_seeds(settings.seed, game, episode)
     env = make_atari_env(game, sticky_prob=settings.sticky_prob, max_episode_steps=settings.max_steps)
@@ -217,7 +218,7 @@ def play_episode(game: str, *, episode: int, settings: SynthSettings, policy: st
     emulator or any RNG the expert or env uses); ``policy="random"`` is uniform over the minimal action set,
     on the same env seed.
     """
-    from ..envs.atari import make_atari_env
+    from gabril_bench.envs.atari import make_atari_env
 
     if policy not in ("expert", "random"):
         raise ConfigError(f"policy must be 'expert' or 'random', got {policy!r}")
@@ -277,7 +278,7 @@ def _progress_callback(progress: ProgressArg, total: int, desc: str) -> tuple[Ca
         return progress, None
     if not progress:
         return None, None
-    from ..progress import progress_bar
+    from gabril_bench.progress import progress_bar
 
     bar = progress_bar(total=total, desc=desc, unit="step", dynamic_ncols=True)
     return bar.update, bar
@@ -304,7 +305,7 @@ def synthesize_game(game: str, *, episodes: int, seed: int = 0, max_steps: int =
     recorded in parallel processes (None: one per available core, at most ``episodes``); the bytes written do
     not depend on it.
     """
-    from ..envs.atari_games import canonical_game
+    from gabril_bench.envs.atari_games import canonical_game
 
     game = canonical_game(game)
     if episodes < 1:
@@ -373,8 +374,8 @@ def _synthesize(game: str, episodes: int, settings: SynthSettings, out_dir: str 
 def write_records(game: str, recs: list[EpisodeRecord], settings: SynthSettings, out_dir: str | os.PathLike
                   ) -> Path:
     """Write recorded episodes ``0..len(recs)-1`` of ``game`` (data file, sidecar, gaze diagnostics); the path."""
-    from ..data.demos import DemoSet
-    from ..data.gabril_atari import gabril_atari_path, write_gabril_atari
+    from gabril_bench.data.demos import DemoSet
+    from gabril_bench.data.gabril_atari import gabril_atari_path, write_gabril_atari
 
     episodes = len(recs)
     lengths = np.array([len(r.actions) for r in recs], dtype=np.int64)
@@ -425,14 +426,14 @@ def write_records(game: str, recs: list[EpisodeRecord], settings: SynthSettings,
 # ------------------------------------------------------------------------------------ cache
 def synthetic_cache_dir(settings: SynthSettings, data_root: str | os.PathLike | None = None) -> Path:
     """``<data_root>/synthetic/v<version>/<settings-hash>/``: a data root in the official layout."""
-    from ..data.roots import data_root as resolve_root
+    from gabril_bench.data.roots import data_root as resolve_root
 
     return resolve_root(data_root) / "synthetic" / f"v{GENERATOR_VERSION}" / settings_hash(settings)
 
 
 def is_complete(path: str | os.PathLike, settings: SynthSettings | None = None) -> bool:
     """True when ``path`` and its sidecar exist and the sidecar marks a complete synthetic set (of ``settings``)."""
-    from ..data.gabril_atari import sidecar_path
+    from gabril_bench.data.gabril_atari import sidecar_path
 
     path = Path(path)
     side = sidecar_path(path)
@@ -456,7 +457,7 @@ def find_cached(root: Path, game: str, episodes: int, settings: SynthSettings) -
     Episode ``e`` depends only on (seed, game, e), so the first ``episodes`` episodes of a larger file are the
     same bytes as an ``episodes``-episode file: callers take the first ``episodes``.
     """
-    from ..data.gabril_atari import gabril_atari_path
+    from gabril_bench.data.gabril_atari import gabril_atari_path
 
     exact = gabril_atari_path(root, game, episodes)
     if is_complete(exact, settings):
@@ -489,7 +490,7 @@ def ensure_synthetic_dataset(game: str, *, episodes: int, seed: int = 0, max_ste
     sidecar last, so an interrupted run is regenerated, never mistaken for a complete one. Episodes are
     generated on every core by default (``jobs``).
     """
-    from ..envs.atari_games import canonical_game
+    from gabril_bench.envs.atari_games import canonical_game
 
     game = canonical_game(game)
     if episodes < 1:
