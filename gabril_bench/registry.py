@@ -108,8 +108,9 @@ class MethodSpec:
 class TaskSpec:
     """Light description of a task (one environment + data + evaluation protocol).
 
-    ``factory`` is ``"module:callable"``; calling it with ``(spec)`` returns a task object
-    (see :mod:`gabril_bench.task`). ``options`` holds the task's identity parameters
+    ``factory`` is ``"module:Class"``, a task class (see :class:`gabril_bench.task.Task`; subclass
+    :class:`gabril_bench.task.TaskBase` for the optional hooks' defaults): calling it with ``(spec)`` returns a
+    task object, and its ``eval_rows`` is asked before any is built. ``options`` holds the task's identity parameters
     (for example ``{"game": "Breakout", "variant": "confounded"}``).
     ``requires`` names external needs such as ``"carla-server"``.
     """
@@ -126,9 +127,16 @@ class TaskSpec:
 
     def load(self, budget: Any = None):
         """The task object; with ``budget`` (a :class:`~gabril_bench.training.budgets.Budget` or its name),
-        configured for it when the task has a ``for_budget(name)`` hook (see :class:`gabril_bench.task.Task`)."""
+        configured for it by its ``for_budget(name)`` hook (see :class:`gabril_bench.task.Task`)."""
+        from .task import missing_hooks
+
         task = load_object(self.factory)(self)
-        if budget is not None and hasattr(task, "for_budget"):
+        missing = missing_hooks(task)
+        if missing:
+            raise RegistryError(
+                f"task {self.name}: {self.factory} built a {type(task).__name__} without {', '.join(missing)}; "
+                "subclass gabril_bench.task.TaskBase (it has the optional hooks' defaults) or define them")
+        if budget is not None:
             task = task.for_budget(str(getattr(budget, "name", budget)))
         return task
 

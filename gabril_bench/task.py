@@ -59,9 +59,25 @@ class EpisodeResult:
     extra: dict[str, Any] = field(default_factory=dict)  # e.g. route_completion, infractions
 
 
+@dataclass(frozen=True)
+class CostHint:
+    """What a plan's cost estimate (:mod:`gabril_bench.runner.estimate`) needs from a task beyond its data
+    identity and :class:`TaskInfo`. Every field has a default that leaves the estimate's own rule in place."""
+
+    #: False: the task's cost cannot be known before it runs (an external simulator, such as a CARLA server);
+    #: its cells are counted as not estimated.
+    estimable: bool = True
+    #: Upper bound of agent steps per demonstration episode where the data identity gives no step cap
+    #: (``max_demo_steps`` None): the embedded driving routes' own step limits. None: 500.
+    demo_steps: int | None = None
+
+
 @runtime_checkable
 class Task(Protocol):
-    """What the runner needs from a task object."""
+    """What the runner needs from a task object.
+
+    The last three hooks have defaults in :class:`TaskBase`; a task class that subclasses it overrides only
+    the ones it needs. The runner calls all of them, so a task that does not subclass it defines them."""
 
     spec: Any  # the TaskSpec
 
@@ -74,10 +90,6 @@ class Task(Protocol):
     def data_identity(self, request: DataRequest) -> dict[str, Any]:
         """Identity of the data a cell would train on (path, checksum or generator settings, source)."""
 
-    # Optional: ``for_budget(name) -> Task``, the task configured for a compute budget (e.g. the embedded
-    # driving task's frame resolution). ``TaskSpec.load(budget)`` calls it; every runner path loads tasks that
-    # way, so info(), data and evaluation agree.
-
     def load_demos(self, request: DataRequest, progress: bool = True):
         """Return the task's :class:`gabril_bench.data.demos.DemoSet` (raises DataNotFoundError).
 
@@ -86,3 +98,47 @@ class Task(Protocol):
     def evaluate(self, policy: PolicyFn, *, episodes: int, seed: int, max_steps: int | None = None,
                  progress: bool = True) -> list[EpisodeResult]:
         """Run ``episodes`` evaluation episodes with per-episode seeds ``seed + 1000*e``."""
+
+    def for_budget(self, budget: str) -> Task:
+        """The task configured for compute budget ``budget`` (e.g. the embedded driving task's frame resolution).
+
+        ``TaskSpec.load(budget)`` calls it, and every runner path loads tasks that way, so info(), data and
+        evaluation agree. Default: the task itself."""
+
+    @classmethod
+    def eval_rows(cls, spec: Any, episodes: int) -> int:
+        """Result rows of a grid cell of ``spec`` whose budget asks for ``episodes`` evaluation episodes.
+
+        Called on the factory class, before any task object is built. A task that evaluates one model on several
+        splits runs ``episodes`` per split (the driving protocol tasks). Default: ``episodes``."""
+
+    def cost_hint(self, request: DataRequest) -> CostHint | None:
+        """What the plan's cost estimate needs beyond :meth:`data_identity` and :meth:`info`. Default: None
+        (the estimate's own rules)."""
+
+
+class TaskBase:
+    """The defaults of :class:`Task`'s optional hooks; task classes subclass it."""
+
+    def for_budget(self, budget: str) -> Any:
+        """The task itself: nothing depends on the budget."""
+        return self
+
+    @classmethod
+    def eval_rows(cls, spec: Any, episodes: int) -> int:
+        """One result row per evaluation episode."""
+        return int(episodes)
+
+    def cost_hint(self, request: DataRequest) -> CostHint | None:
+        """No hint: the estimate's own rules."""
+        return None
+
+
+#: What :class:`Task` declares; :meth:`gabril_bench.registry.TaskSpec.load` refuses an object lacking one.
+TASK_HOOKS = ("info", "availability", "data_identity", "load_demos", "evaluate", "for_budget", "eval_rows",
+              "cost_hint")
+
+
+def missing_hooks(task: Any) -> list[str]:
+    """The :data:`TASK_HOOKS` that ``task`` does not define (empty for a complete task)."""
+    return [name for name in TASK_HOOKS if not callable(getattr(task, name, None))]

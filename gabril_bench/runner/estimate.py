@@ -28,10 +28,13 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from . import cost_table
 from .hardware import KIND_WORDS, cpu_kind, precision_here
+
+if TYPE_CHECKING:
+    from ..task import CostHint
 
 #: A plan above this many compute-hours here asks for confirmation (whatever the machine's load).
 CONFIRM_HOURS = 3.0
@@ -236,17 +239,15 @@ def _measure_atari_step() -> float:
     return (time.perf_counter() - start) / n
 
 
-def training_samples(ident: dict[str, Any], budget) -> float | None:
-    """An upper bound of a cell's training samples per epoch from its data identity (None: unknown)."""
+def training_samples(ident: dict[str, Any], budget, hint: CostHint | None = None) -> float | None:
+    """An upper bound of a cell's training samples per epoch from its data identity (None: unknown); ``hint``:
+    the task's :meth:`~gabril_bench.task.Task.cost_hint`."""
     if ident.get("source") == "synthetic" and "max_steps" in ident:  # Atari
         return 0.95 * ident["episodes"] * ident["max_steps"]
     if ident.get("source") == "synthetic" and "episodes_per_route" in ident:  # embedded driving
         cap = ident.get("max_demo_steps")
-        if cap is None:  # whole routes (quick and paper budgets): at most each route's step limit
-            from gabril_bench_tasks.driving.embedded.scenarios import BY_ROUTE_ID
-
-            cap = max((BY_ROUTE_ID[r].max_steps for r in ident.get("train_routes", []) if r in BY_ROUTE_ID),
-                      default=500)
+        if cap is None:  # whole routes (quick and paper budgets): at most the task's longest route
+            cap = hint.demo_steps if hint is not None and hint.demo_steps is not None else 500
         return 0.95 * ident["episodes_per_route"] * len(ident.get("train_routes", [1])) * cap
     if ident.get("source") == "real" and ident.get("bytes"):
         return 0.95 * ident["bytes"] / (84 * 84)  # uint8 84x84 frames dominate a GABRIL Atari file
@@ -313,16 +314,19 @@ def format_duration(seconds: float) -> str:
 def _cell_seconds(tspec, budget, cell, data_root, device, optim_for, threads, costs) -> float | None:
     from .data_request import data_request_for
 
-    if tspec.domain not in ("atari", "driving") or "carla" in tspec.name.lower():
+    if tspec.domain not in ("atari", "driving"):
         return None
     task = tspec.load(budget)
     request = data_request_for(tspec, budget, data_root)
+    hint = task.cost_hint(request)
+    if hint is not None and not hint.estimable:  # e.g. route runs on a CARLA server
+        return None
     try:
         ident = task.data_identity(request)
         info = task.info()
     except Exception:  # a task that cannot describe its data here is not estimated
         return None
-    samples = training_samples(ident, budget)
+    samples = training_samples(ident, budget, hint)
     if samples is None:
         return None
     optim = optim_for(tspec.domain, budget)

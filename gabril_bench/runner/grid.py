@@ -325,12 +325,12 @@ class Cell:
 def task_eval_rows(tspec: Any, episodes: int) -> int:
     """Result rows of a cell of ``tspec`` when the budget (or ``--eval-episodes``) asks for ``episodes``.
 
-    The task class may define ``eval_rows(spec, episodes)``: a task that evaluates one model on several
-    splits runs ``episodes`` route runs per split (the driving protocol tasks). The cell records the rows,
-    its evaluation is asked for them, and a done cell is complete when it holds that many.
+    The task class's ``eval_rows(spec, episodes)`` (:class:`gabril_bench.task.Task`; default ``episodes``): a
+    task that evaluates one model on several splits runs ``episodes`` route runs per split (the driving
+    protocol tasks). The cell records the rows, its evaluation is asked for them, and a done cell is complete
+    when it holds that many.
     """
-    rule = getattr(registry.load_object(tspec.factory), "eval_rows", None)
-    return int(rule(tspec, int(episodes))) if rule is not None else int(episodes)
+    return int(registry.load_object(tspec.factory).eval_rows(tspec, int(episodes)))
 
 
 def uses_gaze_predictor(mspec: Any, params: Any) -> bool:

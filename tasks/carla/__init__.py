@@ -17,11 +17,23 @@ docs/driving.md, section CARLA).
 from gabril_bench_tasks.driving_common.routes import SEEN_ROUTES, UNSEEN_ROUTES
 
 from gabril_bench.registry import SuiteSpec, TaskSpec
+from gabril_bench.requirements import register_checker
 
 VERSION = "v0"
 PROTOCOL_TASK = f"carla-mixed-{VERSION}"
 #: Route runs per split in the paper (40 seen, 40 unseen).
 PAPER_RUNS_PER_SPLIT = 40
+
+
+def _carla_server() -> tuple[bool, str]:
+    """The ``carla-server`` requirement of these tasks: a configured, reachable server (see :mod:`.config`)."""
+    from .config import check_carla_server
+
+    return check_carla_server()
+
+
+# The framework knows a requirement by name only; the tasks that declare it say how to check it.
+register_checker("carla-server", _carla_server)
 
 
 def task_id(split: str, route_id: str) -> str:

@@ -16,12 +16,12 @@ from pathlib import Path
 from typing import Any
 
 from gabril_bench.errors import ConfigError, DataNotFoundError, UnavailableError
-from gabril_bench.task import DataRequest, EpisodeResult, PolicyFn, TaskInfo
+from gabril_bench.task import CostHint, DataRequest, EpisodeResult, PolicyFn, TaskBase, TaskInfo
 
 DATASET_DIR = "bench2drive220"  # <data_root>/bench2drive220/route_<id>/seed_<s>/ (official layout)
 
 
-class CarlaRouteTask:
+class CarlaRouteTask(TaskBase):
     """Trains on the 200 demonstrations of the 10 seen routes; evaluates on the task's own route."""
 
     def __init__(self, spec):
@@ -52,6 +52,10 @@ class CarlaRouteTask:
         from gabril_bench_tasks.carla.config import check_carla_server
 
         return check_carla_server()
+
+    def cost_hint(self, request: DataRequest) -> CostHint:
+        """Not estimable: the runs' cost is the CARLA server's, unknown before they run."""
+        return CostHint(estimable=False)
 
     def _root(self, request: DataRequest) -> Path:
         from gabril_bench.data.roots import data_root

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from gabril_bench.errors import ConfigError, DataNotFoundError
-from gabril_bench.task import DataRequest, EpisodeResult, PolicyFn, TaskInfo
+from gabril_bench.task import CostHint, DataRequest, EpisodeResult, PolicyFn, TaskBase, TaskInfo
 
 
 @dataclass(frozen=True)
@@ -51,7 +51,7 @@ ACTION_NAMES = ("throttle", "steer", "brake", "hand_brake", "reverse", "manual_g
 BOTH_SPLITS = "seen+unseen"
 
 
-class EmbeddedDrivingTask:
+class EmbeddedDrivingTask(TaskBase):
     """One scenario (or the mixed set) in one split, or in both splits, of the embedded backend.
 
     Options: ``scenario`` (a scenario name or ``mixed``), ``split`` (``seen``, ``unseen`` or ``seen+unseen``),
@@ -127,8 +127,8 @@ class EmbeddedDrivingTask:
     def eval_splits(self) -> tuple[str, ...]:
         return ("seen", "unseen") if self.split == BOTH_SPLITS else (self.split,)
 
-    @staticmethod
-    def eval_rows(spec, episodes: int) -> int:
+    @classmethod
+    def eval_rows(cls, spec, episodes: int) -> int:
         """Route runs of a grid cell whose budget asks for ``episodes``: that many per evaluated split."""
         return int(episodes) * (2 if spec.options.get("split") == BOTH_SPLITS else 1)
 
@@ -217,6 +217,10 @@ class EmbeddedDrivingTask:
                 "scoring": self.scoring,
                 # only when not the official frames: cells made before frame sizes varied keep their keys
                 **({"frame_downscale": self.downscale} if self.downscale != 1 else {})}
+
+    def cost_hint(self, request: DataRequest) -> CostHint:
+        """A demonstration is at most its route's step limit long where the budget gives no step cap."""
+        return CostHint(demo_steps=max(s.max_steps for s in self.train_scenarios()))
 
     def load_demos(self, request: DataRequest, progress: bool = True):
         """Demonstrations of the training routes (generated on first use, then cached), route-major."""
