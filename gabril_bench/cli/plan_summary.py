@@ -26,7 +26,6 @@ def _data_sources(cells: list, data_root: str | None) -> dict[str, str]:
     """task -> 'real (file)' / 'synthetic' / 'human (CARLA dataset)' for the tasks of ``cells``."""
     from .. import registry
     from ..runner.data_request import data_request_for
-    from ..training.budgets import resolve_budget
 
     out: dict[str, str] = {}
     for cell in cells:
@@ -34,7 +33,7 @@ def _data_sources(cells: list, data_root: str | None) -> dict[str, str]:
             continue
         tspec = registry.tasks.get(cell.task)
         try:
-            budget = resolve_budget(cell.budget, cell.train)
+            budget = cell.resolved_budget
             ident = tspec.load(budget).data_identity(data_request_for(tspec, budget, data_root))
         except Exception as exc:  # noqa: BLE001 - a task that cannot say is reported as such
             out[cell.task] = f"unknown ({type(exc).__name__})"
@@ -61,7 +60,7 @@ def summarise_plan(planned: list, *, grid: dict, args, workers: int, local: bool
     from ..data.roots import data_root
     from ..runner.estimate import CONFIRM_HOURS, cost_source_phrase, estimate_plan, format_duration
     from ..runner.hardware import bf16_fallback_text, precision_here
-    from ..training.budgets import describe_budget, resolve_budget
+    from ..training.budgets import describe_budget
     from .plan_table import format_seeds, size_line
 
     all_cells = [p.cell for p in planned]
@@ -93,7 +92,7 @@ def summarise_plan(planned: list, *, grid: dict, args, workers: int, local: bool
     if grid.get("store"):
         lines.append(f"  store: {grid['store']}")
     device = plan_device(args)
-    precisions = sorted({resolve_budget(c.budget, c.train).precision for c in all_cells})
+    precisions = sorted({c.resolved_budget.precision for c in all_cells})
     if local:
         precisions = [p if precision_here(device, p) == p else f"{p} (runs fp32 here: no native bf16 kernels)"
                       for p in precisions]

@@ -155,13 +155,12 @@ def prepare_data(cells: list, *, data_root: str | None, progress: bool) -> None:
     user sees what is being prepared. Remote executors (Ray, Slurm) prepare data where the cells run.
     """
     from .. import registry
-    from ..runner.cell import data_request_for
-    from ..training.budgets import resolve_budget
+    from ..runner.data_request import data_request_for
 
     seen: set[tuple[str, str]] = set()
     for cell in cells:
         tspec = registry.tasks.get(cell.task)
-        budget = resolve_budget(cell.budget, cell.train)
+        budget = cell.resolved_budget
         request = data_request_for(tspec, budget, data_root)
         task = tspec.load(budget)
         ident = (tspec.domain, json.dumps(task.data_identity(request), sort_keys=True, default=str))

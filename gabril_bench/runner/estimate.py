@@ -259,14 +259,14 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
     """Compute seconds of ``cells`` (the ones to run) here; ``threads``: each cell's torch threads where
     its budget does not fix them (None: all cores). See the module docstring for the sources."""
     from .. import registry
-    from ..training.budgets import optim_for, resolve_budget
+    from ..training.budgets import optim_for
 
     costs = costs or Costs()
     total, notes, unknown = 0.0, [], 0
     memo: dict[tuple, float | None] = {}
     for cell in cells:
         tspec = registry.tasks.get(cell.task)
-        budget = resolve_budget(cell.budget, cell.train)
+        budget = cell.resolved_budget
         key = (cell.task, cell.budget, json.dumps(cell.train, sort_keys=True, default=str),
                json.dumps(cell.eval, sort_keys=True, default=str))
         if key not in memo:

@@ -20,12 +20,12 @@ import math
 import re
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from typing import Any
 
 from .. import registry
 from ..errors import ConfigError, GabrilBenchError
-from ..training.budgets import DOMAIN_OPTIM, get_budget, optim_for, resolve_budget
+from ..training.budgets import DOMAIN_OPTIM, Budget, get_budget, optim_for, resolve_budget
 
 #: The most seeds one run takes: a plan holds one row per cell, so a typo such as ``0-100000000`` must be
 #: refused before anything is expanded (split a larger study over several runs).
@@ -198,7 +198,11 @@ def budget_identity(budget: str, train: Mapping[str, Any] | None, domain: str | 
     Part of every cell's identity, so that changing a budget's definition gives new keys instead of silently
     reusing results made under the old one.
     """
-    resolved = resolve_budget(budget, train)
+    return resolved_budget_identity(resolve_budget(budget, train), domain)
+
+
+def resolved_budget_identity(resolved: Budget, domain: str | None) -> dict[str, Any]:
+    """:func:`budget_identity` of a budget already resolved (a :class:`Cell` resolves its own once)."""
     config = optim_for(domain, resolved) if domain in DOMAIN_OPTIM else None
     fields, optim = _as_dicts(resolved, config)
     return {"budget_resolved": dict(fields), "optim": dict(optim) if optim is not None else None}
@@ -300,10 +304,17 @@ class Cell:
                  "budget": self.budget, "eval": self.eval, "data": self.data}
         if self.train:  # only when set (an empty dict would change nothing else)
             ident["train"] = self.train
-        ident.update(budget_identity(self.budget, self.train, registry.tasks.get(self.task).domain))
+        ident.update(resolved_budget_identity(self.resolved_budget, registry.tasks.get(self.task).domain))
         return ident
 
-    @property
+    # Cached: a plan reads the key of thousands of cells several times each. Cells are frozen and their
+    # dicts are never changed after they are made (dataclasses.replace gives a new cell, with no cache).
+    @cached_property
+    def resolved_budget(self) -> Budget:
+        """The cell's budget with its ``train`` overrides applied, resolved once per cell."""
+        return resolve_budget(self.budget, self.train)
+
+    @cached_property
     def key(self) -> str:
         return short_hash(self.identity())
 
