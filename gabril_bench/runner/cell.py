@@ -27,14 +27,16 @@ from typing import TYPE_CHECKING, Any
 
 from .. import __version__, registry
 from ..atomic import atomic_write_bytes, clean_temp_files
+from ..cell_spec import CellSpec
 from ..errors import DamagedCellError, StoreError, StoreIOError
+from .cell_context import resolve_cell
 from .data_request import cell_budget, data_request_for  # noqa: F401 - re-exported: callers import them here
 from .episode_rows import episode_row  # noqa: F401 - re-exported: callers import it here
 from .grid import Cell, installed_version
 from .store import STATUS_DAMAGED, STATUS_DONE, STATUS_FAILED, STATUS_PENDING, STATUS_RUNNING, ResultStore
 
 if TYPE_CHECKING:
-    from ..training.budgets import Budget
+    from ..training.context import ResolvedCell
 
 #: Version of the spec.json layout: 2 records the method's distribution version.
 SPEC_VERSION = 2
@@ -56,10 +58,15 @@ def git_commit() -> str:
 
 
 def resolved_spec(cell: Cell, data_root: str | None) -> dict[str, Any]:
-    """Everything needed to run the cell again, plus provenance."""
+    """Everything needed to run the cell again, plus provenance: the spec.json document of ``cell``."""
+    return cell_spec(cell, data_root).to_json()
+
+
+def cell_spec(cell: Cell, data_root: str | None) -> CellSpec:
+    """The :class:`CellSpec` of ``cell``: its identity, key and label, and provenance (versions, commit)."""
     mspec = registry.methods.get(cell.method)
     tspec = registry.tasks.get(cell.task)
-    return {
+    doc = {
         **cell.identity(),
         "key": cell.key,
         "params_hash": cell.params_hash,
@@ -76,6 +83,7 @@ def resolved_spec(cell: Cell, data_root: str | None) -> dict[str, Any]:
         "git_commit": git_commit(),
         "python": platform.python_version(),
     }
+    return CellSpec(**doc, missing=frozenset() if "train" in doc else frozenset({"train"}))
 
 
 def _versions() -> dict[str, str]:
@@ -225,75 +233,65 @@ def _leave_pending(store: ResultStore, key: str) -> None:
 
 def execute_cell(spec: dict[str, Any], store: ResultStore, *, progress: bool = True,
                  device: str | None = None):
-    """Train and evaluate; returns (per-episode DataFrame, status extras)."""
+    """Train and evaluate the cell of ``spec`` (its spec.json document); returns (per-episode DataFrame,
+    status extras)."""
     from ..training.engine import torch_threads
 
-    budget = cell_budget(spec)
-    with torch_threads(budget.threads):  # a budget that fixes the threads gets them for training and evaluation
-        return _execute_cell(spec, store, budget, progress=progress, device=device)
+    cell = resolve_cell(spec, artefacts_dir=store.artefacts_dir)
+    with torch_threads(cell.budget.threads):  # a budget that fixes the threads gets them for training and evaluation
+        return _execute_cell(cell, store, progress=progress, device=device)
 
 
-def _execute_cell(spec: dict[str, Any], store: ResultStore, budget: Budget, *, progress: bool,
-                  device: str | None):
+def _execute_cell(cell: ResolvedCell, store: ResultStore, *, progress: bool, device: str | None):
     import pandas as pd
     import torch
 
     from ..errors import UnavailableError
     from ..method import Artefacts
     from ..pretrain.quality import cell_predictor_fields
-    from ..training.budgets import optim_for
-    from ..training.data import build_training_data
-    from ..training.engine import check_finite_weights, default_device, policy_fn, train_method
+    from ..training.engine import check_finite_weights, default_device, policy_fn, train_cell
     from ..training.precision import effective_precision
     from ..training.train_state import STATE_FILE
     from ..training.validation import finite_or_none
 
-    tspec = registry.tasks.get(spec["task"])
-    mspec = registry.methods.get(spec["method"])
-    task = tspec.load(budget)
+    budget, task = cell.budget, cell.task
     ok, reason = task.availability()
     if not ok:
         raise UnavailableError(reason)
-    info = task.info()
-    request = data_request_for(tspec, budget, spec.get("data_root"))
-    demo = task.load_demos(request, progress=progress)
-    data = build_training_data(demo, info, seed=int(spec["seed"]), gaze_fraction=request.gaze_fraction)
-    method_cls = mspec.load()
-    params = mspec.params.resolve(spec["params"])
-    needs = method_cls.requirements_for(params)
+    info = cell.info
+    demo = cell.demo(progress)
+    data = cell.training_data()
+    needs = cell.needs
     dev = torch.device(device) if device else default_device()
     artefacts = Artefacts()
     if needs.gaze_predictor or needs.vqvae:
         from ..pretrain.artefacts import build_artefacts
 
-        artefacts = build_artefacts(needs, task=task, tspec=tspec, demo=demo, info=info, budget=budget,
-                                    request=request, store=store, device=dev, progress=progress)
-    torch.manual_seed(int(spec["seed"]))
-    method = method_cls(params, info, artefacts)
-    cell_dir = store.cell_dir(spec["key"])
+        artefacts = build_artefacts(needs, task=task, tspec=cell.tspec, demo=demo, info=info, budget=budget,
+                                    request=cell.request, store=store, device=dev, progress=progress)
+    torch.manual_seed(cell.seed)
+    method = cell.method_cls(cell.params, info, artefacts)
+    cell_dir = store.cell_dir(cell.key)
     from .intermediate import intermediate_evaluator
 
     # Off unless the cell's eval asks for it ("every": N epochs); its rows go beside the final ones.
-    on_epoch = intermediate_evaluator(spec, task=task, tspec=tspec, demo=demo, method=method, device=dev,
-                                      cell_dir=cell_dir, epochs=budget.epochs,
+    on_epoch = intermediate_evaluator(cell, method=method, device=dev, cell_dir=cell_dir,
                                       fresh=not (cell_dir / STATE_FILE).exists(), progress=progress)
     # Per-epoch training state in the cell folder: a preempted, killed or requeued attempt resumes from it.
-    result = train_method(method, data, optim=optim_for(info.domain, budget), budget=budget,
-                          seed=int(spec["seed"]), device=dev, progress=progress,
-                          log_path=cell_dir / "train_log.csv", state_path=cell_dir / STATE_FILE,
-                          state_tag=spec["key"], precision=budget.precision, on_epoch=on_epoch)
+    result = train_cell(cell, method, data, folder=cell_dir, device=dev, progress=progress, on_epoch=on_epoch)
     check_finite_weights(method)
     # Human gaze is for training only: poison it before the policy plays, so a method that kept a reference to
     # its training data fails loudly here instead of reading gaze at test time.
     data.poison_gaze()
-    save_checkpoint(cell_dir / "policy.pt", method, spec)
+    doc = cell.spec.to_json()
+    save_checkpoint(cell_dir / "policy.pt", method, doc)
     policy = policy_fn(method, dev)
     policy.checkpoint_path = str(cell_dir / "policy.pt")  # for evaluators that run the policy out of process
-    episodes = task.evaluate(policy, episodes=int(spec["eval"]["episodes"]),
-                             seed=int(spec["seed"]), max_steps=int(spec["eval"]["max_steps"]), progress=progress)
+    episodes = task.evaluate(policy, episodes=int(cell.spec.eval["episodes"]),
+                             seed=cell.seed, max_steps=int(cell.spec.eval["max_steps"]), progress=progress)
     from ..report.degenerate import cell_flags
 
-    rows = [episode_row(spec, tspec, demo, ep) for ep in episodes]
+    rows = [episode_row(doc, cell.tspec, demo, ep) for ep in episodes]
     frame = pd.DataFrame(rows)
     extra = {"train_seconds": result.seconds, "updates": result.updates,
              "samples_per_second": result.samples_per_second, "final_losses": result.final_logs,

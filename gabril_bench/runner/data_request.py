@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from ..cell_spec import CellSpec
 from ..task import DataRequest
 from ..training.budgets import Budget, resolve_budget
 
@@ -20,6 +22,11 @@ def data_request_for(task_spec, budget: Budget, data_root: str | None) -> DataRe
     )
 
 
-def cell_budget(spec: dict[str, Any]) -> Budget:
-    """The spec's budget with its overrides (``train``) applied: the same resolution as the cell's identity."""
+def cell_budget(spec: CellSpec | Mapping[str, Any]) -> Budget:
+    """The spec's budget with its overrides (``train``) applied: the same resolution as the cell's identity.
+
+    A cell run resolves it once, in :func:`~gabril_bench.runner.cell_context.resolve_cell`; this takes a
+    :class:`CellSpec` or its JSON document (scripts and tools read spec.json files)."""
+    if isinstance(spec, CellSpec):
+        return resolve_budget(spec.budget, spec.train)
     return resolve_budget(spec["budget"], spec.get("train"))

@@ -16,24 +16,28 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from ..cell_spec import CellSpec
+    from ..training.context import ResolvedCell
 
 INTERMEDIATE_FILE = "intermediate_episodes.csv"
 
 
-def eval_every(spec: dict[str, Any]) -> int | None:
+def eval_every(spec: CellSpec) -> int | None:
     """The cell's intermediate-evaluation interval in epochs, or None (the default: final checkpoint only)."""
-    every = (spec.get("eval") or {}).get("every")
+    every = (spec.eval or {}).get("every")
     return int(every) if every else None
 
 
-def intermediate_evaluator(spec: dict[str, Any], *, task: Any, tspec: Any, demo: Any, method: Any, device: Any,
-                           cell_dir: Path, epochs: int, fresh: bool, progress: bool = False
-                           ) -> Callable[[int, dict[str, float]], None] | None:
+def intermediate_evaluator(cell: ResolvedCell, *, method: Any, device: Any, cell_dir: Path, fresh: bool,
+                           progress: bool = False) -> Callable[[int, dict[str, float]], None] | None:
     """The ``on_epoch`` callback of :func:`~gabril_bench.training.engine.train_method` for this cell, or None.
 
     ``fresh`` (no training state to resume from) removes rows an earlier attempt left behind."""
-    every = eval_every(spec)
+    every = eval_every(cell.spec)
+    epochs = cell.budget.epochs
     path = Path(cell_dir) / INTERMEDIATE_FILE
     if fresh and path.exists():
         path.unlink()
@@ -52,15 +56,16 @@ def intermediate_evaluator(spec: dict[str, Any], *, task: Any, tspec: Any, demo:
         cpu_state = torch.get_rng_state()
         cuda_state = torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None
         try:
-            episodes = task.evaluate(policy_fn(method, device), episodes=int(spec["eval"]["episodes"]),
-                                     seed=int(spec["seed"]), max_steps=int(spec["eval"]["max_steps"]),
-                                     progress=progress)
+            episodes = cell.task.evaluate(policy_fn(method, device), episodes=int(cell.spec.eval["episodes"]),
+                                          seed=cell.seed, max_steps=int(cell.spec.eval["max_steps"]),
+                                          progress=progress)
         finally:
             method.train()
             torch.set_rng_state(cpu_state)
             if cuda_state is not None:
                 torch.cuda.set_rng_state_all(cuda_state)
-        rows = pd.DataFrame([{**episode_row(spec, tspec, demo, ep), "epoch": epoch} for ep in episodes])
+        doc, demo = cell.spec.to_json(), cell.demo()
+        rows = pd.DataFrame([{**episode_row(doc, cell.tspec, demo, ep), "epoch": epoch} for ep in episodes])
         old = read_intermediate(cell_dir)
         if not old.empty:
             rows = pd.concat([old[old["epoch"] != epoch], rows], ignore_index=True)

@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -23,6 +24,9 @@ from ..method import Batch, Method
 from .budgets import Budget, OptimConfig
 from .data import TrainingData
 from .precision import PRECISIONS, autocast_for, use_channels_last  # noqa: F401 - re-exported
+
+if TYPE_CHECKING:
+    from .context import ResolvedCell
 
 
 class NonFiniteLossError(RuntimeError):
@@ -300,6 +304,18 @@ def train_method(method: Method, data: TrainingData, *, optim: OptimConfig, budg
     method.eval()
     return TrainResult(budget.epochs, updates, seconds, samples / max(seconds, 1e-9), logs,
                        resumed_from_epoch=start_epoch, validation=val, validation_seconds=val_seconds)
+
+
+def train_cell(cell: ResolvedCell, method: Method, data: TrainingData, *, folder: Path,
+               device: torch.device | None = None, progress: bool = True,
+               on_epoch: Callable[[int, dict[str, float]], None] | None = None) -> TrainResult:
+    """:func:`train_method` as a cell trains: its optimiser, budget, precision and seed, the per-epoch log
+    (``train_log.csv``) and the resumable training state in the cell's ``folder``, tagged with its key."""
+    from .train_state import STATE_FILE
+
+    return train_method(method, data, optim=cell.optim, budget=cell.budget, seed=cell.seed, device=device,
+                        progress=progress, log_path=folder / "train_log.csv", state_path=folder / STATE_FILE,
+                        state_tag=cell.key, precision=cell.budget.precision, on_epoch=on_epoch)
 
 
 def policy_fn(method: Method, device: torch.device | None = None):
