@@ -1,5 +1,6 @@
 """``gabril-bench report [STORE]``: per-game scores and ABC (markdown, CSV, LaTeX), optionally beside the paper's;
-``--metrics validation``: the held-out validation table instead."""
+``--metrics validation``: the held-out validation table instead; ``--metrics without-digit`` /
+``digit-attention``: what the confounded cells' policies do without the digit, and where they look."""
 
 from __future__ import annotations
 
@@ -28,9 +29,23 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "human-normalised) with stratified bootstrap intervals, and P(improvement over BC)")
     p.add_argument("--bootstrap-reps", type=positive_int, default=2000, help="bootstrap resamples for --stats (2000)")
     p.add_argument("--bootstrap-seed", type=nonnegative_int, default=0, help="bootstrap generator seed for --stats (0)")
-    p.add_argument("--metrics", choices=["scores", "validation"], default="scores",
+    p.add_argument("--metrics", choices=["scores", "validation", "without-digit", "digit-attention"],
+                   default="scores",
                    help="scores: the paper's score/ABC tables (default); validation: per task x method, the "
-                        "final held-out accuracy, cross-entropy, majority baseline and gaze alignment")
+                        "final held-out accuracy, cross-entropy, majority baseline and gaze alignment; "
+                        "without-digit: the confounded cells' policies evaluated in the normal env (no digit); "
+                        "digit-attention: their attention share inside --region and correlation with gaze")
+    p.add_argument("--episodes", type=positive_int, default=None,
+                   help="without-digit: evaluation episodes per seed (default: each cell's own)")
+    p.add_argument("--max-steps", type=positive_int, default=None,
+                   help="without-digit: agent-step cap per episode (default: each cell's own)")
+    p.add_argument("--frames", type=positive_int, default=64,
+                   help="digit-attention: demonstration frames per cell (64)")
+    p.add_argument("--region", default=None, metavar="ROW0:ROW1,COL0:COL1",
+                   help="digit-attention: half-open pixel ranges of the 84x84 frame (default: the box the "
+                        "confounder draws its digits in, with a margin; the report names it)")
+    p.add_argument("--games", default=None, metavar="G1,G2",
+                   help="without-digit, digit-attention: only these games (default: every confounded game)")
     p.add_argument("--plots", default=None, metavar="DIR",
                    help="write figures (PNG and PDF) into DIR: per-game scores, aggregate intervals, "
                         "performance profiles, scaling curves, driving scores")
@@ -309,6 +324,8 @@ def run(args: argparse.Namespace) -> int:
     store = existing_store(args.store)
     if getattr(args, "metrics", "scores") == "validation":
         return run_validation_report(store, args)
+    if getattr(args, "metrics", "scores") in ("without-digit", "digit-attention"):
+        return run_confounded_report(store, args)
     fmt = "json" if getattr(args, "json", False) else args.format
     opts = {"compare_paper": args.compare_paper, "allow_incomplete": args.allow_incomplete,
             "stats": getattr(args, "stats", False), "bootstrap_reps": getattr(args, "bootstrap_reps", 2000),
@@ -346,4 +363,31 @@ def run_validation_report(store, args: argparse.Namespace) -> int:
         for fmt, ext in (("markdown", "md"), ("csv", "csv"), ("latex", "tex")):
             (out / f"validation.{ext}").write_text(render_validation(store, fmt=fmt))
         print(f"wrote {out}/validation.md, validation.csv, validation.tex")
+    return 0
+
+
+def run_confounded_report(store, args: argparse.Namespace) -> int:
+    """``--metrics without-digit`` / ``digit-attention``: measured once, printed in ``--format`` (or ``--json``),
+    and with ``--out`` written as <metric>.md/.csv/.tex/.json."""
+    from ..report.region_attention import parse_region
+
+    games = {g.strip() for g in args.games.split(",") if g.strip()} if getattr(args, "games", None) else None
+    if args.metrics == "without-digit":
+        from ..report.cross_eval import render_without_digit as render
+        from ..report.cross_eval import without_digit_table
+
+        table = without_digit_table(store, episodes=args.episodes, max_steps=args.max_steps, games=games)
+    else:
+        from ..report.region_attention import region_attention_table
+        from ..report.region_attention import render_region_attention as render
+
+        region = parse_region(args.region)  # a bad region is refused before any policy is loaded
+        table = region_attention_table(store, frames=args.frames, region=region, games=games)
+    print(render(table, fmt="json" if getattr(args, "json", False) else args.format))
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        for fmt, ext in (("markdown", "md"), ("csv", "csv"), ("latex", "tex"), ("json", "json")):
+            (out / f"{args.metrics}.{ext}").write_text(render(table, fmt=fmt))
+        print(f"wrote {out}/{args.metrics}.md, .csv, .tex, .json")
     return 0
