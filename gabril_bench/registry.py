@@ -109,9 +109,9 @@ class TaskSpec:
     """Light description of a task (one environment + data + evaluation protocol).
 
     ``factory`` is ``"module:Class"``, a task class (see :class:`gabril_bench.task.Task`; subclass
-    :class:`gabril_bench.task.TaskBase` for the optional hooks' defaults): calling it with ``(spec)`` returns a
-    task object, and its ``eval_rows`` is asked before any is built. ``options`` holds the task's identity parameters
-    (for example ``{"game": "Breakout", "variant": "confounded"}``).
+    :class:`gabril_bench.task.TaskBase` for the optional hooks' defaults): calling it with ``(spec)``
+    returns a task object, and its ``eval_rows`` is asked before any is built. ``options`` holds the task's
+    identity parameters (for example ``{"game": "Breakout", "variant": "confounded"}``).
     ``requires`` names external needs such as ``"carla-server"``.
     """
 
@@ -134,8 +134,9 @@ class TaskSpec:
         missing = missing_hooks(task)
         if missing:
             raise RegistryError(
-                f"task {self.name}: {self.factory} built a {type(task).__name__} without {', '.join(missing)}; "
-                "subclass gabril_bench.task.TaskBase (it has the optional hooks' defaults) or define them")
+                f"task {self.name}: {self.factory} built a {type(task).__name__} without "
+                f"{', '.join(missing)}; subclass gabril_bench.task.TaskBase (it has the optional hooks' "
+                "defaults) or define them")
         if budget is not None:
             task = task.for_budget(str(getattr(budget, "name", budget)))
         return task

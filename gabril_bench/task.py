@@ -100,7 +100,7 @@ class Task(Protocol):
         """Run ``episodes`` evaluation episodes with per-episode seeds ``seed + 1000*e``."""
 
     def for_budget(self, budget: str) -> Task:
-        """The task configured for compute budget ``budget`` (e.g. the embedded driving task's frame resolution).
+        """The task configured for compute budget ``budget`` (e.g. the embedded driving task's frames).
 
         ``TaskSpec.load(budget)`` calls it, and every runner path loads tasks that way, so info(), data and
         evaluation agree. Default: the task itself."""
@@ -109,8 +109,8 @@ class Task(Protocol):
     def eval_rows(cls, spec: Any, episodes: int) -> int:
         """Result rows of a grid cell of ``spec`` whose budget asks for ``episodes`` evaluation episodes.
 
-        Called on the factory class, before any task object is built. A task that evaluates one model on several
-        splits runs ``episodes`` per split (the driving protocol tasks). Default: ``episodes``."""
+        Called on the factory class, before any task object is built. A task that evaluates one model on
+        several splits runs ``episodes`` per split (the driving protocol tasks). Default: ``episodes``."""
 
     def cost_hint(self, request: DataRequest) -> CostHint | None:
         """What the plan's cost estimate needs beyond :meth:`data_identity` and :meth:`info`. Default: None

@@ -49,7 +49,7 @@ TASKS = [
         factory="gabril_bench_tasks.driving.task:EmbeddedDrivingTask",
         domain="driving",
         options={"scenario": scenario, "split": split, "backend": "embedded"},
-        # no `requires`: gabril_bench.requirements knows only "carla-server"; availability() checks highway-env
+        # no `requires`: highway-env is checked by availability(), not by a registered requirement checker
         tags=("driving", "embedded", split, scenario),
     )
     for split in SPLITS
