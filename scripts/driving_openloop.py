@@ -31,8 +31,8 @@ from gabril_bench_tasks.driving.embedded.resolution import downscale
 from gabril_bench import registry
 from gabril_bench.runner.data_request import cell_budget, data_request_for
 from gabril_bench.runner.grid import parse_seeds
+from gabril_bench.runner.restore import load_policy
 from gabril_bench.runner.store import ResultStore
-from gabril_bench.training.checkpoint import load_policy
 from gabril_bench.training.data import stack_indices
 
 

@@ -32,10 +32,11 @@ from ..errors import ConfigError
 # The attention-vs-gaze measures live in gaze.alignment (the validation metrics use them without this module).
 from ..gaze.alignment import DEFAULT_SIGMA, EPS, alignment, smooth_attention  # noqa: F401
 
-# Rebuilding a cell's method from its policy.pt (with its artefacts) lives in training.checkpoint, which never
+# Rebuilding a cell's method from its policy.pt (with its artefacts) lives in runner.restore, which never
 # imports this module back; the names stay importable from here.
-from ..training.checkpoint import LoadedPolicy, load_demo_for_spec, read_checkpoint  # noqa: F401
-from ..training.checkpoint import restore_policy as load_policy
+from ..runner.cell_context import resolve_cell  # noqa: F401
+from ..runner.restore import restore_policy as load_policy
+from ..training.checkpoint import LoadedPolicy, read_checkpoint  # noqa: F401
 
 if TYPE_CHECKING:
     pass
@@ -91,13 +92,14 @@ def find_bc_cell(store_root: str | Path, spec: dict) -> Path | None:
 
 # ------------------------------------------------------------------------------------------ frames
 def demo_frames(spec: dict, bundle, n: int) -> tuple[np.ndarray, np.ndarray | None, list[int]]:
-    """(obs uint8 (N,k,H,W), gaze masks float (N,H,W), sample ids): held-out samples with valid gaze first."""
+    """(obs uint8 (N,k,H,W), gaze masks float (N,H,W), sample ids): held-out samples with valid gaze first.
+
+    ``bundle``: the cell's :class:`~gabril_bench.training.context.ResolvedCell` (its task info and demos)."""
     import torch
 
     from ..training.data import build_training_data
 
-    _, _, info, request, demo = bundle
-    data = build_training_data(demo, info, seed=int(spec["seed"]), gaze_fraction=1.0)
+    data = build_training_data(bundle.demo(), bundle.info, seed=int(spec["seed"]), gaze_fraction=1.0)
     current = data.stack_index[:, -1].numpy()
     has_gaze = np.asarray(data.frame_gaze_valid)[current]
     pools = [data.val_idx.numpy(), data.train_idx.numpy()]
@@ -207,10 +209,11 @@ def explain(ref: str, *, out_dir: str | Path, frames: int = 8, store_root: str |
         raise ConfigError(f"--out {out_dir} is a file; pass a folder for the frames and summaries")
     path = resolve_checkpoint(ref, store_root)
     spec = read_checkpoint(path).spec
-    bundle = load_demo_for_spec(spec)
     if store_root is None and path.parent.parent.name == "cells":
         store_root = path.parent.parent.parent
-    policy = load_policy(path, store_root, device, demo_bundle=bundle)
+    bundle = resolve_cell(spec)
+    bundle.demo()  # loaded first, as the policies and the frames share it
+    policy = load_policy(path, store_root, device, demo_from=bundle)
     policies = [policy]
     notes = list(policy.notes)
     bc_path = None
@@ -223,7 +226,7 @@ def explain(ref: str, *, out_dir: str | Path, frames: int = 8, store_root: str |
     if bc_path is not None:
         bc_spec = read_checkpoint(bc_path).spec
         same = bc_spec["task"] == spec["task"] and bc_spec.get("data") == spec.get("data")
-        bc = load_policy(bc_path, store_root, device, demo_bundle=bundle if same else None)
+        bc = load_policy(bc_path, store_root, device, demo_from=bundle if same else None)
         bc.label = "BC" if bc_spec["method"] == "bc" else bc.label
         if bc.label == policy.label:
             bc.label += " (compare)"

@@ -1,17 +1,20 @@
-"""Load a cell's ``policy.pt``: the method rebuilt from its spec (with the store's artefacts), or a batched policy.
+"""A cell's ``policy.pt`` read back, and its method rebuilt for the cell's resolved context.
 
-Used by the CARLA agent adapter, ``gabril-bench explain`` and tools. Nothing here imports the report package.
+:func:`read_checkpoint` checks the file and names its method; :func:`restore_method` builds the method for a
+:class:`~gabril_bench.training.context.ResolvedCell` (made by the runner, with the pretrained artefacts it
+loaded) and loads the weights. Loading a checkpoint from its path, with the store's artefacts, is
+:mod:`gabril_bench.runner.restore`. Nothing here imports the runner, the pretraining or the report package.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from ..errors import ConfigError
+if TYPE_CHECKING:
+    from ..method import Artefacts
+    from .context import ResolvedCell
 
 
 @dataclass
@@ -69,39 +72,6 @@ def load_weights(method: Any, path: str | Path, state_dict: dict, *, strict: boo
     return (list(result.missing_keys), list(result.unexpected_keys)) if result is not None else ([], [])
 
 
-def load_method(path: str | Path, *, store_root: str | Path | None = None, device: str = "cpu"):
-    """Rebuild the method saved in ``path`` (``{"state_dict", "spec"}``) and load its weights."""
-    from .. import registry
-
-    path = Path(path)
-    ckpt = read_checkpoint(path)
-    cls, params, spec = ckpt.method_cls, ckpt.params, ckpt.spec
-    needs = cls.requirements_for(params)
-    if needs.gaze_predictor or needs.vqvae:
-        # Artefact-dependent methods need the task's data to find their artefacts: the explain loader does that.
-        return restore_policy(path, store_root=store_root, device=device).method
-    from ..runner.data_request import cell_budget
-
-    info = registry.tasks.get(spec["task"]).load(cell_budget(spec)).info()
-    method = cls(params, info)
-    load_weights(method, path, ckpt.state_dict)
-    return method.to(device).eval()
-
-
-def load_policy(path: str | Path, *, store_root: str | Path | None = None, device: str = "cpu"):
-    """A numpy policy ``uint8 (B, k, H, W) -> actions`` for the checkpoint at ``path``."""
-    from .engine import policy_fn
-
-    method = load_method(path, store_root=store_root, device=device)
-    act = policy_fn(method)
-
-    def policy(obs: np.ndarray) -> np.ndarray:
-        return act(obs)
-
-    policy.checkpoint_path = str(path)
-    return policy
-
-
 @dataclass
 class LoadedPolicy:
     method: Any
@@ -111,76 +81,18 @@ class LoadedPolicy:
     notes: list[str] = field(default_factory=list)
 
 
-def load_artefacts(needs, spec: dict, tspec, task, info, demo, request, store_root: Path | None, device):
-    """The pretrained artefacts the method declares, from the store; never trains."""
+def restore_method(cell: ResolvedCell, ckpt: Checkpoint, path: str | Path, *, artefacts: Artefacts | None = None,
+                   device: str = "cpu") -> LoadedPolicy:
+    """The method of checkpoint ``ckpt`` (read from ``path``) built for its resolved ``cell`` with ``artefacts``,
+    its weights loaded; weights that do not fit are kept out and named in the result's ``notes``."""
     from ..method import Artefacts
 
-    out = Artefacts()
-    if not (needs.gaze_predictor or needs.vqvae):
-        return out
-    try:
-        from ..pretrain.artefacts import GAZE_PREDICTOR, VQVAE, artefact_identity, artefact_key, load_model
-    except ImportError:
-        raise ConfigError(f"method {spec['method']} needs a pretrained gaze predictor/VQ-VAE, and this build has "
-                          "no gabril_bench.pretrain to load it with") from None
-    from ..runner.data_request import cell_budget
-    from ..runner.store import ResultStore
-
-    if store_root is None:
-        raise ConfigError(f"method {spec['method']} needs its pretrained artefacts: pass --store STORE (the store "
-                          "the cell ran in, whose artefacts/ folder holds them)")
-    store = ResultStore(store_root)
-    budget = cell_budget(spec)  # with the cell's overrides, as it was trained
-    for kind, wanted in ((GAZE_PREDICTOR, needs.gaze_predictor), (VQVAE, needs.vqvae)):
-        if not wanted:
-            continue
-        fields = artefact_identity(kind, task=task, tspec=tspec, demo=demo, info=info, budget=budget, request=request)
-        path = Path(store.artefacts_dir) / kind / artefact_key(fields) / "model.pt"
-        if not path.is_file():
-            raise ConfigError(f"method {spec['method']} needs the {kind} artefact {path.parent.name}, which is not in "
-                              f"{store.artefacts_dir}/{kind}/. Rerun the cell in this store "
-                              f"(`gabril-bench run-cell {store_root} {spec['key']}`) to build it, or copy the "
-                              "artefacts/ folder from the machine that trained it.")
-        model = load_model(path, device)
-        if kind == GAZE_PREDICTOR:
-            out.gaze_predictor = model
-        else:
-            out.vqvae = model
-    return out
-
-
-def load_demo_for_spec(spec: dict, progress: bool = False):
-    """(task spec, task, info, request, demo) of a cell spec, as the runner built them."""
-    from .. import registry
-    from ..runner.data_request import cell_budget, data_request_for
-
-    tspec = registry.tasks.get(spec["task"])
-    budget = cell_budget(spec)
-    task = tspec.load(budget)
-    info = task.info()
-    request = data_request_for(tspec, budget, spec.get("data_root"))
-    demo = task.load_demos(request, progress=progress)
-    return tspec, task, info, request, demo
-
-
-def restore_policy(path: Path, store_root: str | Path | None = None, device: str = "cpu", demo_bundle=None
-                   ) -> LoadedPolicy:
-    """Rebuild the method of a ``policy.pt`` from its spec (with its store's artefacts) and load its weights."""
-    path = Path(path)
-    ckpt = read_checkpoint(path)
-    spec, cls, params = ckpt.spec, ckpt.method_cls, ckpt.params
-    bundle = demo_bundle or load_demo_for_spec(spec)
-    tspec, task, info, request, demo = bundle
-    needs = cls.requirements_for(params)
-    if store_root is None and path.parent.parent.name == "cells":
-        store_root = path.parent.parent.parent  # <store>/cells/<key>/policy.pt
-    artefacts = load_artefacts(needs, spec, tspec, task, info, demo, request,
-                                Path(store_root) if store_root else None, device)
-    method = cls(params, info, artefacts)
+    method = ckpt.method_cls(ckpt.params, cell.info, artefacts if artefacts is not None else Artefacts())
     notes = []
     missing, unexpected = load_weights(method, path, ckpt.state_dict, strict=False)
     if missing or unexpected:
         notes.append(f"state dict mismatch: missing {list(missing)[:5]}, unexpected {list(unexpected)[:5]}")
     method.to(device).eval()
-    label = spec.get("label", spec["method"]).split(" / ")[1] if " / " in spec.get("label", "") else spec["method"]
-    return LoadedPolicy(method, spec, path, label, notes)
+    text = cell.spec.label or ""  # "<task> / <method[params]> / seed <n>": the middle names the policy
+    label = text.split(" / ")[1] if " / " in text else cell.spec.method
+    return LoadedPolicy(method, ckpt.spec, Path(path), label, notes)

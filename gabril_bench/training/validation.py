@@ -21,7 +21,7 @@ training precision, batches of :data:`VAL_BATCH`, the global RNGs untouched) and
 
 A metric that cannot be computed is NaN (no held-out sample, no held-out frame with gaze, a method without
 an attention map, or without a ``forward`` for the cross-entropy).
-:func:`~gabril_bench.training.heldout.heldout_metrics` recomputes the same numbers from a saved ``policy.pt``.
+:func:`~gabril_bench.runner.restore.heldout_metrics` recomputes the same numbers from a saved ``policy.pt``.
 
 The policy runs as in training, in eval mode: methods whose features take the per-sample tensors their
 ``prepare`` computed (AGIL, GMD, ViSaRL, GMD + GABRIL: the frozen gaze predictor's masks, stored float16)

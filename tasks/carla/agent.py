@@ -30,7 +30,7 @@ appear to intend) counts each tick once: ticks 1-9 are no-ops and the agent give
 conf file disables giving up.
 
 Conf file (YAML; ``--agent-config``): ``checkpoint`` (path handed to the policy loader) plus the fields of
-:class:`AgentOptions`. The policy loader is ``gabril_bench.training.checkpoint:load_policy`` unless the
+:class:`AgentOptions`. The policy loader is ``gabril_bench.runner.restore:load_policy`` unless the
 conf names another ``loader: "module:function"``; it is called as ``loader(checkpoint, **policy_options)``
 and must return a callable ``np.ndarray (1, k, H, W) uint8 -> 7 floats``.
 """
@@ -48,7 +48,7 @@ import numpy as np
 
 from gabril_bench.errors import ConfigError  # absolute: the evaluator imports this file as a top-level module
 
-DEFAULT_LOADER = "gabril_bench.training.checkpoint:load_policy"
+DEFAULT_LOADER = "gabril_bench.runner.restore:load_policy"
 BRAKE_MODES = ("faithful", "continuous")
 STEP_COUNTINGS = ("official_double", "single")
 #: The official agent's counting (two steps per tick); the launcher writes it into every agent conf.

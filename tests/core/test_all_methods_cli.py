@@ -7,9 +7,9 @@ import math
 import pytest
 
 from gabril_bench.cli.main import main
+from gabril_bench.runner.restore import heldout_metrics
 from gabril_bench.runner.store import ResultStore
 from gabril_bench.testing.datasets import write_random_play_dataset
-from gabril_bench.training.heldout import heldout_metrics
 from gabril_bench.training.validation import validation_keys
 
 PAPER_COLUMNS = ["BC", "ViSaRL", "AGIL", "Contrastive", "CGL", "GRIL", "GABRIL", "GMD", "GMD + GABRIL", "OREO",
