@@ -14,8 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 #: Installed package name -> its source folder (pyproject.toml's package-dir).
 PACKAGES = {"gabril_bench": ROOT / "gabril_bench", "gabril_bench_methods": ROOT / "methods",
             "gabril_bench_tasks": ROOT / "tasks"}
-#: Folders whose files import the packages (scripts/ and tests/ import them absolutely).
-SOURCES = (*PACKAGES.values(), ROOT / "scripts", ROOT / "tests")
+#: Folders whose files import the packages (scripts/, experiments/ and tests/ import them absolutely).
+SOURCES = (*PACKAGES.values(), ROOT / "scripts", ROOT / "experiments", ROOT / "tests")
 
 
 def _package_of(path: Path) -> str | None:

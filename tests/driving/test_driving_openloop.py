@@ -1,4 +1,5 @@
-"""``scripts/driving_openloop.py``: the open-loop comparison of a policy's raw outputs with the expert's labels."""
+"""``experiments/driving/driving_openloop.py``: the open-loop comparison of a policy's raw outputs with the
+expert's labels."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ pytest.importorskip("highway_env")
 
 @pytest.fixture(scope="module")
 def openloop():
-    return load_script("driving_openloop")
+    return load_script("experiments/driving/driving_openloop.py")
 
 
 def _controls(rows):

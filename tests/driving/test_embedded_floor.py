@@ -1,7 +1,7 @@
 """The trivial-policy floor of the embedded driving backend: blind policies score low, the expert high.
 
 The default test drives every scenario (seen and unseen) with a few blind policies at 2 runs each; the slow one
-runs the committed table's policies (``scripts/driving_floor.py``) at its 8 runs.
+runs the committed table's policies (``experiments/driving/driving_floor.py``) at its 8 runs.
 """
 
 from __future__ import annotations

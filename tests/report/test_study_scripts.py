@@ -7,13 +7,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-SCRIPTS = Path(__file__).parents[2] / "scripts"
+STUDY = Path(__file__).parents[2] / "experiments" / "phenomenon"
 
 
 def _script(name: str, *args: str, data: Path) -> str:
     import os
 
-    out = subprocess.run([sys.executable, str(SCRIPTS / name), *args], capture_output=True, text=True,
+    out = subprocess.run([sys.executable, str(STUDY / name), *args], capture_output=True, text=True,
                          env=dict(os.environ, GABRIL_BENCH_DATA=str(data)), timeout=600)
     assert out.returncode == 0, out.stderr
     return out.stdout

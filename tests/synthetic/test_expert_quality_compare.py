@@ -1,4 +1,5 @@
-"""``scripts/expert_quality_compare.py``: which games a planner variant plays worse than the reference."""
+"""``experiments/synthetic_data/expert_quality_compare.py``: which games a planner variant plays worse than the
+reference."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "expert_quality_compare.py"
+SCRIPT = Path(__file__).resolve().parents[2] / "experiments" / "synthetic_data" / "expert_quality_compare.py"
 
 
 def _write(path: Path, returns: dict[str, list[float]]) -> None:

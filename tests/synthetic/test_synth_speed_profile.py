@@ -1,4 +1,5 @@
-"""``scripts/synth_speed.py --profile``: the emulator-call timing that splits the generator's CPU time."""
+"""``experiments/synthetic_data/synth_speed.py --profile``: the emulator-call timing that splits the generator's
+CPU time."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from _script_loader import load_script
 
 @pytest.fixture(scope="module")
 def synth_speed():
-    return load_script("synth_speed")
+    return load_script("experiments/synthetic_data/synth_speed.py")
 
 
 class _FakeALE:

@@ -6,7 +6,7 @@ Per game, :func:`synthesize_game` writes ``<out_dir>/<Game>/num_episodes_<N>_fs4
 * ``<file>.meta.json``: the sidecar the reader merges into ``DemoSet.meta`` (``"source": "synthetic"``, the
   generator's name and version, seeds, settings, per-episode returns, speed);
 * ``<file>.gaze-aux.npz``: per-step diagnostics of the gaze model (controllable-object centroid, fixation id,
-  fixation kind), used by ``scripts/gaze_relevance.py``. Loaders ignore it.
+  fixation kind), used by ``experiments/synthetic_data/gaze_relevance.py``. Loaders ignore it.
 
 Recording protocol: the env is :func:`gabril_bench.envs.atari.make_atari_env` (``<Game>NoFrameskip-v4``,
 sticky 0.25 per raw frame drawn from the env's RNG, max-and-skip 4, 84x84 INTER_AREA grey, Breakout fire-reset).

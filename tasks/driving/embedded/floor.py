@@ -3,8 +3,8 @@
 A scenario can only tell methods apart if driving it well needs the frames. This module drives every
 scenario with the expert and with *blind* policies (their controls depend only on the step index and their own
 random generator, never on the observation), all on the evaluation seeds (400, 401, ...), and scores them with
-the task's driving score. ``scripts/driving_floor.py`` prints the table kept in ``docs/driving.md``, and
-``tests/driving/test_embedded_floor.py`` checks the floor (blind <= :data:`FLOOR_MAX`, expert >=
+the task's driving score. ``experiments/driving/driving_floor.py`` prints the table kept in ``docs/driving.md``,
+and ``tests/driving/test_embedded_floor.py`` checks the floor (blind <= :data:`FLOOR_MAX`, expert >=
 :data:`EXPERT_MIN`) at a few runs.
 
 Blind policies are simulated without rendering (frames do not change the dynamics), so the table is cheap.
@@ -127,7 +127,7 @@ def default_policies() -> list[FloorPolicy]:
 
 
 def sweep_policies() -> list[FloorPolicy]:
-    """A wider sweep of blind policies around the table's (``scripts/driving_floor.py --sweep``): creeps from
+    """A wider sweep of blind policies around the table's (``experiments/driving/driving_floor.py --sweep``): creeps from
     0.05 to 0.4, throttle pulses of other duty cycles and strengths, blind halts at other times and lengths, waits
     followed by other throttles, slight constant steers. It found what the table's rows missed: on the first
     seen intersection a creep at throttle 0.1 scored 43.1 and a 5 s wait followed by throttle 0.4 38.3 (8 runs)."""

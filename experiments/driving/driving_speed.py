@@ -1,7 +1,7 @@
 """Steps per second of the embedded driving backend: the simulator alone, rendered, and whole evaluations.
 
-    python scripts/driving_speed.py --steps 150          # per scenario: simulator / rendered / confounded
-    python scripts/driving_speed.py --eval               # evaluation: raw simulator, one process, all cores
+    python experiments/driving/driving_speed.py --steps 150          # per scenario: simulator / rendered / confounded
+    python experiments/driving/driving_speed.py --eval               # evaluation: raw simulator, one process, all cores
 
 Per scenario (``--steps``, the default): every scenario (seen and unseen) is stepped ``--steps`` times with a
 fixed throttle-0.3 control (a run that ends early is reset with the next seed), once without rendering
@@ -75,7 +75,8 @@ def per_scenario(steps: int) -> None:
     """The per-scenario table (simulator only / rendered / confounded rendered / one frame alone)."""
     from gabril_bench_tasks.driving.embedded.scenarios import scenarios
 
-    print(f"<!-- python scripts/driving_speed.py --steps {steps}; load average {os.getloadavg()[0]:.2f} -->")
+    print(f"<!-- python experiments/driving/driving_speed.py --steps {steps}; "
+          f"load average {os.getloadavg()[0]:.2f} -->")
     print("| scenario | simulator only (steps/s) | with rendering (steps/s) | confounded rendering (steps/s) | "
           "rendering alone (ms/frame) |")
     print("|---|---|---|---|---|")
@@ -178,7 +179,7 @@ def evaluation(max_steps: int, processes: int) -> None:
 
     cores = os.cpu_count() or 1
     load0 = os.getloadavg()[0]
-    print(f"<!-- python scripts/driving_speed.py --eval --eval-steps {max_steps} --processes {processes}; "
+    print(f"<!-- python experiments/driving/driving_speed.py --eval --eval-steps {max_steps} --processes {processes}; "
           f"{cores} cores; load average {load0:.2f} at the start -->")
     if load0 > cores / 2:
         print(f"<!-- warning: load average {load0:.2f} above half the cores: other work shares the machine -->")

@@ -1,6 +1,6 @@
 """Summarise a phenomenon-study store: does the confounder hurt BC, and does GABRIL help?
 
-Usage: ``python scripts/phenomenon_table.py STORE [--random-episodes N]``
+Usage: ``python experiments/phenomenon/phenomenon_table.py STORE [--random-episodes N]``
 
 Per game, for BC on the normal variant, BC on the confounded variant and GABRIL on the confounded variant:
 mean over training seeds of the per-seed mean return, the standard deviation over seeds and every seed's

@@ -3,7 +3,7 @@
 # budget, on two local workers: BC on five games' normal variant, BC and GABRIL (human-mask target, as when the
 # study was made; lambda 10 and 100) on three
 # games' confounded variant, three training seeds each (42 cells, about an hour on 2 cores).
-#   bash scripts/run_phenomenon.sh [STORE]
+#   bash experiments/phenomenon/run_phenomenon.sh [STORE]
 set -euo pipefail
 STORE="${1:-results/phenomenon}"
 gabril-bench run --methods bc --tasks MsPacman-normal-v0,Qbert-normal-v0,DemonAttack-normal-v0,Breakout-normal-v0,Seaquest-normal-v0 \

@@ -1,7 +1,7 @@
 """Open-loop check of trained embedded-driving cells: their outputs against the expert's labels, on the cell's own
 training demonstrations and on expert runs of held-out seeds.
 
-Usage: ``python scripts/driving_openloop.py STORE [--data-root D] [--seeds 230-233] [--cells KEY,...]``
+Usage: ``python experiments/driving/driving_openloop.py STORE [--data-root D] [--seeds 230-233] [--cells KEY,...]``
 
 Closed-loop driving scores say *that* a policy fails; this says whether it failed to fit its demonstrations or
 fit them and does not carry over to new scenes (a generalisation gap), before any compounding error. Both sides

@@ -5,7 +5,7 @@ Prints a markdown table: expert mean +- std vs random mean +- std over the same 
 ``gabril_bench_tasks.atari.synthetic.generate.episode_seeds``), P(a_t == a_{t-1}) of both, and the expert's agent steps/s
 (wall clock) and steps per CPU-second (its worker's CPU time: comparable on a loaded machine).
 
-    /work/venv/bin/python scripts/expert_vs_random.py --games all --episodes 3 --max-steps 1000 --jobs 2
+    python experiments/synthetic_data/expert_vs_random.py --games all --episodes 3 --max-steps 1000 --jobs 2
 """
 
 from __future__ import annotations

@@ -6,9 +6,9 @@ each, their ratio, and z = difference / its standard error (population std of ea
 table prints it, over the episode count). A game counts as **lower** when z < -2. The last line gives the
 geometric mean of the ratios and the count of lower games: "the same expert quality" means no lower game.
 
-    python scripts/expert_vs_random.py --games all --episodes 3 --json default.json
-    python scripts/expert_vs_random.py --games all --episodes 3 --common-tails --json variant.json
-    python scripts/expert_quality_compare.py default.json variant.json
+    python experiments/synthetic_data/expert_vs_random.py --games all --episodes 3 --json default.json
+    python experiments/synthetic_data/expert_vs_random.py --games all --episodes 3 --common-tails --json variant.json
+    python experiments/synthetic_data/expert_quality_compare.py default.json variant.json
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ records the held-out action accuracy and cross-entropy, the majority-action base
 the policy over evaluation episodes (the suite's protocol and evaluation seeds), with its action
 statistics. A uniform-random policy is evaluated on the same seeds once per game.
 
-    python scripts/learning_curves.py --games MsPacman,Breakout --seeds 0,1 --updates 2000 \
+    python experiments/learning_curves/learning_curves.py --games MsPacman,Breakout --seeds 0,1 --updates 2000 \
         --checkpoints 250,500,1000,2000 --batch 64 --precision bf16 --out lc.csv
 """
 

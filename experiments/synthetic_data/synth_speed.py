@@ -8,7 +8,7 @@ and wall steps/s. Rows: ``old`` = the original code path (``reuse=False``: every
 the root), ``new`` = the rollout tree (the default); both with 1 and 2 worker processes. All rows write the same
 episodes; the script checks their digests agree.
 
-    python scripts/synth_speed.py --games MsPacman,Breakout --episodes 2 --max-steps 300
+    python experiments/synthetic_data/synth_speed.py --games MsPacman,Breakout --episodes 2 --max-steps 300
 
 ``--profile`` instead splits the default path's CPU time per game: ALE emulation (``act``), emulator snapshots
 (``cloneState``/``restoreState``) and everything else (the planner's Python, the gaze model, the recorded env

@@ -10,7 +10,7 @@ For every valid gaze sample at step t >= 1 of an episode (84x84 frames as stored
   (from ``<file>.gaze-aux.npz``, where the probe identified one), versus uniform random points; and the share
   of samples within 0.1 of it.
 
-    /work/venv/bin/python scripts/gaze_relevance.py DATA_ROOT [--games all] [--radius 3]
+    python experiments/synthetic_data/gaze_relevance.py DATA_ROOT [--games all] [--radius 3]
 
 DATA_ROOT holds ``<Game>/num_episodes_<N>_fs4_human.pt`` files written by ``gabril-bench data synthesize``.
 """

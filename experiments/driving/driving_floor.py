@@ -1,9 +1,9 @@
 """Print the trivial-policy floor of the embedded driving backend as a markdown table (kept in docs/driving.md).
 
-    python scripts/driving_floor.py --runs 8 -j 2       # every scenario, seen and unseen, on 2 processes
-    python scripts/driving_floor.py --runs 2 --scenarios seen-merge unseen-merge
-    python scripts/driving_floor.py --runs 3 --scenarios seen-roundabout --policies expert 'expert replay'
-    python scripts/driving_floor.py --runs 8 --sweep --scenarios seen-intersection   # more blind policies
+    python experiments/driving/driving_floor.py --runs 8 -j 2       # every scenario, seen and unseen, on 2 processes
+    python experiments/driving/driving_floor.py --runs 2 --scenarios seen-merge unseen-merge
+    python experiments/driving/driving_floor.py --runs 3 --scenarios seen-roundabout --policies expert 'expert replay'
+    python experiments/driving/driving_floor.py --runs 8 --sweep --scenarios seen-intersection   # more blind policies
 
 Rows: the expert, blind policies (constant throttle at several levels with zero steer, uniform-random controls,
 always-brake, throttle pulses, a fixed-time halt, a random constant steer, the expert's actions replayed open

@@ -4,8 +4,8 @@ For each data file (synthetic or real, official GABRIL Atari layout): NOOP share
 open with NOOP and the mean length of that opening run, P(a_t = a_t-1), mean run length, the accuracy of
 predicting a_t from a_t-1 alone (what the confounder's digit gives away) and of the majority action.
 
-    python scripts/synthetic_action_stats.py --games MsPacman,Breakout --episodes 6 --max-steps 1000
-    python scripts/synthetic_action_stats.py --files path/to/num_episodes_20_fs4_human.pt
+    python experiments/synthetic_data/synthetic_action_stats.py --games MsPacman,Breakout --episodes 6 --max-steps 1000
+    python experiments/synthetic_data/synthetic_action_stats.py --files path/to/num_episodes_20_fs4_human.pt
 """
 
 from __future__ import annotations
