@@ -22,7 +22,8 @@ from gabril_bench.cli.main import build_parser
 from gabril_bench.errors import GabrilBenchError
 
 ROOT = Path(__file__).resolve().parents[1]
-DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")), *sorted((ROOT / "examples").glob("*/README.md"))]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")), *sorted((ROOT / "examples").glob("*/README.md")),
+        ROOT / "experiments" / "README.md"]
 #: Method names the docs use for a plugin the reader writes or installs (not registered here).
 PLUGIN_PLACEHOLDERS = {"mymethod", "smooth-bc", "$method"}
 _BLOCK = re.compile(r"^```bash[^\n]*\n(.*?)^```", re.S | re.M)
