@@ -59,7 +59,8 @@ def summarise_plan(planned: list, *, grid: dict, args, workers: int, local: bool
     from .. import registry
     from ..data.roots import data_root
     from ..runner.estimate import CONFIRM_HOURS, cost_source_phrase, estimate_plan, format_duration
-    from ..runner.hardware import bf16_fallback_text, precision_here
+    from ..runner.hardware import precision_here
+    from ..training.bf16_fallback import bf16_fallback_text
     from ..training.budgets import describe_budget
     from .plan_table import format_seeds, size_line
 

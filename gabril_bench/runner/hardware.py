@@ -16,22 +16,15 @@ import os
 import shutil
 from pathlib import Path
 
+# The override training reads (torch-free), so the plan and the cells agree on it.
+from ..training.bf16_fallback import FORCE_BF16_ENV
+
 CPU_KINDS = ("amx", "avx512-bf16", "avx2")
 #: How a plan names each kind.
 KIND_WORDS = {"amx": "a CPU with AMX-BF16 (Intel Xeon class)", "avx512-bf16": "an AVX512-BF16 CPU",
               "avx2": "an AVX2-only CPU"}
 #: oneDNN's own test for its bfloat16 convolutions (what ``torch.ops.mkldnn._is_mkldnn_bf16_supported`` checks).
 _ONEDNN_BF16_FLAGS = {"avx512bw", "avx512vl", "avx512dq"}
-#: Set to 1 to run bf16 autocast even on a CPU without native bfloat16 kernels (about 10x slower than fp32
-#: there); training/precision.py reads it from here.
-FORCE_BF16_ENV = "GABRIL_BENCH_FORCE_BF16"
-
-
-def bf16_fallback_text(device_type: str) -> str:
-    """What a cell warns once when a bf16 budget trains fp32 on ``device_type`` (the plan says it first)."""
-    return (f"this {device_type} has no native bfloat16 kernels (e.g. an AVX2-only CPU), where bf16 autocast "
-            "is about 10x slower than fp32: training runs fp32 instead (recorded as the cell's "
-            f"precision_used). Set {FORCE_BF16_ENV}=1 to force bf16.")
 
 
 @functools.cache

@@ -1,5 +1,5 @@
 """Training precision and memory layout: what the engine, validation and pretraining share (besides torch, it
-imports only the torch-free runner/hardware.py)."""
+imports only the torch-free bf16_fallback.py)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import warnings
 import torch
 
 # One name for the override, shared with the torch-free plan code (runner/hardware.py), which says it first.
-from ..runner.hardware import FORCE_BF16_ENV, bf16_fallback_text
+from .bf16_fallback import FORCE_BF16_ENV, bf16_fallback_text
 
 #: Training precisions. ``fp32`` is the official arithmetic (the paper budget's); ``bf16`` runs the forward
 #: pass and the loss under bfloat16 autocast (weights, gradients and Adam stay fp32). bf16 changes the

@@ -152,12 +152,13 @@ def test_the_plans_precision_line_is_the_only_bf16_fallback_message(tmp_path, ca
     so a -j 2 log showed it twice) is then counted as said, here and in the workers, which inherit it."""
     from gabril_bench import notes
     from gabril_bench.runner import hardware
+    from gabril_bench.training.bf16_fallback import bf16_fallback_text
 
     monkeypatch.setattr(hardware, "precision_here", lambda device, precision: "fp32")
     assert main(["run", *SMALL, "--budget", "quick", "--store", str(tmp_path / "s"), "--dry-run"]) == 0
     out, err = capsys.readouterr()
     assert "runs fp32 here" in out and err == ""
-    text = hardware.bf16_fallback_text("cpu")
+    text = bf16_fallback_text("cpu")
     assert " ".join(text.split()) in notes.seen_texts()  # what the launcher hands its workers
     warnings.warn(text, RuntimeWarning, stacklevel=1)  # what training/precision.py raises in a cell
     assert capsys.readouterr().err == ""
