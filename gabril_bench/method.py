@@ -39,7 +39,7 @@ from .nets.encoder import Encoder, PolicyHead, latent_shape, weight_init
 from .params import MethodParams
 from .registry import MethodRequirements
 from .task import TaskInfo
-from .training.view import TrainingView
+from .training_view import TrainingView
 
 
 @dataclass
