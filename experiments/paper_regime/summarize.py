@@ -1,0 +1,179 @@
+"""The paper-regime calibration table: BC normal against BC confounded, per game and checkpoint.
+
+Reads a result store filled by the calibration runs of ``experiments/paper_regime/README.md`` (BC only,
+``--eval-every`` checkpoints) and prints, per game and evaluated epoch, the seed mean and spread of the
+normal and the confounded BC, their ratio beside the paper's (Tables I-II), uniform-random play, the
+degenerate flags and confounded BC's held-out accuracy beside the copy ceiling (the accuracy of predicting
+a_t from a_(t-1) alone on the demonstrations). Only BC and data statistics enter it, by construction: the
+script refuses a store that holds another method's cells, so no gaze method's score can steer a decision.
+
+    python experiments/paper_regime/summarize.py --store STORE [--episodes-csv OUT.csv] [--json OUT.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from gabril_bench.report.degenerate import cell_flags
+from gabril_bench.report.random_reference import random_scores
+from gabril_bench.runner.intermediate import read_intermediate
+from gabril_bench.runner.store import ResultStore
+from gabril_bench.training.budgets import resolve_budget
+
+#: The target of the calibration: the paper's per-game ratio within this distance.
+RATIO_TOLERANCE = 0.15
+#: Confounded BC's held-out accuracy counts as pinned at the copy ceiling within this distance of it.
+PINNED_MARGIN = 0.02
+
+
+def paper_ratios() -> dict[str, float]:
+    """BC confounded / BC normal per game, from the paper's Tables I and II (shipped reference)."""
+    ref = Path(__file__).resolve().parents[2] / "gabril_bench" / "report" / "reference" / "paper_tables.yaml"
+    tables = yaml.safe_load(ref.read_text())["tables"]
+    normal, confounded = tables["normal"]["scores"], tables["confounded"]["scores"]
+    return {g: confounded[g]["bc"] / normal[g]["bc"] for g in normal if g in confounded}
+
+
+def copy_ceiling(store: ResultStore, key: str) -> float:
+    """Accuracy of predicting a_t from a_(t-1) on the cell's demonstrations (what the digit gives away):
+    the best previous-action -> action map, counted within episodes."""
+    from gabril_bench import registry
+    from gabril_bench.task import DataRequest
+
+    spec = store.read_spec(key)
+    budget = spec["budget"]
+    task = registry.tasks.get(spec["task"]).load(budget)
+    train = spec.get("train") or {}
+    request = DataRequest(num_episodes=resolve_budget(budget, train).num_episodes, budget=budget)
+    demo = task.load_demos(request, progress=False)
+    actions = np.asarray(demo.actions).astype(int)
+    bounds = np.concatenate([[0], np.cumsum(demo.lengths)])
+    prev = np.concatenate([actions[a:b - 1] for a, b in zip(bounds[:-1], bounds[1:])])
+    nxt = np.concatenate([actions[a + 1:b] for a, b in zip(bounds[:-1], bounds[1:])])
+    joint = np.zeros((actions.max() + 1,) * 2)
+    np.add.at(joint, (prev, nxt), 1)
+    return float(joint.max(axis=1).sum() / len(prev))
+
+
+def cell_rows(store: ResultStore, key: str) -> pd.DataFrame:
+    """Every evaluated checkpoint of a done cell: intermediate epochs and the final one, with ``epoch``."""
+    spec = store.read_spec(key)
+    final = store.read_episodes(key).copy()
+    final["epoch"] = resolve_budget(spec["budget"], spec.get("train") or {}).epochs
+    inter = read_intermediate(store.cell_dir(key))
+    rows = pd.concat([inter[inter["epoch"] != final["epoch"].iloc[0]], final], ignore_index=True) if len(inter) else final
+    rows["cell"] = key
+    return rows
+
+
+def seeds_for_difference(part: pd.DataFrame, difference: float = 0.2, z: float = 2.0) -> float:
+    """Training seeds per method needed so that a ``difference`` (fraction of this mean) between two methods
+    with this spread is ``z`` standard errors of the difference of their seed means.
+
+    The seed means' variance holds the training-seed component and the episode noise of one seed's episodes
+    (each seed here has the budget's evaluation episodes); both shrink with more seeds, so the seed means'
+    coefficient of variation ``cv`` gives ``n = 2 (z cv / difference)^2``.
+    """
+    per_seed = part.groupby("train_seed")["score"].mean()
+    if len(per_seed) < 2 or per_seed.mean() <= 0:
+        return math.nan
+    cv = per_seed.std(ddof=1) / per_seed.mean()
+    return float(math.ceil(2 * (z * cv / difference) ** 2))
+
+
+def held_out_accuracy(store: ResultStore, key: str) -> dict[int, float]:
+    """``{epoch: val_acc}`` from the cell's train_log.csv (epochs counted from 1)."""
+    path = store.cell_dir(key) / "train_log.csv"
+    if not path.is_file():
+        return {}
+    log = pd.read_csv(path)
+    return {int(e): float(a) for e, a in zip(log["epoch"], log["val_acc"])}
+
+
+def summarize(store_path: str) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(per-game-and-epoch table, all per-episode rows) of a BC-only calibration store."""
+    store = ResultStore(store_path)
+    keys = list(store.iter_done())
+    if not keys:
+        raise SystemExit(f"{store_path}: no done cells; run the calibration first (experiments/paper_regime/README.md)")
+    methods = {store.read_spec(k)["method"] for k in keys}
+    if methods != {"bc"}:
+        raise SystemExit(f"{store_path} holds cells of {sorted(methods - {'bc'})}: the calibration reads BC only, "
+                         "so that no gaze method's score enters it; give a store of BC cells")
+    rows = pd.concat([cell_rows(store, k) for k in keys], ignore_index=True)
+    acc = {k: held_out_accuracy(store, k) for k in keys}
+    rows["val_acc"] = [acc[c].get(int(e), math.nan) for c, e in zip(rows["cell"], rows["epoch"])]
+    rows["variant"] = rows["task"].str.extract(r"-(normal|confounded)")[0]
+    random = random_scores(Path(store_path), rows.drop_duplicates(["cell", "episode"]))
+    ceilings: dict[str, float] = {}
+    paper = paper_ratios()
+    table = []
+    for (game, epoch), block in rows.groupby(["game", "epoch"]):
+        entry: dict = {"game": game, "epoch": int(epoch)}
+        for variant in ("normal", "confounded"):
+            part = block[block["variant"] == variant]
+            per_seed = part.groupby("train_seed")["score"].mean()
+            entry[f"{variant}_mean"] = float(per_seed.mean()) if len(per_seed) else math.nan
+            entry[f"{variant}_sd"] = float(per_seed.std(ddof=1)) if len(per_seed) > 1 else math.nan
+            entry[f"{variant}_seeds"] = int(len(per_seed))
+            entry[f"{variant}_flags"] = sorted({f for _, c in part.groupby("cell") for f in cell_flags(c)})
+            entry[f"{variant}_val_acc"] = float(part.groupby("cell")["val_acc"].first().mean()) if len(part) else math.nan
+            entry[f"{variant}_seeds_for_20pct"] = seeds_for_difference(part)
+        conf_cells = block[block["variant"] == "confounded"]["cell"].unique()
+        if game not in ceilings and len(conf_cells):
+            ceilings[game] = copy_ceiling(store, conf_cells[0])
+        entry["copy_ceiling"] = ceilings.get(game, math.nan)
+        entry["random"] = random.get(game, (math.nan, 0))[0]
+        entry["ratio"] = entry["confounded_mean"] / entry["normal_mean"] if entry["normal_mean"] else math.nan
+        entry["paper_ratio"] = paper.get(game, math.nan)
+        entry["on_target"] = bool(
+            abs(entry["ratio"] - entry["paper_ratio"]) <= RATIO_TOLERANCE
+            and entry["confounded_mean"] > entry["random"] and entry["normal_mean"] > entry["random"]
+            and not entry["normal_flags"] and not entry["confounded_flags"]
+            and entry["confounded_val_acc"] < entry["copy_ceiling"] - PINNED_MARGIN)
+        table.append(entry)
+    return pd.DataFrame(table), rows
+
+
+def markdown(table: pd.DataFrame) -> str:
+    """The table as markdown, one row per game and epoch."""
+    head = ("| game | epoch | BC normal | BC confounded | ratio | paper | random | conf. held-out acc / copy ceiling "
+            "| flags | seeds for 20 % (normal / conf.) | on target |\n|---|---|---|---|---|---|---|---|---|---|---|")
+    lines = [head]
+    for r in table.itertuples():
+        flags = ", ".join([f"normal: {f}" for f in r.normal_flags] + [f"conf.: {f}" for f in r.confounded_flags]) or "-"
+        lines.append(f"| {r.game} | {r.epoch} | {r.normal_mean:.1f} ± {r.normal_sd:.1f} ({r.normal_seeds}) "
+                     f"| {r.confounded_mean:.1f} ± {r.confounded_sd:.1f} ({r.confounded_seeds}) | {r.ratio:.2f} "
+                     f"| {r.paper_ratio:.2f} | {r.random:.1f} | {r.confounded_val_acc:.3f} / {r.copy_ceiling:.3f} "
+                     f"| {flags} | {r.normal_seeds_for_20pct:.0f} / {r.confounded_seeds_for_20pct:.0f} "
+                     f"| {'yes' if r.on_target else 'no'} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--store", required=True, help="result store of the BC calibration cells")
+    p.add_argument("--episodes-csv", default=None, help="also write every per-episode row (all checkpoints) here")
+    p.add_argument("--json", default=None, help="also write the table as JSON here")
+    args = p.parse_args(argv)
+    table, rows = summarize(args.store)
+    print(markdown(table))
+    if args.episodes_csv:
+        cols = [c for c in ("game", "variant", "task", "train_seed", "epoch", "episode", "eval_seed", "score", "length",
+                            "top_action", "top_action_share", "val_acc", "budget", "cell") if c in rows.columns]
+        rows.sort_values(["game", "variant", "train_seed", "epoch", "episode"])[cols].to_csv(args.episodes_csv, index=False)
+    if args.json:
+        Path(args.json).write_text(json.dumps(json.loads(table.to_json(orient="records")), indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
