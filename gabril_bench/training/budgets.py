@@ -8,10 +8,11 @@
 * ``starter``: the README's main job (the ``quickstart`` suite): ``quick`` with 8 epochs (about 700
   updates), so the suite fits 10 minutes on a 2-core AVX2-only CPU; on the shipped Seaquest data BC beats
   uniform-random play at it (docs/budgets.md).
-* ``ci``: the regression-gate budget of ``docs/ci-recipe.md``: 300 updates of batch 64 on the shipped
+* ``ci``: the regression-gate budget of ``docs/ci-recipe.md``: 200 updates of batch 64 on the shipped
   synthetic Breakout data, where BC's held-out accuracy is far above the majority-action baseline and a gaze
-  regulariser's attention-gaze alignment far above BC's, with a seed spread of about 0.01 (measured; see
-  docs/ci-recipe.md). One torch thread per cell, so results do not depend on the runner's core count.
+  regulariser's attention-gaze alignment far above BC's (measured; see docs/ci-recipe.md). One torch thread
+  per cell, so results do not depend on the runner's core count. Sized so that BC and a method with a gaze
+  predictor run in under 5 minutes on a 2-core AVX2-only runner.
 * ``paper``: the official schedule (500 epochs, batch 512, StepLR halving every 100, fp32, 100 evaluation
   episodes of up to 5000 steps); a GPU job.
 
@@ -81,10 +82,9 @@ BUDGETS: dict[str, Budget] = {
     "starter": Budget("starter", epochs=STARTER_EPOCHS, max_updates_per_epoch=None, eval_episodes=8,
                       eval_max_steps=1500, batch_size=64, predictor_epochs=6, vqvae_epochs=6,
                       scale_lr_schedule=False, precision="bf16"),
-    # Sized from learning curves of BC and GABRIL on synthetic Breakout (docs/ci-recipe.md): from 300 updates on
-    # BC's held-out accuracy is about 0.6 (majority action 0.34-0.38) and GABRIL's gaze alignment about 0.8
-    # (BC's 0.45); 4 epochs of at most 75 updates.
-    "ci": Budget("ci", epochs=4, max_updates_per_epoch=75, eval_episodes=4, eval_max_steps=400, batch_size=64,
+    # 4 epochs of at most 50 updates: the gate's signals separate broken methods from 200 updates on
+    # (docs/ci-recipe.md), and 300 took over 5 minutes on a 2-core AVX2 runner.
+    "ci": Budget("ci", epochs=4, max_updates_per_epoch=50, eval_episodes=4, eval_max_steps=400, batch_size=64,
                  predictor_epochs=2, vqvae_epochs=2, pretrain_max_updates_per_epoch=40, num_episodes=6,
                  scale_lr_schedule=False, precision="bf16", threads=1),
     "paper": Budget("paper", epochs=500, max_updates_per_epoch=None, eval_episodes=100, eval_max_steps=5000),
