@@ -58,7 +58,7 @@ def seed_and_chance_lines(store, block, variant: str, with_random: bool) -> str:
     The table shows means over seeds; a difference is only a claim when it exceeds the seed spread, and a
     score only means something against chance, so both are printed next to it.
     """
-    from ..report.tables import method_columns
+    from ..stats.columns import method_columns
 
     here = block[block["variant"] == variant]
     here = here.assign(column=method_columns(here))
@@ -269,7 +269,7 @@ def build_report_data(store, *, keys: set[str] | None = None) -> dict:
     import json
 
     from ..report.degenerate import flag_cells, group_flags
-    from ..report.tables import method_columns
+    from ..stats.columns import method_columns
 
     df, count, note = _report_rows(store, keys)
     df = df.assign(column=method_columns(df))

@@ -50,7 +50,7 @@ def confounded_cells(store, games: set[str] | None = None) -> list[ConfoundedCel
 
 def _method_labels(specs: list[dict[str, Any]]) -> list[str]:
     # the score tables' rule, so a row here names its method as the score row it explains
-    from .tables import method_columns
+    from ..stats.columns import method_columns
 
     frame = pd.DataFrame([{"method": s["method"], "domain": s.get("domain", "atari"),
                            "params": json.dumps(s.get("params") or {}, sort_keys=True),

@@ -56,9 +56,9 @@ def without_digit_table(store, *, episodes: int | None = None, max_steps: int | 
 
 def render_without_digit(table: pd.DataFrame, *, fmt: str = "markdown") -> str:
     """The table of :func:`without_digit_table` as markdown, LaTeX, CSV or JSON."""
-    from .tables import _display
+    from ..stats.columns import display_name
 
-    rows = [[str(r.game), _display(r.method), str(r.seeds),
+    rows = [[str(r.game), display_name(r.method), str(r.seeds),
              f"{mean_sd(r.return_mean, r.return_sd, 1)} ({', '.join(f'{s:.0f}' for s in r.seed_returns)})",
              f"{r.repeat_rate:.2f}"] for r in table.itertuples()]
     protocol = sorted({(int(e), int(m)) for e, m in zip(table["episodes"], table["max_steps"])})

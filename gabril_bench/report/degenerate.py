@@ -145,7 +145,7 @@ class EntryFlags:
 
 def entry_flags(df) -> dict[tuple[str, str, str], EntryFlags]:
     """The flagged entries of a per-episode frame, keyed by (variant, game, method column) as the tables are."""
-    from .tables import method_columns
+    from ..stats.columns import method_columns
 
     if df.empty:
         return {}
@@ -164,7 +164,8 @@ def entry_flags(df) -> dict[tuple[str, str, str], EntryFlags]:
 
 def footnote(entries: Mapping[tuple[str, str, str], EntryFlags], fmt: str = "markdown") -> str:
     """The text under a table that explains its markers: what the flags mean and which cells carry them."""
-    from .tables import _display, marker
+    from ..stats.columns import display_name
+    from .tables import marker
 
     if not entries:
         return ""
@@ -177,7 +178,7 @@ def footnote(entries: Mapping[tuple[str, str, str], EntryFlags], fmt: str = "mar
         if e.group and e.seeds > 1:
             parts.append(f"all {e.seeds} seeds: {describe(e.group)}")
         where = f"{game} ({variant})" if variant else game
-        lines.append(f"{where}, {_display(column)}: " + "; ".join(parts))
+        lines.append(f"{where}, {display_name(column)}: " + "; ".join(parts))
     if fmt == "csv":
         import csv
         import io

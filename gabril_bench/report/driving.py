@@ -15,7 +15,8 @@ from collections.abc import Collection
 import numpy as np
 import pandas as pd
 
-from .tables import _display, _render, marker, method_columns, order_methods
+from ..stats.columns import display_name, method_columns, order_methods
+from .tables import _render, marker
 
 
 def _infraction_counts(extra_json: str) -> Counter:
@@ -98,7 +99,7 @@ def render_driving_report(df: pd.DataFrame, fmt: str = "markdown", marked: Colle
         for col in cols:
             r = block.loc[col]
             mark = marker(fmt) if (split, col) in marked else ""
-            rows.append([_display(col), f"{r.driving_score:.1f}{mark}", "-" if np.isnan(r.seed_std) else f"{r.seed_std:.1f}",
+            rows.append([display_name(col), f"{r.driving_score:.1f}{mark}", "-" if np.isnan(r.seed_std) else f"{r.seed_std:.1f}",
                          "-" if np.isnan(r.vs_bc_pct) else f"{r.vs_bc_pct:+.1f}%", f"{r.route_completion:.1f}",
                          *[f"{r[c]:.2f}" for c in inf_cols]])
         table = _render(header, rows, fmt, n_score_rows=len(rows))

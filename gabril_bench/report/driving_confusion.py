@@ -12,8 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ..stats.columns import display_name, order_methods
 from .driving import driving_summary
-from .tables import _display, _render, order_methods
+from .tables import _render
 
 CONFOUNDED_MARK = "-confounded"
 
@@ -54,7 +55,7 @@ def render_confusion_table(df: pd.DataFrame, fmt: str = "markdown") -> str:
     header = ["Scenario", "Split"]
     kinds = (("normal", 0), ("confounded", 1))
     columns = [(m, kind, i) for kind, i in kinds for m in methods if any((pair[i], m) in present for pair in pairs)]
-    header += [f"{_display(m)}, {kind}" for m, kind, _ in columns]
+    header += [f"{display_name(m)}, {kind}" for m, kind, _ in columns]
     has_bc = "bc" in methods
     if has_bc:
         header.append("BC: confounded - normal")

@@ -46,9 +46,9 @@ def _save(fig, out_dir: Path, stem: str) -> list[Path]:
 
 
 def _labels(columns) -> list[str]:
-    from .tables import _display
+    from ..stats.columns import display_name
 
-    return [_display(c) for c in columns]
+    return [display_name(c) for c in columns]
 
 
 def _colors(n: int):
@@ -70,7 +70,7 @@ def _mean_ci(values: np.ndarray, reps: int, seed: int) -> tuple[float, float, fl
 # ------------------------------------------------------------------------------------ per game
 def plot_game_scores(df: pd.DataFrame, out_dir: str | Path, *, reps: int = 1000, seed: int = 0) -> list[Path]:
     from ..stats.aggregate import seed_scores
-    from .tables import order_methods
+    from ..stats.columns import order_methods
 
     plt = _plt()
     out_dir = Path(out_dir)
@@ -146,7 +146,7 @@ def plot_aggregates(df: pd.DataFrame, out_dir: str | Path, *, reps: int = 2000, 
 def plot_performance_profiles(df: pd.DataFrame, out_dir: str | Path, *, reps: int = 1000, seed: int = 0,
                               taus: np.ndarray | None = None) -> list[Path]:
     from ..stats.aggregate import normalise, seed_scores, task_arrays
-    from .tables import order_methods
+    from ..stats.columns import order_methods
 
     plt = _plt()
     out_dir = Path(out_dir)
@@ -183,8 +183,8 @@ def plot_performance_profiles(df: pd.DataFrame, out_dir: str | Path, *, reps: in
 
 # ------------------------------------------------------------------------------------ scaling
 def plot_scaling(df: pd.DataFrame, out_dir: str | Path) -> list[Path]:
+    from ..stats.columns import order_methods
     from ..stats.scaling import KIND_LABELS, scaling_summary, split_scaling
-    from .tables import order_methods
 
     plt = _plt()
     out_dir = Path(out_dir)
@@ -217,7 +217,7 @@ def plot_scaling(df: pd.DataFrame, out_dir: str | Path) -> list[Path]:
 def plot_driving(df: pd.DataFrame, out_dir: str | Path, *, reps: int = 1000, seed: int = 0) -> list[Path]:
     """Driving-score bars per method, seen vs unseen routes (``variant`` holds the split)."""
     from ..stats.aggregate import seed_scores
-    from .tables import order_methods
+    from ..stats.columns import order_methods
 
     if "domain" not in df or not (df["domain"] == "driving").any():
         return []

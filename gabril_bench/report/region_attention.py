@@ -121,12 +121,12 @@ def region_attention_table(store, *, frames: int = 64, region: Region | None = N
 
 def render_region_attention(table: pd.DataFrame, *, fmt: str = "markdown") -> str:
     """The table of :func:`region_attention_table` as markdown, LaTeX, CSV or JSON."""
-    from .tables import _display
+    from ..stats.columns import display_name
 
     region = table.attrs.get("region") or digit_region()
     name = "the digit's box" if tuple(region) == digit_region() else "the region"
     area = (region[1] - region[0]) * (region[3] - region[2]) / GLYPH_SIZE ** 2
-    rows = [[str(r.game), _display(r.method), str(r.seeds), mean_sd(r.share_mean, r.share_sd, 3),
+    rows = [[str(r.game), display_name(r.method), str(r.seeds), mean_sd(r.share_mean, r.share_sd, 3),
              mean_sd(r.gaze_corr_mean, r.gaze_corr_sd, 3)] for r in table.itertuples()]
     frames = sorted({int(f) for f in table["frames"]})
     notes = [f"region: rows {region[0]}-{region[1] - 1}, columns {region[2]}-{region[3] - 1} of the "
@@ -136,7 +136,7 @@ def render_region_attention(table: pd.DataFrame, *, fmt: str = "markdown") -> st
              "correlation with gaze: Pearson correlation of the attention map with the human gaze mask"]
     if table.attrs.get("no_attention"):
         notes.append("left out (the method has no attention map): "
-                     + ", ".join(_display(m) for m in table.attrs["no_attention"]))
+                     + ", ".join(display_name(m) for m in table.attrs["no_attention"]))
     header = ["Game", "Method (confounded)", "seeds", f"attention share in {name}", "correlation with gaze"]
     return render_report(table, fmt=fmt, title=f"Attention in {name}, confounded policies", notes=notes,
                          header=header, rows=rows)

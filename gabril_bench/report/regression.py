@@ -137,7 +137,7 @@ def per_seed_frame(df: pd.DataFrame, validation: pd.DataFrame | None = None) -> 
     ``df`` holds per-episode rows (``ResultStore.collect``); ``validation`` the per-cell held-out metrics
     (:func:`gabril_bench.report.validation.validation_rows`), merged by cell when given.
     """
-    from .tables import _default_params, _param_label
+    from ..stats.columns import default_params, param_label
 
     ident = [*KEY, "label", "domain", "variant", "game", "budget", "train_seed"]
     if df.empty:
@@ -145,9 +145,9 @@ def per_seed_frame(df: pd.DataFrame, validation: pd.DataFrame | None = None) -> 
     if "domain" not in df.columns:
         df = df.assign(domain="atari")
     # labels always name non-default parameters (a baseline may hold one setting, the new run several)
-    defaults = {(m, d): _default_params(m, d) for m, d in df[["method", "domain"]].drop_duplicates().itertuples(
+    defaults = {(m, d): default_params(m, d) for m, d in df[["method", "domain"]].drop_duplicates().itertuples(
         index=False)}
-    df = df.assign(label=[_param_label(m, p, defaults[(m, d)]) for m, p, d in zip(df["method"], df["params"],
+    df = df.assign(label=[param_label(m, p, defaults[(m, d)]) for m, p, d in zip(df["method"], df["params"],
                                                                                  df["domain"])])
     agg = {"score": ("score", "mean"), "episodes": ("score", "size")}
     if "cell" in df.columns:

@@ -5,12 +5,12 @@
 * ABC(M, G) = (Score(M, G) - Score(BC, G)) / Score(BC, G), a ratio of game-level means (paper; docs/fidelity.md#abc-and-the-tables).
 * Mean ABC and median ABC across games.
 
-Columns are ordered as in the paper: BC; architecture-based; regularisation-based; dropout-based.
+Columns are ordered as in the paper: BC; architecture-based; regularisation-based; dropout-based
+(:mod:`gabril_bench.stats.columns` names and orders them).
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Collection
 from dataclasses import dataclass, field
 from importlib import resources
@@ -18,75 +18,8 @@ from importlib import resources
 import numpy as np
 import pandas as pd
 
-from .. import registry
 from ..errors import ConfigError
-
-PAPER_ORDER = ["bc", "visarl", "agil", "contrastive", "cgl", "gril", "gabril", "gmd", "gmd+gabril", "oreo",
-               "oreo+gabril"]
-
-
-def method_columns(df: pd.DataFrame) -> pd.Series:
-    """Column label per row: the method name, plus the parameters that differ from the method's defaults
-    for the row's domain (``gabril[lam=1.0]``), also when the grid has only that one setting."""
-    labels = df["method"].copy()
-    if "params" in df.columns and len(df):
-        cache: dict[tuple[str, str], dict | None] = {}
-        domains = df["domain"] if "domain" in df.columns else pd.Series([None] * len(df), index=df.index)
-        multi = set()
-        if "params_hash" in df.columns:
-            n = df.groupby("method")["params_hash"].nunique()
-            multi = set(n[n > 1].index)
-
-        def label(method: str, params: str, domain: str | None) -> str:
-            if (method, domain) not in cache:
-                d = _default_params(method, domain)
-                cache[(method, domain)] = {} if d is None and method in multi else d  # unknown: name them all
-            return _param_label(method, params, cache[(method, domain)]) if params else method
-
-        labels = pd.Series([label(m, p, d) for m, p, d in zip(df["method"], df["params"], domains)],
-                           index=df.index, dtype=object)
-    if "train" in df.columns:  # budget overrides (--epochs, --precision) make a separate column, never a merge
-        suffix = df["train"].fillna("").map(_train_label)
-        labels = labels + suffix
-    return labels
-
-
-def _train_label(train_json: str) -> str:
-    if not train_json:
-        return ""
-    train = json.loads(train_json)
-    return "@" + ",".join(f"{k}={v}" for k, v in sorted(train.items())) if train else ""
-
-
-def _default_params(method: str, domain: str | None) -> dict | None:
-    """The method's default parameters for ``domain``; None when the method is not registered here (then
-    no parameter is named: without its defaults every one would look changed)."""
-    try:
-        return registry.methods.get(method).params.resolve({}, domain=domain).canonical()
-    except Exception:
-        return None
-
-
-def _param_label(method: str, params_json: str, defaults: dict | None) -> str:
-    if defaults is None:
-        return method
-    params = json.loads(params_json)
-    diff = {k: v for k, v in params.items() if defaults.get(k) != v}
-    return f"{method}[{','.join(f'{k}={v}' for k, v in sorted(diff.items()))}]" if diff else method
-
-
-def _order_key(label: str) -> tuple[int, str]:
-    base = label.split("[")[0].split("@")[0]
-    if base in PAPER_ORDER:
-        return PAPER_ORDER.index(base), label
-    try:
-        return registry.methods.get(base).order, label
-    except Exception:
-        return 10_000, label
-
-
-def order_methods(labels) -> list[str]:
-    return sorted(set(labels), key=_order_key)
+from ..stats.columns import display_name, method_columns, order_methods
 
 
 @dataclass
@@ -233,17 +166,8 @@ def render_variant(scores: ScoreTable, abc: pd.DataFrame | None, variant: str, f
                     cell += f" ({100 * ref.loc[name, base]:.1f}%)"
                 cells.append(cell)
             rows.append([name, *cells])
-    header = ["Environment", *[_display(c) for c in mean.columns]]
+    header = ["Environment", *[display_name(c) for c in mean.columns]]
     return _render(header, rows, fmt, n_score_rows=len(mean))
-
-
-def _display(label: str) -> str:
-    base, _, rest = label.partition("[")
-    try:
-        name = registry.methods.get(base).label
-    except Exception:
-        name = base
-    return name + (f"[{rest}" if rest else "")
 
 
 def _render(header: list[str], rows: list[list[str]], fmt: str, n_score_rows: int) -> str:

@@ -91,7 +91,7 @@ def validation_table(rows: pd.DataFrame) -> pd.DataFrame:
     The sd is the sample standard deviation (ddof 1; NaN for one seed); NaN values (a metric a cell could
     not compute) are left out of the mean.
     """
-    from .tables import method_columns, order_methods
+    from ..stats.columns import method_columns, order_methods
 
     if rows.empty:
         return pd.DataFrame()
@@ -152,7 +152,8 @@ def undertrained_note(mark: str = UNDERTRAINED_MARK) -> str:
 
 def render_validation(store, *, fmt: str = "markdown", keys: set[str] | None = None) -> str:
     """The validation report of a store's done cells (markdown, CSV or LaTeX)."""
-    from .tables import _display, _render
+    from ..stats.columns import display_name
+    from .tables import _render
 
     if fmt not in ("markdown", "csv", "latex"):
         raise ConfigError(f"unknown format {fmt!r}; use markdown, csv or latex")
@@ -181,7 +182,7 @@ def render_validation(store, *, fmt: str = "markdown", keys: set[str] | None = N
             cols += PREDICTOR_COLUMNS
         mark = "\\dag" if fmt == "latex" else UNDERTRAINED_MARK
         header = ["Task", "Method", "seeds", *[h for _, h in cols]]
-        body = [[str(r.task), _display(r.method) + (f" {mark}" if r.predictor_flag else ""), str(r.seeds),
+        body = [[str(r.task), display_name(r.method) + (f" {mark}" if r.predictor_flag else ""), str(r.seeds),
                  *[_cell(getattr(r, f"{c}_mean"), getattr(r, f"{c}_sd"), pm, c) for c, _ in cols]]
                 for r in block.itertuples()]
         if fmt == "latex":
@@ -197,7 +198,7 @@ def render_validation(store, *, fmt: str = "markdown", keys: set[str] | None = N
                          "epoch; '-' where the method uses none, or its predictor was trained before this was "
                          "measured")
             notes.append(undertrained_note(mark))
-            notes.extend(f"{mark} {r.task} / {_display(r.method)}: {r.predictor_flag}" for r in block.itertuples()
+            notes.extend(f"{mark} {r.task} / {display_name(r.method)}: {r.predictor_flag}" for r in block.itertuples()
                          if r.predictor_flag)
         if missing:
             notes.append(f"{missing} done cells without validation metrics (trained before they were logged) "

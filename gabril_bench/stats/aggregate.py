@@ -34,7 +34,7 @@ def seed_scores(df: pd.DataFrame) -> pd.DataFrame:
 
     ``column`` is the method label as in the report (parameters appended when a method has several
     settings)."""
-    from ..report.tables import method_columns
+    from .columns import method_columns
 
     if df.empty:
         return pd.DataFrame(columns=["domain", "variant", "game", "column", "train_seed", "score", "episodes"])
@@ -126,7 +126,7 @@ def aggregate_block(seeds: pd.DataFrame, *, normalisation: str = "bc", baseline:
                     reps: int = bs.DEFAULT_REPS, seed: int = bs.DEFAULT_SEED, ci: float = bs.DEFAULT_CI,
                     title: str = "") -> AggregateTable:
     """Aggregate one block of per-seed scores (one domain and variant)."""
-    from ..report.tables import order_methods
+    from .columns import order_methods
 
     rows_norm, notes = normalise(seeds, normalisation, baseline)
     table_rows: list[MethodStats] = []
@@ -177,7 +177,7 @@ def aggregate_tables(df: pd.DataFrame, *, normalisations: tuple[str, ...] = NORM
 
 def render_table(table: AggregateTable, fmt: str = "markdown") -> str:
     """The aggregate table as markdown (default) or CSV."""
-    from ..report.tables import _display
+    from .columns import display_name
 
     stat_keys = list(STAT_NAMES)
     if fmt == "csv":
@@ -200,7 +200,7 @@ def render_table(table: AggregateTable, fmt: str = "markdown") -> str:
     header = ["Method", "Tasks", "Seeds", *[STAT_NAMES[k] for k in stat_keys], "P(>BC)"]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] + [":-:"] * (len(header) - 1)) + "|"]
     for r in table.rows:
-        cells = [_display(r.method), str(r.tasks), "/".join(map(str, r.seeds))]
+        cells = [display_name(r.method), str(r.tasks), "/".join(map(str, r.seeds))]
         cells += [r.stats[k].fmt(pct=pct) for k in stat_keys]
         cells.append(r.poi.fmt(digits=2) if r.poi else "-")
         lines.append("| " + " | ".join(cells) + " |")

@@ -48,7 +48,7 @@ def split_scaling(df):
 
 def scaling_seed_scores(scaling):
     """Per-seed scores of scaling rows: (kind, variant, game, value, column, train_seed) -> score."""
-    from ..report.tables import method_columns
+    from .columns import method_columns
 
     df = scaling.assign(column=method_columns(scaling))
     return (df.groupby(["scaling_kind", "variant", "game", "scaling_value", "column", "train_seed"], as_index=False)
@@ -67,7 +67,7 @@ def render_scaling(scaling, fmt: str = "markdown") -> str:
     """One table per study: x values as rows, methods as columns, ``mean ± seed sd (n seeds)``."""
     import math
 
-    from ..report.tables import _display, order_methods
+    from .columns import display_name, order_methods
 
     summary = scaling_summary(scaling)
     out = []
@@ -75,7 +75,7 @@ def render_scaling(scaling, fmt: str = "markdown") -> str:
         return summary.to_csv(index=False)
     for (kind, variant, game), block in summary.groupby(["scaling_kind", "variant", "game"]):
         methods = order_methods(block["column"])
-        header = [KIND_LABELS.get(kind, kind), *[_display(m) for m in methods]]
+        header = [KIND_LABELS.get(kind, kind), *[display_name(m) for m in methods]]
         rows = []
         for value, vblock in block.groupby("scaling_value"):
             cells = []

@@ -123,7 +123,7 @@ def test_single_setting_column_names_the_changed_parameters():
     """A grid with one non-default setting of a method still names it: gabril[lam=2.0], not gabril."""
     import pandas as pd
 
-    from gabril_bench.report.tables import method_columns
+    from gabril_bench.stats.columns import method_columns
 
     df = pd.DataFrame([
         {"method": "gabril", "params_hash": "a", "params": json.dumps({"lam": 2.0, "beta": 50.0, "target": "teacher",

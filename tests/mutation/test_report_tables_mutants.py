@@ -12,10 +12,10 @@ from gabril_bench.report.tables import (
     abc_table,
     completeness_problems,
     marker,
-    method_columns,
     render_variant,
     score_table,
 )
+from gabril_bench.stats.columns import method_columns
 
 
 def _rows(spec, params=None):

@@ -88,7 +88,7 @@ def test_precision_and_epochs_are_part_of_the_cell_identity_only_when_given():
 def test_report_keeps_overridden_cells_in_their_own_column():
     import pandas as pd
 
-    from gabril_bench.report.tables import method_columns, order_methods
+    from gabril_bench.stats.columns import method_columns, order_methods
 
     df = pd.DataFrame({"method": ["bc", "bc", "gabril"], "params_hash": ["a", "a", "b"],
                        "params": ["{}", "{}", "{}"], "domain": ["atari"] * 3,
