@@ -268,8 +268,8 @@ def build_report_data(store, *, keys: set[str] | None = None) -> dict:
     episode counts and the ``degenerate`` flags, plus how many stale cells were left out."""
     import json
 
-    from ..report.degenerate import flag_cells, group_flags
     from ..stats.columns import method_columns
+    from ..stats.degenerate import flag_cells, group_flags
 
     df, count, note = _report_rows(store, keys)
     df = df.assign(column=method_columns(df))

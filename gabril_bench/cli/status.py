@@ -1,5 +1,5 @@
 """``gabril-bench status [STORE]``: done / failed / running / pending / stale / damaged per task x method, and
-degenerate results (constant action or score, see gabril_bench/report/degenerate.py).
+degenerate results (constant action or score, see gabril_bench/stats/degenerate.py).
 
 A damaged cell (an unreadable or inconsistent file) is listed with the file and what is wrong with it; the
 rest of the store is reported as usual. A cell whose lock is stale (its process is gone, or its heartbeat is
@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def collect_status(store) -> dict[str, Any]:
     """The status of every cell in ``store`` as plain data (what ``--json`` prints)."""
     from ..errors import DamagedCellError
-    from ..report.degenerate import GROUP_COLUMNS, flag_cells, group_flags
+    from ..stats.degenerate import GROUP_COLUMNS, flag_cells, group_flags
 
     keys = store.keys()
     cells: list[dict[str, Any]] = []
@@ -105,7 +105,7 @@ def stale_lines(stale: list[dict[str, Any]]) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..report.degenerate import describe, meanings
+    from ..stats.degenerate import describe, meanings
     store = existing_store(args.store)  # a missing folder is an error, not "no cells"
     data = collect_status(store)
     if getattr(args, "json", False):

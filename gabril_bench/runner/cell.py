@@ -289,7 +289,7 @@ def _execute_cell(cell: ResolvedCell, store: ResultStore, *, progress: bool, dev
     policy.checkpoint_path = str(cell_dir / "policy.pt")  # for evaluators that run the policy out of process
     episodes = task.evaluate(policy, episodes=int(cell.spec.eval["episodes"]),
                              seed=cell.seed, max_steps=int(cell.spec.eval["max_steps"]), progress=progress)
-    from ..report.degenerate import cell_flags
+    from ..stats.degenerate import cell_flags
 
     rows = [episode_row(doc, cell.tspec, demo, ep) for ep in episodes]
     frame = pd.DataFrame(rows)

@@ -11,8 +11,9 @@ from _report_fakes import add_cell
 
 from gabril_bench import registry
 from gabril_bench.cli.main import main
-from gabril_bench.report.degenerate import cell_flags, entry_flags, footnote, group_flags, top_action_share
+from gabril_bench.report.degenerate import entry_flags, footnote
 from gabril_bench.runner.store import ResultStore
+from gabril_bench.stats.degenerate import cell_flags, group_flags, top_action_share
 
 FIXTURES = Path(__file__).parents[1] / "fixtures"
 CONST = {"top_action": 0, "top_action_share": 1.0, "action_repeat_rate": 1.0}
