@@ -12,8 +12,6 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 PACKAGE = Path(__file__).resolve().parents[1] / "gabril_bench"
 #: The task plugins, and the framework's former driving package (its code now lives in them).
 TASK_PACKAGES = ("gabril_bench_tasks", "gabril_bench.driving")
@@ -70,9 +68,6 @@ def test_framework_imports_no_task_or_method_package():
     assert not found, _message(found)
 
 
-@pytest.mark.xfail(strict=True, reason="known: runner/estimate.py measures a BC update and testing/broken_methods.py "
-                                       "subclasses BC and GABRIL; remove this mark once they no longer import "
-                                       "gabril_bench_methods")
 def test_framework_imports_no_method_package():
     found = framework_plugin_imports(METHOD_PACKAGES)
     assert not found, _message(found)

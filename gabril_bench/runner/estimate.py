@@ -176,17 +176,17 @@ def seconds_per_sample(obs_shape: tuple[int, ...], domain: str, precision: str, 
 def _measure_update(obs_shape: tuple[int, ...], domain: str, precision: str, device: str) -> float:
     """Seconds of one BC update of batch :data:`MEASURE_BATCH` on one thread, measured here."""
     import torch
-    from gabril_bench_methods.bc import BCParams
-    from gabril_bench_methods.bc.model import BC
 
+    from .. import registry
     from ..method import Artefacts
     from ..task import TaskInfo
     from ..training.engine import autocast_for, torch_threads
 
+    bc = registry.methods.get("bc")  # the registered BC: the framework imports no method package
     with torch_threads(1):
         info = TaskInfo(domain=domain, obs_shape=tuple(obs_shape), num_actions=4 if domain == "atari" else 2,
                         discrete=domain == "atari")
-        model = BC(BCParams(), info, Artefacts()).to(device).to(memory_format=torch.channels_last)
+        model = bc.load()(bc.params(), info, Artefacts()).to(device).to(memory_format=torch.channels_last)
         opt = torch.optim.Adam(model.parameters(), lr=1e-3)
         n = MEASURE_BATCH
         x = torch.rand(n, *obs_shape, device=device).contiguous(memory_format=torch.channels_last)

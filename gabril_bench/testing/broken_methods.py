@@ -14,30 +14,33 @@ own suite does exactly this against a committed baseline (``tests/report/test_ci
 
 :data:`GATE_PLUGINS` are the honest counterparts the baseline is made with: BC and GABRIL (human-gaze
 target) under plugin names, as a third-party package would register them.
+
+The classes are built from the registered ``bc`` and ``gabril`` methods on first use (a registry lookup: the
+framework imports no method package); ``gabril_bench.testing.broken_methods:ConstantActBC`` is their factory path.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
+from typing import Any
 
 import torch
-from gabril_bench_methods.bc import BCParams
-from gabril_bench_methods.bc.model import BC
-from gabril_bench_methods.gabril import GabrilParams
-from gabril_bench_methods.gabril.model import Gabril
 
+from .. import registry
 from ..method import Batch, LossOutput
 from ..registry import MethodRequirements, MethodSpec
 
 
-class ConstantActBC(BC):
+# Each bug is a mixin, put in front of the registered method's class (the framework imports no method package).
+class _ConstantAct:
     """BC whose ``act`` ignores the observation and plays action 0."""
 
     def act(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.zeros(obs.shape[0], dtype=torch.long, device=obs.device)
 
 
-class RandomActBC(BC):
+class _RandomAct:
     """BC whose ``act`` plays uniformly random actions (from its own seeded generator)."""
 
     def act(self, obs: torch.Tensor) -> torch.Tensor:
@@ -46,7 +49,7 @@ class RandomActBC(BC):
         return torch.randint(self.info.num_actions, (obs.shape[0],), generator=self._rng).to(obs.device)
 
 
-class LabelBlindBC(BC):
+class _LabelBlind:
     """BC trained on actions shuffled within each batch: the loss no longer ties a frame to its label."""
 
     def loss(self, batch: Batch) -> LossOutput:
@@ -56,32 +59,71 @@ class LabelBlindBC(BC):
         return LossOutput(self.action_loss(out, shuffled))
 
 
-class UnregularisedGabril(Gabril):
+class _Unregularised:
     """GABRIL with the gaze term switched off: the loss is BC's (the regulariser still reads gaze)."""
 
     def regularizer(self, z: torch.Tensor, batch: Batch) -> torch.Tensor:
         return super().regularizer(z, batch).detach() * 0.0
 
 
-@dataclass(frozen=True)
-class HumanGazeGabrilParams(GabrilParams):
+#: Broken class name -> (the registered method it breaks, its bug).
+BROKEN = {"ConstantActBC": ("bc", _ConstantAct), "RandomActBC": ("bc", _RandomAct),
+          "LabelBlindBC": ("bc", _LabelBlind), "UnregularisedGabril": ("gabril", _Unregularised)}
+
+
+@functools.cache
+def broken_method(name: str) -> type:
+    """The broken class ``name`` (a key of :data:`BROKEN`): its bug in front of the registered method's class.
+    Built once per process, so ``gabril_bench.testing.broken_methods:<name>`` is one class, and pickles."""
+    method, bug = BROKEN[name]
+    base = registry.methods.get(method).load()
+    return type(name, (bug, base), {"__module__": __name__, "__qualname__": name, "__doc__": bug.__doc__})
+
+
+@functools.cache
+def human_gaze_gabril_params() -> type:
     """GABRIL's parameters with the human-gaze target on every domain (the paper's description)."""
+    @dataclass(frozen=True)
+    class HumanGazeGabrilParams(registry.methods.get("gabril").params):
+        """GABRIL's parameters with the human-gaze target on every domain (the paper's description)."""
 
-    target: str = "reg"
-    DOMAIN_DEFAULTS = {"atari": {"target": "reg", "norm": "max"}, "driving": {"target": "reg", "norm": "minmax"}}
-    PRESETS = {}
+        target: str = "reg"
+        DOMAIN_DEFAULTS = {"atari": {"target": "reg", "norm": "max"}, "driving": {"target": "reg", "norm": "minmax"}}
+        PRESETS = {}
+
+    HumanGazeGabrilParams.__qualname__ = "HumanGazeGabrilParams"  # importable (and picklable) by that name
+    return HumanGazeGabrilParams
 
 
-#: The honest plugin methods a gate baseline is made with (names a third party could register).
+def __getattr__(name: str) -> Any:
+    # The classes are factory paths (``gabril_bench.testing.broken_methods:ConstantActBC``), built on first use.
+    if name in BROKEN:
+        return broken_method(name)
+    if name == "HumanGazeGabrilParams":
+        return human_gaze_gabril_params()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+#: The honest plugin methods a gate baseline is made with (names a third party could register): name -> summary.
 GATE_PLUGINS = {
-    "gate-bc": MethodSpec(name="gate-bc", version="1.0", summary="BC as a plugin (regression-gate proof)",
-                          factory="gabril_bench_methods.bc.model:BC", params=BCParams,
-                          requirements=MethodRequirements(), distribution="gate-proof"),
-    "gate-gabril": MethodSpec(name="gate-gabril", version="1.0",
-                              summary="GABRIL, human-gaze target, as a plugin (regression-gate proof)",
-                              factory="gabril_bench_methods.gabril.model:Gabril", params=HumanGazeGabrilParams,
-                              requirements=MethodRequirements(train_gaze=True), distribution="gate-proof"),
+    "gate-bc": "BC as a plugin (regression-gate proof)",
+    "gate-gabril": "GABRIL, human-gaze target, as a plugin (regression-gate proof)",
 }
+
+
+def gate_plugin(name: str) -> MethodSpec:
+    """The spec of the gate plugin ``name`` (a key of :data:`GATE_PLUGINS`): the registered ``bc`` or ``gabril``
+    class under the plugin's name (GABRIL with :func:`human_gaze_gabril_params`)."""
+    if name == "gate-bc":
+        bc = registry.methods.get("bc")
+        return MethodSpec(name=name, version="1.0", summary=GATE_PLUGINS[name], factory=bc.factory, params=bc.params,
+                          requirements=MethodRequirements(), distribution="gate-proof")
+    if name == "gate-gabril":
+        gabril = registry.methods.get("gabril")
+        return MethodSpec(name=name, version="1.0", summary=GATE_PLUGINS[name], factory=gabril.factory,
+                          params=human_gaze_gabril_params(), requirements=MethodRequirements(train_gaze=True),
+                          distribution="gate-proof")
+    raise KeyError(name)
 
 
 def register_gate_plugin(name: str, factory: str | None = None) -> None:
@@ -89,9 +131,7 @@ def register_gate_plugin(name: str, factory: str | None = None) -> None:
     (``"gabril_bench.testing.broken_methods:ConstantActBC"``) under the same name and parameters."""
     from dataclasses import replace
 
-    from .. import registry
-
-    spec = GATE_PLUGINS[name]
+    spec = gate_plugin(name)
     if factory is not None:
         spec = replace(spec, factory=factory)
     registry.methods.all_by_key().pop(name, None)  # swapping one version for another, as a reinstall does
