@@ -22,10 +22,10 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from gabril_bench.report.degenerate import cell_flags
 from gabril_bench.report.random_reference import random_scores
 from gabril_bench.runner.intermediate import read_intermediate
 from gabril_bench.runner.store import ResultStore
+from gabril_bench.stats.degenerate import cell_flags
 from gabril_bench.training.budgets import resolve_budget
 
 #: The target of the calibration: the paper's per-game ratio within this distance.

@@ -6,11 +6,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from ..stats.degenerate import cell_flags, describe, flag_cells, group_flags, meanings
+from ..stats.degenerate import describe, flag_cells, group_flags, meanings
 
-#: ``cell_flags`` stays importable from here for the study scripts that import it from this module (under
-#: experiments/); new code imports the flags from :mod:`gabril_bench.stats.degenerate`.
-__all__ = ["EntryFlags", "cell_flags", "entry_flags", "footnote"]
+__all__ = ["EntryFlags", "entry_flags", "footnote"]
 
 
 @dataclass
