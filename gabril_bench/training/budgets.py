@@ -67,23 +67,16 @@ STARTER_EPOCHS = 8
 BUDGETS: dict[str, Budget] = {
     "smoke": Budget("smoke", epochs=1, max_updates_per_epoch=3, eval_episodes=2, eval_max_steps=60, batch_size=32,
                     predictor_epochs=1, vqvae_epochs=1, pretrain_max_updates_per_epoch=2, num_episodes=2),
-    # Learning curves (docs/budgets.md): on the synthetic data BC's held-out accuracy and return grow with
-    # the number of *samples* seen, nearly independent of the batch size between 32 and 64, and CPU
-    # throughput in samples/s is flat in the batch size; the official lr of 1e-3 is the largest that
-    # learns (3e-3 collapses to a constant policy). MsPacman beats random play by 2x at 1500 updates of 64
-    # (both seeds measured) and 10x at 2000 (one seed); at 1000 it does not. 17 epochs of
-    # the 6-episode data are about 1500 updates, the most that fits the quickstart's 10 minutes on 2 cores.
+    # About 1500 updates: few enough for minutes per cell on a laptop, enough for BC to learn MsPacman
+    # (docs/budgets.md, how quick was sized).
     "quick": Budget("quick", epochs=17, max_updates_per_epoch=None, eval_episodes=8, eval_max_steps=1500,
                     batch_size=64, predictor_epochs=6, vqvae_epochs=6, scale_lr_schedule=False,
                     precision="bf16"),
-    # The README's main job (the `quickstart` suite). Sized so that its cells fit 10 minutes on a 2-core
-    # AVX2-only CPU (fp32, the slowest kind of CPU the project meets) and BC still beats random play beyond
-    # the seed spread: measured on the shipped Seaquest data, docs/results/2026-12-24-quickstart-avx2.md.
+    # The README's main job: 10 minutes on a 2-core AVX2 CPU (docs/budgets.md, sizing the starter budget).
     "starter": Budget("starter", epochs=STARTER_EPOCHS, max_updates_per_epoch=None, eval_episodes=8,
                       eval_max_steps=1500, batch_size=64, predictor_epochs=6, vqvae_epochs=6,
                       scale_lr_schedule=False, precision="bf16"),
-    # 4 epochs of at most 50 updates: the gate's signals separate broken methods from 200 updates on
-    # (docs/ci-recipe.md), and 300 took over 5 minutes on a 2-core AVX2 runner.
+    # The regression gate: its signals separate broken methods within 5 minutes (docs/ci-recipe.md).
     "ci": Budget("ci", epochs=4, max_updates_per_epoch=50, eval_episodes=4, eval_max_steps=400, batch_size=64,
                  predictor_epochs=2, vqvae_epochs=2, pretrain_max_updates_per_epoch=40, num_episodes=6,
                  scale_lr_schedule=False, precision="bf16", threads=1),
