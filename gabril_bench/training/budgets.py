@@ -12,7 +12,7 @@
   synthetic Breakout data, where BC's held-out accuracy is far above the majority-action baseline and a gaze
   regulariser's attention-gaze alignment far above BC's (measured; see docs/ci-recipe.md). One torch thread
   per cell, so results do not depend on the runner's core count. Sized so that BC and a method with a gaze
-  predictor run in under 5 minutes on a 2-core AVX2-only runner.
+  predictor run in about 5 minutes on a 2-core AVX2-only runner (docs/results/2026-12-24-ci-grid-avx2.md).
 * ``paper``: the official schedule (500 epochs, batch 512, StepLR halving every 100, fp32, 100 evaluation
   episodes of up to 5000 steps); a GPU job.
 
@@ -76,7 +76,7 @@ BUDGETS: dict[str, Budget] = {
     "starter": Budget("starter", epochs=STARTER_EPOCHS, max_updates_per_epoch=None, eval_episodes=8,
                       eval_max_steps=1500, batch_size=64, predictor_epochs=6, vqvae_epochs=6,
                       scale_lr_schedule=False, precision="bf16"),
-    # The regression gate: its signals separate broken methods within 5 minutes (docs/ci-recipe.md).
+    # The regression gate: its signals separate broken methods in about 5 minutes (docs/ci-recipe.md).
     "ci": Budget("ci", epochs=4, max_updates_per_epoch=50, eval_episodes=4, eval_max_steps=400, batch_size=64,
                  predictor_epochs=2, vqvae_epochs=2, pretrain_max_updates_per_epoch=40, num_episodes=6,
                  scale_lr_schedule=False, precision="bf16", threads=1),

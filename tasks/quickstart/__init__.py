@@ -7,7 +7,8 @@ measurements in docs/results/2026-12-24-quickstart-avx2.md). Seaquest, because B
 play on it after a few hundred updates, where MsPacman needs about 1500.
 
 ``ci``: Breakout normal, 3 seeds, the ``ci`` budget: the regression gate of ``docs/ci-recipe.md``, sized to
-run BC and one more method in under 5 minutes on a 2-core CI runner, data included.
+run BC and one more method in about 5 minutes on a 2-core AVX2 CI runner, data included
+(docs/results/2026-12-24-ci-grid-avx2.md).
 """
 
 from gabril_bench.registry import SuiteSpec
