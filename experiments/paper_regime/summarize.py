@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import yaml
+from gabril_bench_tasks.atari.synthetic.action_stats import action_statistics
 
 from gabril_bench.report.random_reference import random_scores
 from gabril_bench.runner.intermediate import read_intermediate
@@ -43,8 +44,7 @@ def paper_ratios() -> dict[str, float]:
 
 
 def copy_ceiling(store: ResultStore, key: str) -> float:
-    """Accuracy of predicting a_t from a_(t-1) on the cell's demonstrations (what the digit gives away):
-    the best previous-action -> action map, counted within episodes."""
+    """Accuracy of predicting a_t from a_(t-1) on the cell's demonstrations (what the digit gives away)."""
     from gabril_bench import registry
     from gabril_bench.task import DataRequest
 
@@ -54,13 +54,9 @@ def copy_ceiling(store: ResultStore, key: str) -> float:
     train = spec.get("train") or {}
     request = DataRequest(num_episodes=resolve_budget(budget, train).num_episodes, budget=budget)
     demo = task.load_demos(request, progress=False)
-    actions = np.asarray(demo.actions).astype(int)
     bounds = np.concatenate([[0], np.cumsum(demo.lengths)])
-    prev = np.concatenate([actions[a:b - 1] for a, b in zip(bounds[:-1], bounds[1:])])
-    nxt = np.concatenate([actions[a + 1:b] for a, b in zip(bounds[:-1], bounds[1:])])
-    joint = np.zeros((actions.max() + 1,) * 2)
-    np.add.at(joint, (prev, nxt), 1)
-    return float(joint.max(axis=1).sum() / len(prev))
+    episodes = [np.asarray(demo.actions[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+    return float(action_statistics(episodes, task.info().num_actions)["prev_action_accuracy"])
 
 
 def cell_rows(store: ResultStore, key: str) -> pd.DataFrame:

@@ -305,15 +305,11 @@ class DrivingPolicyAdapter:
 
 
 def _import_object(path: str) -> Any:
-    import importlib
+    from gabril_bench.registry import load_object
 
-    if ":" not in path:
+    if ":" not in path:  # checked here too, to name the option the user set (the registry speaks of factories)
         raise ConfigError(f"loader {path!r} must look like 'package.module:function'")
-    module_name, _, attr = path.partition(":")
-    obj: Any = importlib.import_module(module_name)
-    for part in attr.split("."):
-        obj = getattr(obj, part)
-    return obj
+    return load_object(path)
 
 
 def _resolve_conf_path(path_to_conf_file: str) -> tuple[str, str | None]:
