@@ -27,6 +27,7 @@ from gabril_bench.report.random_reference import random_scores
 from gabril_bench.runner.intermediate import read_intermediate
 from gabril_bench.runner.store import ResultStore
 from gabril_bench.stats.degenerate import cell_flags
+from gabril_bench.stats.sizing import seeds_needed, spread_components
 from gabril_bench.training.budgets import resolve_budget
 
 #: The target of the calibration: the paper's per-game ratio within this distance.
@@ -154,6 +155,40 @@ def markdown(table: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
+#: Evaluation episodes per seed for which :func:`protocol_table` gives the seeds a comparison needs.
+EPISODE_OPTIONS = (8, 16, 32)
+
+
+def protocol_table(rows: pd.DataFrame) -> pd.DataFrame:
+    """Per game, variant and evaluated epoch: the spread split into its training-seed and evaluation-episode
+    parts (stats/sizing.py), and the seeds per method a 20 % difference needs at each of EPISODE_OPTIONS."""
+    out = []
+    for (game, variant, epoch), part in rows.groupby(["game", "variant", "epoch"]):
+        try:
+            spread = spread_components(part)
+        except ValueError:
+            continue
+        entry = {"game": game, "variant": variant, "epoch": int(epoch), "mean": spread.mean,
+                 "seed_sd": spread.seed_sd, "episode_sd": spread.episode_sd, "seeds": spread.seeds}
+        for episodes in EPISODE_OPTIONS:
+            entry[f"seeds_at_{episodes}"] = seeds_needed(spread, episodes)
+        out.append(entry)
+    return pd.DataFrame(out)
+
+
+def protocol_markdown(table: pd.DataFrame) -> str:
+    """The protocol table as markdown."""
+    options = " | ".join(f"seeds at {e} ep." for e in EPISODE_OPTIONS)
+    lines = [f"| game | variant | epoch | mean | seed sd | episode sd | {options} |",
+             "|---|---|---|---|---|---|" + "---|" * len(EPISODE_OPTIONS)]
+    for r in table.to_dict("records"):
+        needed = " | ".join("-" if r[f"seeds_at_{e}"] is None or pd.isna(r[f"seeds_at_{e}"]) else f"{r[f'seeds_at_{e}']:.0f}"
+                            for e in EPISODE_OPTIONS)
+        lines.append(f"| {r['game']} | {r['variant']} | {r['epoch']} | {r['mean']:.1f} | {r['seed_sd']:.1f} "
+                     f"| {r['episode_sd']:.1f} | {needed} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--store", required=True, help="result store of the BC calibration cells")
@@ -162,6 +197,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     table, rows = summarize(args.store)
     print(markdown(table))
+    print()
+    print(protocol_markdown(protocol_table(rows)))
     if args.episodes_csv:
         cols = [c for c in ("game", "variant", "task", "train_seed", "epoch", "episode", "eval_seed", "score", "length",
                             "top_action", "top_action_share", "val_acc", "budget", "cell") if c in rows.columns]
