@@ -116,6 +116,11 @@ class Task(Protocol):
         """What the plan's cost estimate needs beyond :meth:`data_identity` and :meth:`info`. Default: None
         (the estimate's own rules)."""
 
+    def artefact_scope(self) -> tuple[str, str]:
+        """``(data name, variant)`` under which a pretrained artefact (gaze predictor, VQ-VAE) trained on this
+        task's demonstrations is named and shared (e.g. ``("MsPacman", "confounded")``). Default: the task's
+        name and no variant."""
+
 
 class TaskBase:
     """The defaults of :class:`Task`'s optional hooks; task classes subclass it."""
@@ -133,10 +138,14 @@ class TaskBase:
         """No hint: the estimate's own rules."""
         return None
 
+    def artefact_scope(self) -> tuple[str, str]:
+        """The task's name, no variant."""
+        return self.info().name, ""
+
 
 #: What :class:`Task` declares; :meth:`gabril_bench.registry.TaskSpec.load` refuses an object lacking one.
 TASK_HOOKS = ("info", "availability", "data_identity", "load_demos", "evaluate", "for_budget", "eval_rows",
-              "cost_hint")
+              "cost_hint", "artefact_scope")
 
 
 def missing_hooks(task: Any) -> list[str]:

@@ -88,21 +88,21 @@ def training_episodes(kind: str, num_episodes: int, gaze_fraction: float) -> int
     return num_episodes
 
 
-def artefact_identity(kind: str, *, task: Any, tspec: Any, demo: Any, info: Any, budget: Budget,
+def artefact_identity(kind: str, *, task: Any, demo: Any, info: Any, budget: Budget,
                       request: Any) -> dict[str, Any]:
     """The fields that decide whether two cells can share an artefact of ``kind``."""
     from ..gaze import DEFAULTS
 
-    opts = dict(getattr(tspec, "options", {}) or {})
-    data_id = dict(task.data_identity(request)) if task is not None else {}
+    name, variant = task.artefact_scope()
+    data_id = dict(task.data_identity(request))
     for slice_field in ("num_episodes", "gaze_fraction"):
         data_id.pop(slice_field, None)
     fields: dict[str, Any] = {
         "kind": kind,
         "version": ARTEFACT_VERSION,
         "domain": info.domain,
-        "game": opts.get("game", opts.get("scenario", getattr(tspec, "name", info.name))),
-        "variant": opts.get("variant", ""),
+        "game": name,
+        "variant": variant,
         "confounded": bool(info.confounded),
         "stack": int(info.obs_shape[0]),
         "obs_shape": [int(v) for v in info.obs_shape],
@@ -315,7 +315,7 @@ def _builder(kind: str, demo: Any, info: Any, episodes: int, config: FitConfig, 
     return build
 
 
-def build_artefacts(needs: MethodRequirements, *, task: Any, tspec: Any, demo: Any, info: Any, budget: Budget,
+def build_artefacts(needs: MethodRequirements, *, task: Any, demo: Any, info: Any, budget: Budget,
                     request: Any, store: Any, device: torch.device | str | None = None, progress: bool = True,
                     poll_s: float = 5.0, stale_after_s: float = 1800.0) -> Artefacts:
     """The artefacts ``needs`` declares, trained once per identity and cached under ``store.artefacts_dir``."""
@@ -325,12 +325,12 @@ def build_artefacts(needs: MethodRequirements, *, task: Any, tspec: Any, demo: A
     for kind in kinds:
         if info.domain not in PAPER_EPOCHS:
             raise ConfigError(f"no pretraining recipe for domain {info.domain!r}; known: {sorted(PAPER_EPOCHS)}")
-        fields = artefact_identity(kind, task=task, tspec=tspec, demo=demo, info=info, budget=budget,
+        fields = artefact_identity(kind, task=task, demo=demo, info=info, budget=budget,
                                    request=request)
         key = artefact_key(fields)
         directory = Path(store.artefacts_dir) / kind / key
         config = fit_config(kind, info.domain, budget)
-        provenance = {"task": getattr(tspec, "name", ""), "budget": budget.name,
+        provenance = {"task": info.name, "budget": budget.name,
                       "policy_num_episodes": demo.num_episodes, "gaze_fraction": float(request.gaze_fraction),
                       "data_source": demo.meta.get("source"), "torch": torch.__version__}
         model, status = get_or_build(directory, kind, fields,

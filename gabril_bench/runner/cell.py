@@ -267,7 +267,7 @@ def _execute_cell(cell: ResolvedCell, store: ResultStore, *, progress: bool, dev
     if needs.gaze_predictor or needs.vqvae:
         from ..pretrain.artefacts import build_artefacts
 
-        artefacts = build_artefacts(needs, task=task, tspec=cell.tspec, demo=demo, info=info, budget=budget,
+        artefacts = build_artefacts(needs, task=task, demo=demo, info=info, budget=budget,
                                     request=cell.request, store=store, device=dev, progress=progress)
     torch.manual_seed(cell.seed)
     method = cell.method_cls(cell.params, info, artefacts)

@@ -58,7 +58,7 @@ def load_artefacts(cell: ResolvedCell, *, device: Any = "cpu") -> Artefacts:
         if not wanted:
             continue
         # with the cell's budget overrides, as it was trained
-        fields = artefact_identity(kind, task=cell.task, tspec=cell.tspec, demo=cell.demo(), info=cell.info,
+        fields = artefact_identity(kind, task=cell.task, demo=cell.demo(), info=cell.info,
                                    budget=cell.budget, request=cell.request)
         path = folder / kind / artefact_key(fields) / "model.pt"
         if not path.is_file():

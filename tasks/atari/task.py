@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from gabril_bench.errors import DataNotFoundError
+from gabril_bench.errors import ConfigError, DataNotFoundError
 from gabril_bench.task import DataRequest, EpisodeResult, PolicyFn, TaskBase, TaskInfo
 
 # Synthetic demonstrations per budget: (episodes, agent-step cap per episode).
@@ -41,6 +41,10 @@ class AtariTask(TaskBase):
                         confounded=self.variant == "confounded", val_ratio=0.95,
                         confound_randomness=self.randomness)
 
+    def artefact_scope(self) -> tuple[str, str]:
+        """Artefacts are named and shared per game and variant."""
+        return self.game, self.variant
+
     def availability(self) -> tuple[bool, str]:
         return True, ""
 
@@ -69,8 +73,10 @@ class AtariTask(TaskBase):
                     "missing_gaze": missing_gaze_rule(path, self.missing_gaze)}
         try:
             from gabril_bench_tasks.atari.synthetic.generate import GENERATOR_VERSION
-        except ImportError:
-            GENERATOR_VERSION = "missing"
+        except ImportError as exc:  # a broken install: a placeholder version would silently change every key
+            raise ConfigError(f"the synthetic Atari generator cannot be imported ({exc}); the data identity of "
+                              f"{self.spec.name} needs its version. Reinstall gabril-bench (pip install -e .) "
+                              "or put real data under the data root (gabril-bench data --help)") from exc
         return {"source": "synthetic", "generator": GENERATOR_VERSION, **self._synthetic_settings(request),
                 "gaze_fraction": request.gaze_fraction}
 

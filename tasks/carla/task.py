@@ -53,6 +53,10 @@ class CarlaRouteTask(TaskBase):
 
         return check_carla_server()
 
+    def artefact_scope(self) -> tuple[str, str]:
+        """Artefacts are named per scenario (the routes and the rest are in the data identity)."""
+        return str(self.spec.options.get("scenario", self.spec.name)), ""
+
     def cost_hint(self, request: DataRequest) -> CostHint:
         """Not estimable: the runs' cost is the CARLA server's, unknown before they run."""
         return CostHint(estimable=False)

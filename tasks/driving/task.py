@@ -218,6 +218,10 @@ class EmbeddedDrivingTask(TaskBase):
                 # only when not the official frames: cells made before frame sizes varied keep their keys
                 **({"frame_downscale": self.downscale} if self.downscale != 1 else {})}
 
+    def artefact_scope(self) -> tuple[str, str]:
+        """Artefacts are named per scenario (the split and the rest are in the data identity)."""
+        return self.scenario, ""
+
     def cost_hint(self, request: DataRequest) -> CostHint:
         """A demonstration is at most its route's step limit long where the budget gives no step cap."""
         return CostHint(demo_steps=max(s.max_steps for s in self.train_scenarios()))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import pytest
 
 from gabril_bench import registry
@@ -13,7 +15,7 @@ from gabril_bench.task import TASK_HOOKS, CostHint, DataRequest, Task, TaskBase,
 
 
 class _Bare:
-    """A task object from before the hooks were declared: no for_budget, eval_rows or cost_hint."""
+    """A task object from before the hooks were declared: no for_budget, eval_rows, cost_hint or artefact_scope."""
 
     def __init__(self, spec):
         self.spec = spec
@@ -39,13 +41,15 @@ def test_task_base_defaults():
     assert task.for_budget("quick") is task
     assert _Based.eval_rows(task.spec, 7) == 7
     assert task.cost_hint(DataRequest()) is None
+    task.info = lambda: SimpleNamespace(name="hooks-test-v0")
+    assert task.artefact_scope() == ("hooks-test-v0", "")
     assert task_eval_rows(task.spec, 7) == 7
 
 
 def test_a_task_without_the_hooks_is_refused_in_one_line():
     spec = _spec(f"{__name__}:_Bare")
-    assert missing_hooks(_Bare(spec)) == ["for_budget", "eval_rows", "cost_hint"]
-    with pytest.raises(RegistryError, match=r"without for_budget, eval_rows, cost_hint; subclass "
+    assert missing_hooks(_Bare(spec)) == ["for_budget", "eval_rows", "cost_hint", "artefact_scope"]
+    with pytest.raises(RegistryError, match=r"without for_budget, eval_rows, cost_hint, artefact_scope; subclass "
                                             r"gabril_bench.task.TaskBase") as err:
         spec.load("quick")
     assert "\n" not in str(err.value)
@@ -78,3 +82,12 @@ def test_the_carla_package_registers_its_requirement():
     assert CHECKERS["carla-server"].__module__ == "gabril_bench_tasks.carla"
     ok, reason = check_requirements(["no-such-thing"])
     assert not ok and "register_checker" in reason
+
+
+def test_built_in_tasks_name_their_artefacts_as_before():
+    """The artefact names (and identities) that stores already hold: game and variant for Atari, the scenario
+    for the driving families."""
+    expected = {"Breakout-confounded-v0": ("Breakout", "confounded"), "driving-seen-highway-v0": ("highway", ""),
+                "driving-mixed-v0": ("mixed", ""), "carla-mixed-v0": ("mixed", "")}
+    for name, scope in expected.items():
+        assert registry.tasks.get(name).load("smoke").artefact_scope() == scope, name

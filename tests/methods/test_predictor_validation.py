@@ -96,6 +96,9 @@ TINY = Budget("tiny", epochs=1, max_updates_per_epoch=1, eval_episodes=1, eval_m
 
 
 class _FakeTask:
+    def artefact_scope(self):
+        return "Tiny", "normal"
+
     def data_identity(self, request):
         return {"source": "synthetic", "num_episodes": request.num_episodes, "gaze_fraction": request.gaze_fraction}
 
@@ -103,8 +106,7 @@ class _FakeTask:
 def test_a_cell_records_its_predictors_validation_and_curve(tiny_atari, tmp_path):
     info, demo, _ = tiny_atari
     store = SimpleNamespace(artefacts_dir=tmp_path / "artefacts")
-    ctx = dict(task=_FakeTask(), tspec=SimpleNamespace(name="tiny-v0", options={"game": "Tiny", "variant": "normal"}),
-               demo=demo, info=info, budget=TINY,
+    ctx = dict(task=_FakeTask(), demo=demo, info=info, budget=TINY,
                request=SimpleNamespace(gaze_fraction=1.0, num_episodes=demo.num_episodes))
     out = art.build_artefacts(MethodRequirements(gaze_predictor=True), store=store, device="cpu", progress=False,
                               **ctx)

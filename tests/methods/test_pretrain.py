@@ -64,8 +64,12 @@ def test_vqvae_loss_normalises_reconstruction_by_data_variance():
 
 # ----------------------------------------------------------------------------------------- artefacts
 class FakeTask:
-    def __init__(self, ident):
+    def __init__(self, ident, scope=("Tiny", "normal")):
         self.ident = ident
+        self.scope = scope
+
+    def artefact_scope(self):
+        return self.scope
 
     def data_identity(self, request):
         return {**self.ident, "num_episodes": request.num_episodes, "gaze_fraction": request.gaze_fraction}
@@ -78,8 +82,8 @@ def _ctx(tiny_atari, gaze_fraction=1.0, episodes=None, confounded=False):
     info = replace(info, confounded=confounded)
     tspec = SimpleNamespace(name="tiny-v0", options={"game": "Tiny", "variant": "confounded" if confounded else "normal"})
     request = SimpleNamespace(gaze_fraction=gaze_fraction, num_episodes=demo.num_episodes)
-    return dict(task=FakeTask({"source": "synthetic"}), tspec=tspec, demo=demo, info=info, budget=TINY_BUDGET,
-                request=request)
+    task = FakeTask({"source": "synthetic"}, scope=(tspec.options["game"], tspec.options["variant"]))
+    return dict(task=task, demo=demo, info=info, budget=TINY_BUDGET, request=request)
 
 
 def test_identity_follows_the_official_checkpoint_paths(tiny_atari):
