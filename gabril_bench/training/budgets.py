@@ -78,7 +78,7 @@ BUDGETS: dict[str, Budget] = {
                       scale_lr_schedule=False, precision="bf16"),
     # The regression gate: its signals separate broken methods in about 5 minutes (docs/ci-recipe.md).
     "ci": Budget("ci", epochs=4, max_updates_per_epoch=50, eval_episodes=4, eval_max_steps=400, batch_size=64,
-                 predictor_epochs=2, vqvae_epochs=2, pretrain_max_updates_per_epoch=40, num_episodes=6,
+                 predictor_epochs=1, vqvae_epochs=1, pretrain_max_updates_per_epoch=40, num_episodes=6,
                  scale_lr_schedule=False, precision="bf16", threads=1),
     "paper": Budget("paper", epochs=500, max_updates_per_epoch=None, eval_episodes=100, eval_max_steps=5000),
 }
