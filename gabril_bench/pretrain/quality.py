@@ -10,13 +10,20 @@ GMD + GABRIL, GMD, AGIL, ViSaRL) records in its ``status.json`` ``validation``:
   trained before they were measured;
 * ``predictor_epochs``: the epochs it trained (on its domain's scale: the official schedule is 1000 on
   Atari, 500 on driving);
+* ``predictor_cc_gain``: how much its held-out CC rose in its last epoch (from its curve; null with fewer
+  than two epochs);
 
 and a copy of the predictor's per-epoch curve as ``predictor_validation.csv`` in the cell folder.
 
 **Undertrained** (:func:`undertrained`), the rule the validation report flags by:
 
-* it trained fewer than :data:`MIN_EPOCH_FRACTION` (a tenth) of the official epochs (under 100 on Atari,
-  50 on driving), or
+* its held-out CC was still rising by more than :data:`MAX_LAST_GAIN` (0.01, about twice its epoch-to-epoch
+  noise on the ~300 held-out frames of a 6-episode CPU data set) in its last epoch: it stopped before its
+  curve flattened. Only a predictor without that measurement (one epoch, or trained before curves were
+  kept) is judged by its epoch count instead: fewer than :data:`MIN_EPOCH_FRACTION` (a tenth) of the
+  official epochs (under 100 on Atari, 50 on driving) counts as undertrained. An epoch count alone says
+  little across budgets: an epoch of batch 64 on 6 episodes is a different amount of training from the
+  official one of batch 1024 on 20; or
 * its held-out CC is below :data:`MIN_CC` = 0.45: the lowest per-game CC of the Atari-HEAD gaze network,
   a predictor of this size trained to convergence on real human gaze (Zhang et al., "Atari-HEAD: Atari Human
   Eye-Tracking and Demonstration Dataset", AAAI 2020, supplementary table: CC 0.45 on Ms. Pac-Man to 0.70 on
@@ -34,9 +41,10 @@ from typing import Any
 OFFICIAL_EPOCHS = {"atari": 1000, "driving": 500}
 MIN_CC = 0.45
 MIN_EPOCH_FRACTION = 0.1
+MAX_LAST_GAIN = 0.01
 #: The copy of the predictor's curve in a cell folder.
 CELL_CURVE_FILE = "predictor_validation.csv"
-FIELDS = ("predictor_val_kl", "predictor_val_cc", "predictor_epochs")
+FIELDS = ("predictor_val_kl", "predictor_val_cc", "predictor_epochs", "predictor_cc_gain")
 
 
 def _finite(value: Any) -> float | None:
@@ -47,15 +55,21 @@ def _finite(value: Any) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def undertrained(cc: float | None, epochs: float | None, domain: str = "atari") -> str | None:
-    """Why a predictor with held-out ``cc`` after ``epochs`` counts as undertrained (None: it does not).
+def undertrained(cc: float | None, epochs: float | None, domain: str = "atari",
+                 cc_gain: float | None = None) -> str | None:
+    """Why a predictor with held-out ``cc`` after ``epochs``, whose CC rose by ``cc_gain`` in its last epoch,
+    counts as undertrained (None: it does not).
 
-    Unknown values (None/NaN) judge nothing: a predictor without a measured CC is judged on its epochs only.
+    Unknown values (None/NaN) judge nothing: a predictor without a measured CC is judged on its curve or its
+    epochs only, one without a measured gain on its epochs.
     """
     reasons = []
     official = OFFICIAL_EPOCHS.get(domain, OFFICIAL_EPOCHS["atari"])
-    epochs, cc = _finite(epochs), _finite(cc)
-    if epochs is not None and epochs < MIN_EPOCH_FRACTION * official:
+    epochs, cc, cc_gain = _finite(epochs), _finite(cc), _finite(cc_gain)
+    if cc_gain is not None:
+        if cc_gain > MAX_LAST_GAIN:
+            reasons.append(f"held-out CC still rising (+{cc_gain:.3f} in its last epoch)")
+    elif epochs is not None and epochs < MIN_EPOCH_FRACTION * official:
         reasons.append(f"{epochs:g} of the official {official} epochs")
     if cc is not None and cc < MIN_CC:
         reasons.append(f"held-out CC {cc:.2f} < {MIN_CC}")
@@ -79,4 +93,20 @@ def cell_predictor_fields(extra: dict[str, Any], cell_dir: Path | None = None) -
             atomic_write_bytes(Path(cell_dir) / CELL_CURVE_FILE, curve.read_bytes())
     epochs = _finite(info.get("epochs"))
     return {"predictor_val_kl": _finite(info.get("val_kl")), "predictor_val_cc": _finite(info.get("val_cc")),
-            "predictor_epochs": None if epochs is None else int(epochs)}
+            "predictor_epochs": None if epochs is None else int(epochs),
+            "predictor_cc_gain": last_cc_gain(Path(info["curve"])) if info.get("curve") else None}
+
+
+def last_cc_gain(curve: Path) -> float | None:
+    """The held-out CC of the curve's last epoch minus its previous epoch's (None: fewer than two epochs, no
+    file, or no finite CC)."""
+    import csv
+
+    try:
+        with open(curve, newline="", encoding="utf-8") as f:
+            ccs = [_finite(row.get("val_cc")) for row in csv.DictReader(f)]
+    except OSError:
+        return None
+    if len(ccs) < 2 or ccs[-1] is None or ccs[-2] is None:
+        return None
+    return ccs[-1] - ccs[-2]

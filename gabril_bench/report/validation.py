@@ -35,7 +35,7 @@ COLUMNS = {
 }
 #: The gaze predictor's columns, shown where a cell of the domain trained with one.
 PREDICTOR_COLUMNS = [("predictor_val_cc", "predictor CC"), ("predictor_val_kl", "predictor KL"),
-                     ("predictor_epochs", "predictor epochs")]
+                     ("predictor_epochs", "predictor epochs"), ("predictor_cc_gain", "predictor CC gain, last epoch")]
 ALL_METRICS = sorted({c for cols in COLUMNS.values() for c, _ in cols} | {"val_gaze_kl"}
                      | {c for c, _ in PREDICTOR_COLUMNS})
 #: The mark of a row whose gaze predictor is undertrained.
@@ -117,8 +117,8 @@ def _predictor_flag(block: pd.DataFrame, domain: str) -> str:
     from ..pretrain.quality import undertrained
 
     reasons = []
-    for cc, epochs in zip(block["predictor_val_cc"], block["predictor_epochs"]):
-        why = undertrained(cc, epochs, domain)
+    for cc, epochs, gain in zip(block["predictor_val_cc"], block["predictor_epochs"], block["predictor_cc_gain"]):
+        why = undertrained(cc, epochs, domain, gain)
         if why and why not in reasons:
             reasons.append(why)
     return "; ".join(reasons)
@@ -142,12 +142,13 @@ def _has_predictor(table: pd.DataFrame) -> bool:
 
 def undertrained_note(mark: str = UNDERTRAINED_MARK) -> str:
     """The report's statement of the undertrained-predictor rule."""
-    from ..pretrain.quality import MIN_CC, MIN_EPOCH_FRACTION, OFFICIAL_EPOCHS
+    from ..pretrain.quality import MAX_LAST_GAIN, MIN_CC, MIN_EPOCH_FRACTION, OFFICIAL_EPOCHS
 
     official = ", ".join(f"{e} on {d}" for d, e in OFFICIAL_EPOCHS.items())
-    return (f"{mark}: gaze predictor undertrained: it trained fewer than {MIN_EPOCH_FRACTION:.0%} of the official "
-            f"epochs ({official}), or its held-out CC is below {MIN_CC} (the weakest game of the Atari-HEAD gaze "
-            "network); set its budget with `--predictor-epochs N`")
+    return (f"{mark}: gaze predictor undertrained: its held-out CC still rose by more than {MAX_LAST_GAIN} in "
+            f"its last epoch (a predictor without a curve: it trained fewer than {MIN_EPOCH_FRACTION:.0%} of the "
+            f"official epochs, {official}), or its held-out CC is below {MIN_CC} (the weakest game of the "
+            "Atari-HEAD gaze network); set its budget with `--predictor-epochs N`")
 
 
 def render_validation(store, *, fmt: str = "markdown", keys: set[str] | None = None) -> str:

@@ -53,7 +53,8 @@ def _check_validation(s: ResultStore, capsys) -> None:
         logged = {k: v for k, v in recorded.items() if k.startswith("val_")}
         assert logged == pytest.approx(last, rel=1e-12), spec["method"]
         # besides the engine's metrics, only the gaze predictor's (cells whose method trains one)
-        assert set(recorded) - set(logged) <= {"predictor_val_kl", "predictor_val_cc", "predictor_epochs"}
+        assert set(recorded) - set(logged) <= {"predictor_val_kl", "predictor_val_cc", "predictor_epochs",
+                                               "predictor_cc_gain"}
         again = heldout_metrics(s.cell_dir(key) / "policy.pt")  # rebuilt from the checkpoint alone
         assert again["val_acc"] == logged["val_acc"], spec["method"]
         assert again["val_majority_acc"] == logged["val_majority_acc"]

@@ -17,7 +17,7 @@ from gabril_bench.pretrain import artefacts as art
 from gabril_bench.pretrain.fit import FitConfig
 from gabril_bench.pretrain.heldout import CURVE_COLUMNS, CURVE_FILE, HeldOutGaze, saliency_metrics
 from gabril_bench.pretrain.predictor import GazePredictor, train_gaze_predictor
-from gabril_bench.pretrain.quality import CELL_CURVE_FILE, cell_predictor_fields, undertrained
+from gabril_bench.pretrain.quality import CELL_CURVE_FILE, cell_predictor_fields, last_cc_gain, undertrained
 from gabril_bench.registry import MethodRequirements
 from gabril_bench.training.budgets import Budget
 
@@ -116,8 +116,10 @@ def test_a_cell_records_its_predictors_validation_and_curve(tiny_atari, tmp_path
     cell_dir = tmp_path / "cell"
     cell_dir.mkdir()
     fields = cell_predictor_fields(out.extra, cell_dir)
+    curve = list(csv.DictReader(open(folder / CURVE_FILE)))
     assert fields == {"predictor_val_kl": pytest.approx(status["val_kl"]),
-                      "predictor_val_cc": pytest.approx(status["val_cc"]), "predictor_epochs": 2}
+                      "predictor_val_cc": pytest.approx(status["val_cc"]), "predictor_epochs": 2,
+                      "predictor_cc_gain": pytest.approx(float(curve[1]["val_cc"]) - float(curve[0]["val_cc"]))}
     assert (cell_dir / CELL_CURVE_FILE).read_bytes() == (folder / CURVE_FILE).read_bytes()
     assert cell_predictor_fields({}, cell_dir) == {}  # a method without a predictor records nothing
 
@@ -128,3 +130,21 @@ def test_the_undertrained_rule():
     assert "CC 0.30 < 0.45" in undertrained(0.3, 1000)
     assert undertrained(0.7, 50, "driving") is None and undertrained(0.7, 49, "driving")
     assert undertrained(None, 1000) is None and undertrained(float("nan"), 6)  # unknown CC: epochs decide
+
+
+def test_a_measured_curve_decides_instead_of_the_epoch_count():
+    # 6 epochs whose CC has flattened are not undertrained; a long schedule still climbing is.
+    assert undertrained(0.91, 6, cc_gain=0.006) is None
+    assert "still rising (+0.020" in undertrained(0.91, 1000, cc_gain=0.02)
+    assert "CC 0.30 < 0.45" in undertrained(0.3, 6, cc_gain=0.0)  # the CC floor holds whatever the curve
+    assert "6 of the official 1000" in undertrained(0.91, 6, cc_gain=float("nan"))  # no curve: the epochs
+
+
+def test_last_cc_gain_reads_the_curve(tmp_path):
+    path = tmp_path / CURVE_FILE
+    path.write_text("epoch,train_loss,val_mse,val_kl,val_cc,val_frames\n1,0.1,0.1,0.2,0.85,291\n"
+                    "2,0.05,0.05,0.1,0.88,291\n")
+    assert last_cc_gain(path) == pytest.approx(0.03)
+    path.write_text("epoch,train_loss,val_mse,val_kl,val_cc,val_frames\n1,0.1,0.1,0.2,0.85,291\n")
+    assert last_cc_gain(path) is None  # one epoch: nothing to compare
+    assert last_cc_gain(tmp_path / "missing.csv") is None

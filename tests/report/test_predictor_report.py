@@ -40,7 +40,8 @@ def test_the_predictor_columns_and_the_undertrained_flag(tmp_path, capsys):
     assert lines["BC"].endswith("| - | - | - |")  # BC trains no predictor
     assert "| 0.620 | 0.810 | 1000 |" in lines["GABRIL"] and UNDERTRAINED_MARK not in lines["GABRIL"]
     assert f"AGIL {UNDERTRAINED_MARK}" in lines["AGIL"] and "| 0.210 | 2.500 | 6 |" in lines["AGIL"]
-    assert "fewer than 10% of the official epochs" in md and "CC is below 0.45" in md  # the rule, stated
+    assert "still rose by more than 0.01" in md and "fewer than 10% of the official epochs" in md  # the rule
+    assert "CC is below 0.45" in md
     assert f"{UNDERTRAINED_MARK} {TASK} / AGIL: 6 of the official 1000 epochs; held-out CC 0.21 < 0.45" in md
     rows = {r["method"]: r for r in csv.DictReader(io.StringIO(render_validation(store, fmt="csv")))}
     assert float(rows["gabril"]["predictor_val_cc_mean"]) == 0.62 and rows["gabril"]["predictor_flag"] == ""
