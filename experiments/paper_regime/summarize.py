@@ -86,6 +86,16 @@ def seeds_for_difference(part: pd.DataFrame, difference: float = 0.2, z: float =
     return float(math.ceil(2 * (z * cv / difference) ** 2))
 
 
+def _extra(value) -> dict:
+    """An episode row's ``extra`` (a dict, or its JSON text in the stored files)."""
+    if isinstance(value, dict):
+        return value
+    try:
+        return json.loads(value) if isinstance(value, str) and value else {}
+    except ValueError:
+        return {}
+
+
 def held_out_accuracy(store: ResultStore, key: str) -> dict[int, float]:
     """``{epoch: val_acc}`` from the cell's train_log.csv (epochs counted from 1)."""
     path = store.cell_dir(key) / "train_log.csv"
@@ -109,6 +119,7 @@ def summarize(store_path: str) -> tuple[pd.DataFrame, pd.DataFrame]:
     acc = {k: held_out_accuracy(store, k) for k in keys}
     rows["val_acc"] = [acc[c].get(int(e), math.nan) for c, e in zip(rows["cell"], rows["epoch"])]
     rows["variant"] = rows["task"].str.extract(r"-(normal|confounded)")[0]
+    rows["repeat_rate"] = [_extra(e).get("action_repeat_rate", math.nan) for e in rows.get("extra", [None] * len(rows))]
     random = random_scores(Path(store_path), rows.drop_duplicates(["cell", "episode"]))
     ceilings: dict[str, float] = {}
     paper = paper_ratios()
@@ -124,6 +135,7 @@ def summarize(store_path: str) -> tuple[pd.DataFrame, pd.DataFrame]:
             entry[f"{variant}_flags"] = sorted({f for _, c in part.groupby("cell") for f in cell_flags(c)})
             entry[f"{variant}_val_acc"] = float(part.groupby("cell")["val_acc"].first().mean()) if len(part) else math.nan
             entry[f"{variant}_seeds_for_20pct"] = seeds_for_difference(part)
+            entry[f"{variant}_repeat_rate"] = float(part["repeat_rate"].mean()) if len(part) else math.nan
         conf_cells = block[block["variant"] == "confounded"]["cell"].unique()
         if game not in ceilings and len(conf_cells):
             ceilings[game] = copy_ceiling(store, conf_cells[0])
@@ -143,14 +155,15 @@ def summarize(store_path: str) -> tuple[pd.DataFrame, pd.DataFrame]:
 def markdown(table: pd.DataFrame) -> str:
     """The table as markdown, one row per game and epoch."""
     head = ("| game | epoch | BC normal | BC confounded | ratio | paper | random | conf. held-out acc / copy ceiling "
-            "| flags | seeds for 20 % (normal / conf.) | on target |\n|---|---|---|---|---|---|---|---|---|---|---|")
+            "| repeat rate at evaluation (normal / conf.) | flags | seeds for 20 % (normal / conf.) | on target |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|")
     lines = [head]
     for r in table.itertuples():
         flags = ", ".join([f"normal: {f}" for f in r.normal_flags] + [f"conf.: {f}" for f in r.confounded_flags]) or "-"
         lines.append(f"| {r.game} | {r.epoch} | {r.normal_mean:.1f} ± {r.normal_sd:.1f} ({r.normal_seeds}) "
                      f"| {r.confounded_mean:.1f} ± {r.confounded_sd:.1f} ({r.confounded_seeds}) | {r.ratio:.2f} "
                      f"| {r.paper_ratio:.2f} | {r.random:.1f} | {r.confounded_val_acc:.3f} / {r.copy_ceiling:.3f} "
-                     f"| {flags} | {r.normal_seeds_for_20pct:.0f} / {r.confounded_seeds_for_20pct:.0f} "
+                     f"| {r.normal_repeat_rate:.2f} / {r.confounded_repeat_rate:.2f} | {flags} | {r.normal_seeds_for_20pct:.0f} / {r.confounded_seeds_for_20pct:.0f} "
                      f"| {'yes' if r.on_target else 'no'} |")
     return "\n".join(lines)
 
