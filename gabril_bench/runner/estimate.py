@@ -291,7 +291,7 @@ def cost_source_phrase(costs: Costs, device: str = "cpu") -> str:
         why = f"this machine is busy (load average {costs.skipped_load:.1f} on {os.cpu_count()} cores): not measured now"
     else:
         why = "no cached measurement here; run 'gabril-bench calibrate' to measure"
-    here = "this machine's measured costs"
+    here = f"this machine's measured costs ({kind})"
     if costs.loaded:
         here += f" (measured under load average {max(costs.loaded):.1f}: an overestimate)"
     if costs.used <= {"cached", "measured"} and costs.used:

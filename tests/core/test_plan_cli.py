@@ -73,7 +73,9 @@ def test_cached_costs_are_used_and_said_and_calibrate_measures_them(tmp_path, ca
     assert sorted(v["seconds"] for v in table.values()) == [0.002, 0.5]
     assert main(args) == 0
     out = capsys.readouterr().out
-    assert "from this machine's measured costs" in out and "shipped" not in out
+    from gabril_bench.runner.hardware import KIND_WORDS, cpu_kind
+
+    assert f"from this machine's measured costs ({KIND_WORDS[cpu_kind()]})" in out and "shipped" not in out
 
 
 def test_the_guard_refuses_a_big_plan_off_a_terminal_even_on_a_busy_machine(tmp_path, capsys, monkeypatch):
