@@ -214,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     print(protocol_markdown(protocol_table(rows)))
     if args.episodes_csv:
         cols = [c for c in ("game", "variant", "task", "train_seed", "epoch", "episode", "eval_seed", "score", "length",
-                            "top_action", "top_action_share", "val_acc", "budget", "cell") if c in rows.columns]
+                            "top_action", "top_action_share", "repeat_rate", "val_acc", "budget", "cell") if c in rows.columns]
         rows.sort_values(["game", "variant", "train_seed", "epoch", "episode"])[cols].to_csv(args.episodes_csv, index=False)
     if args.json:
         Path(args.json).write_text(json.dumps(json.loads(table.to_json(orient="records")), indent=1) + "\n")
