@@ -80,7 +80,7 @@ def completeness_problems(scores: ScoreTable) -> list[str]:
     confounded variant only) is not a gap: it is simply not in that variant's table. A method with some but
     not all of a variant's games is."""
     problems = []
-    for variant, block in scores.mean.groupby(level="variant", sort=False):
+    for _variant, block in scores.mean.groupby(level="variant", sort=False):
         missing = block.isna()
         for col in block.columns:
             if missing[col].all():

@@ -285,8 +285,7 @@ def _execute_cell(cell: ResolvedCell, store: ResultStore, *, progress: bool, dev
     data.poison_gaze()
     doc = cell.spec.to_json()
     save_checkpoint(cell_dir / "policy.pt", method, doc)
-    policy = policy_fn(method, dev)
-    policy.checkpoint_path = str(cell_dir / "policy.pt")  # for evaluators that run the policy out of process
+    policy = policy_fn(method, dev, checkpoint_path=str(cell_dir / "policy.pt"))
     episodes = task.evaluate(policy, episodes=int(cell.spec.eval["episodes"]),
                              seed=cell.seed, max_steps=int(cell.spec.eval["max_steps"]), progress=progress)
     from ..stats.degenerate import cell_flags

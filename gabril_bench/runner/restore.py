@@ -12,8 +12,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from ..errors import ConfigError
 from ..training.checkpoint import Checkpoint, LoadedPolicy, load_weights, read_checkpoint, restore_method
 from ..training.context import ResolvedCell
@@ -109,13 +107,7 @@ def load_policy(path: str | Path, *, store_root: str | Path | None = None, devic
     from ..training.engine import policy_fn
 
     method = load_method(path, store_root=store_root, device=device)
-    act = policy_fn(method)
-
-    def policy(obs: np.ndarray) -> np.ndarray:
-        return act(obs)
-
-    policy.checkpoint_path = str(path)
-    return policy
+    return policy_fn(method, checkpoint_path=str(path))
 
 
 def heldout_metrics(checkpoint: str | Path, *, store_root: str | Path | None = None, device: str = "cpu",

@@ -318,16 +318,27 @@ def train_cell(cell: ResolvedCell, method: Method, data: TrainingData, *, folder
                         state_tag=cell.key, precision=cell.budget.precision, on_epoch=on_epoch)
 
 
-def policy_fn(method: Method, device: torch.device | None = None):
-    """Wrap a trained method as a batched numpy policy: uint8 ``(B,k,H,W)`` -> actions."""
-    device = device or next(method.parameters()).device
-    method.eval()
+class MethodPolicy:
+    """A trained method as a batched numpy policy: uint8 ``(B, k, H, W)`` observations -> actions.
 
-    def act(obs: np.ndarray) -> np.ndarray:
+    ``device`` is where it runs: evaluators fork a CPU policy into worker processes
+    (:func:`gabril_bench.envs.eval_layout.can_fork`). ``checkpoint_path`` is the ``policy.pt`` it can be
+    rebuilt from (None: unsaved), for evaluators that run a policy out of process (the CARLA agent).
+    """
+
+    def __init__(self, method: Method, device: torch.device | None = None, checkpoint_path: str | None = None):
+        self.method = method
+        self.device = device or next(method.parameters()).device
+        self.checkpoint_path = checkpoint_path
+        method.eval()
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
         with torch.inference_mode():
-            x = torch.from_numpy(np.ascontiguousarray(obs)).to(device).float().div_(255.0)
+            x = torch.from_numpy(np.ascontiguousarray(obs)).to(self.device).float().div_(255.0)
             x = x.contiguous(memory_format=torch.channels_last)
-            return method.act(x).cpu().numpy()
+            return self.method.act(x).cpu().numpy()
 
-    act.device = device  # evaluators may fork a CPU policy (gabril_bench.envs.vector_eval.can_fork)
-    return act
+
+def policy_fn(method: Method, device: torch.device | None = None, checkpoint_path: str | None = None) -> MethodPolicy:
+    """``method`` as a :class:`MethodPolicy` on ``device`` (default: where its parameters are)."""
+    return MethodPolicy(method, device, checkpoint_path)

@@ -7,7 +7,8 @@ import math
 import pytest
 
 from gabril_bench.cli.main import main
-from gabril_bench.runner.restore import heldout_metrics
+from gabril_bench.envs.eval_layout import can_fork
+from gabril_bench.runner.restore import heldout_metrics, load_policy
 from gabril_bench.runner.store import ResultStore
 from gabril_bench.testing.datasets import write_random_play_dataset
 from gabril_bench.training.validation import validation_keys
@@ -56,6 +57,9 @@ def _check_validation(s: ResultStore, capsys) -> None:
         assert set(recorded) - set(logged) <= {"predictor_val_kl", "predictor_val_cc", "predictor_epochs",
                                                "predictor_cc_gain"}
         again = heldout_metrics(s.cell_dir(key) / "policy.pt")  # rebuilt from the checkpoint alone
+        # a policy loaded back declares its device (so re-evaluations fork it, as the cell's own) and its file
+        loaded = load_policy(s.cell_dir(key) / "policy.pt")
+        assert can_fork(loaded) and loaded.checkpoint_path == str(s.cell_dir(key) / "policy.pt"), spec["method"]
         assert again["val_acc"] == logged["val_acc"], spec["method"]
         assert again["val_majority_acc"] == logged["val_majority_acc"]
         for k in ("val_ce", "val_gaze_alignment"):

@@ -35,8 +35,8 @@ def test_task_options_override_the_recipe():
     assert "demo_noise" not in identity["key"] and "expert_brake" not in identity["key"]
     counted = dataclasses.replace(base, name="driving-seen-highway-ep5-test-v0",
                                   options={**base.options, "num_episodes": 5})
-    from gabril_bench.training.budgets import get_budget
     from gabril_bench.runner.data_request import data_request_for
+    from gabril_bench.training.budgets import get_budget
 
     request = data_request_for(counted, get_budget("quick"), None)
     assert counted.load("quick").data_identity(request)["episodes_per_route"] == 5

@@ -58,7 +58,7 @@ RNG_DEPENDENT_GAMES = frozenset({"Qbert"})
 
 
 
-def _uses_tree(game: str, settings: "SynthSettings", reuse: bool) -> bool:
+def _uses_tree(game: str, settings: SynthSettings, reuse: bool) -> bool:
     """Whether the expert reads its rollouts from the rollout tree.
 
     RNG-dependent games keep the original path so that their data stay those of the code before the tree,
