@@ -27,7 +27,7 @@ from gabril_bench.report.random_reference import random_scores
 from gabril_bench.runner.intermediate import read_intermediate
 from gabril_bench.runner.store import ResultStore
 from gabril_bench.stats.degenerate import cell_flags
-from gabril_bench.stats.sizing import seeds_needed, spread_components
+from gabril_bench.stats.sizing import seeds_for_sd, seeds_needed, spread_components
 from gabril_bench.training.budgets import resolve_budget
 
 #: The target of the calibration: the paper's per-game ratio within this distance.
@@ -75,15 +75,14 @@ def seeds_for_difference(part: pd.DataFrame, difference: float = 0.2, z: float =
     """Training seeds per method needed so that a ``difference`` (fraction of this mean) between two methods
     with this spread is ``z`` standard errors of the difference of their seed means.
 
-    The seed means' variance holds the training-seed component and the episode noise of one seed's episodes
-    (each seed here has the budget's evaluation episodes); both shrink with more seeds, so the seed means'
-    coefficient of variation ``cv`` gives ``n = 2 (z cv / difference)^2``.
+    The seed means' spread as measured (training seed and the episode noise of each seed's episodes
+    together; ``protocol_table`` splits the two) goes into :func:`gabril_bench.stats.sizing.seeds_for_sd`.
     """
     per_seed = part.groupby("train_seed")["score"].mean()
-    if len(per_seed) < 2 or per_seed.mean() <= 0:
+    if len(per_seed) < 2:
         return math.nan
-    cv = per_seed.std(ddof=1) / per_seed.mean()
-    return float(math.ceil(2 * (z * cv / difference) ** 2))
+    seeds = seeds_for_sd(float(per_seed.mean()), float(per_seed.std(ddof=1)), difference=difference, z=z)
+    return math.nan if seeds is None else float(seeds)
 
 
 def _extra(value) -> dict:

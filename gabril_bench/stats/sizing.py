@@ -60,11 +60,24 @@ def seeds_needed(spread: Spread, episodes: int, difference: float = 0.2, z: floa
     ``difference`` (a fraction of ``spread.mean``) between two methods with this spread is ``z`` standard
     errors of the difference of their scores; ``None`` above ``max_seeds`` or when the mean is not positive.
     """
-    if spread.mean <= 0:
-        return None
-    target_sd = difference * spread.mean / (z * math.sqrt(2.0))
     per_seed_var = spread.seed_sd ** 2 + spread.episode_sd ** 2 / episodes
-    if per_seed_var == 0:
-        return 1
-    seeds = math.ceil(per_seed_var / target_sd ** 2)
-    return max(seeds, 1) if seeds <= max_seeds else None
+    return _seeds_for_variance(spread.mean, per_seed_var, difference, z, max_seeds)
+
+
+def seeds_for_sd(mean: float, per_seed_sd: float, difference: float = 0.2, z: float = 2.0,
+                 max_seeds: int | None = None) -> int | None:
+    """Smallest number of seeds per method for which a ``difference`` (a fraction of ``mean``) between two
+    methods whose seed scores have standard deviation ``per_seed_sd`` is ``z`` standard errors of the
+    difference of their means: ``n = 2 (z sd / (difference mean))^2``. ``None`` when the mean is not positive
+    or above ``max_seeds``.
+    """
+    return _seeds_for_variance(mean, per_seed_sd ** 2, difference, z, max_seeds)
+
+
+def _seeds_for_variance(mean: float, per_seed_var: float, difference: float, z: float,
+                        max_seeds: int | None) -> int | None:
+    if mean <= 0:
+        return None
+    target_sd = difference * mean / (z * math.sqrt(2.0))
+    seeds = max(math.ceil(per_seed_var / target_sd ** 2), 1)
+    return seeds if max_seeds is None or seeds <= max_seeds else None
