@@ -53,8 +53,8 @@ def test_unusable_input_is_refused():
 def test_seeds_for_sd_is_the_same_formula_on_a_measured_spread():
     from gabril_bench.stats.sizing import seeds_for_sd
 
-    # n = 2 (z sd / (d mean))^2 = 2 (2 * 30 / 20)^2 = 18
-    assert seeds_for_sd(100.0, 30.0) == 18
-    spread = Spread(mean=100.0, seed_sd=30.0, episode_sd=0.0, seeds=3, episodes_per_seed=8)
-    assert seeds_for_sd(100.0, 30.0) == seeds_needed(spread, episodes=8)
+    # n = 2 (z sd / (d mean))^2 = 2 (2 * 25 / 20)^2 = 12.5, rounded up
+    assert seeds_for_sd(100.0, 25.0) == 13
+    spread = Spread(mean=100.0, seed_sd=25.0, episode_sd=0.0, seeds=3, episodes_per_seed=8)
+    assert seeds_for_sd(100.0, 25.0) == seeds_needed(spread, episodes=8)
     assert seeds_for_sd(0.0, 30.0) is None and seeds_for_sd(100.0, 1e4, max_seeds=10) is None
