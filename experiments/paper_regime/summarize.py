@@ -24,6 +24,7 @@ import yaml
 from gabril_bench_tasks.atari.synthetic.action_stats import action_statistics
 
 from gabril_bench.report.random_reference import random_scores
+from gabril_bench.runner.data_request import cell_budget, data_request_for
 from gabril_bench.runner.intermediate import read_intermediate
 from gabril_bench.runner.store import ResultStore
 from gabril_bench.stats.degenerate import cell_flags
@@ -47,14 +48,13 @@ def paper_ratios() -> dict[str, float]:
 def copy_ceiling(store: ResultStore, key: str) -> float:
     """Accuracy of predicting a_t from a_(t-1) on the cell's demonstrations (what the digit gives away)."""
     from gabril_bench import registry
-    from gabril_bench.task import DataRequest
 
     spec = store.read_spec(key)
-    budget = spec["budget"]
-    task = registry.tasks.get(spec["task"]).load(budget)
-    train = spec.get("train") or {}
-    request = DataRequest(num_episodes=resolve_budget(budget, train).num_episodes, budget=budget)
-    demo = task.load_demos(request, progress=False)
+    budget = cell_budget(spec)
+    tspec = registry.tasks.get(spec["task"])
+    # the runner's own request: a task's options (the ep<N> scaling tasks) override the budget's episode count
+    task = tspec.load(budget.name)
+    demo = task.load_demos(data_request_for(tspec, budget, None), progress=False)
     bounds = np.concatenate([[0], np.cumsum(demo.lengths)])
     episodes = [np.asarray(demo.actions[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
     return float(action_statistics(episodes, task.info().num_actions)["prev_action_accuracy"])
@@ -118,13 +118,16 @@ def summarize(store_path: str) -> tuple[pd.DataFrame, pd.DataFrame]:
     acc = {k: held_out_accuracy(store, k) for k in keys}
     rows["val_acc"] = [acc[c].get(int(e), math.nan) for c, e in zip(rows["cell"], rows["epoch"])]
     rows["variant"] = rows["task"].str.extract(r"-(normal|confounded)")[0]
+    # the game and its data setting (Phoenix, Phoenix-ep20): a store may hold both, and each is its own row
+    rows["setting"] = rows["task"].str.replace(r"-(normal|confounded)", "", regex=True).str.replace(r"-v\d+$", "", regex=True)
     rows["repeat_rate"] = [_extra(e).get("action_repeat_rate", math.nan) for e in rows.get("extra", [None] * len(rows))]
     random = random_scores(Path(store_path), rows.drop_duplicates(["cell", "episode"]))
     ceilings: dict[str, float] = {}
     paper = paper_ratios()
     table = []
-    for (game, epoch), block in rows.groupby(["game", "epoch"]):
-        entry: dict = {"game": game, "epoch": int(epoch)}
+    for (setting, epoch), block in rows.groupby(["setting", "epoch"]):
+        game = block["game"].iloc[0]
+        entry: dict = {"game": setting, "epoch": int(epoch)}
         for variant in ("normal", "confounded"):
             part = block[block["variant"] == variant]
             per_seed = part.groupby("train_seed")["score"].mean()
@@ -136,9 +139,9 @@ def summarize(store_path: str) -> tuple[pd.DataFrame, pd.DataFrame]:
             entry[f"{variant}_seeds_for_20pct"] = seeds_for_difference(part)
             entry[f"{variant}_repeat_rate"] = float(part["repeat_rate"].mean()) if len(part) else math.nan
         conf_cells = block[block["variant"] == "confounded"]["cell"].unique()
-        if game not in ceilings and len(conf_cells):
-            ceilings[game] = copy_ceiling(store, conf_cells[0])
-        entry["copy_ceiling"] = ceilings.get(game, math.nan)
+        if setting not in ceilings and len(conf_cells):
+            ceilings[setting] = copy_ceiling(store, conf_cells[0])
+        entry["copy_ceiling"] = ceilings.get(setting, math.nan)
         entry["random"] = random.get(game, (math.nan, 0))[0]
         entry["ratio"] = entry["confounded_mean"] / entry["normal_mean"] if entry["normal_mean"] else math.nan
         entry["paper_ratio"] = paper.get(game, math.nan)
@@ -175,7 +178,7 @@ def protocol_table(rows: pd.DataFrame) -> pd.DataFrame:
     """Per game, variant and evaluated epoch: the spread split into its training-seed and evaluation-episode
     parts (stats/sizing.py), and the seeds per method a 20 % difference needs at each of EPISODE_OPTIONS."""
     out = []
-    for (game, variant, epoch), part in rows.groupby(["game", "variant", "epoch"]):
+    for (game, variant, epoch), part in rows.groupby(["setting", "variant", "epoch"]):
         try:
             spread = spread_components(part)
         except ValueError:
