@@ -13,7 +13,8 @@ calibrate`` and at the start of a ``run`` that really runs, never on ``--dry-run
 
 Training costs are per thread: a cell on T threads is counted at 1/T of the one-thread time. Updates
 come from the budget and the data size (episodes x step cap, an upper bound: episodes may end earlier);
-evaluation steps from the budget's episodes x step cap (also an upper bound). Methods that do more per
+evaluation steps from the budget's episodes x step cap (also an upper bound), once per evaluated checkpoint
+(``--eval-every`` adds checkpoints). Methods that do more per
 update than BC (several encoder passes, a gaze predictor) cost more: the figure is a BC-equivalent floor,
 and the printout says so.
 """
@@ -336,6 +337,8 @@ def _cell_seconds(tspec, budget, cell, data_root, device, optim_for, threads, co
     train = budget.epochs * per_epoch * optim.batch_size * seconds_per_sample(
         tuple(info.obs_shape), tspec.domain, budget.precision, budget.threads or threads, device, costs)
     episodes = int(cell.eval.get("episodes", budget.eval_episodes))
-    steps = episodes * int(cell.eval.get("max_steps", budget.eval_max_steps))
+    every = cell.eval.get("every")  # --eval-every: one more evaluation after every N-th epoch before the last
+    evaluations = 1 + ((budget.epochs - 1) // int(every) if every else 0)
+    steps = evaluations * episodes * int(cell.eval.get("max_steps", budget.eval_max_steps))
     step_cost = seconds_per_atari_step(costs) if tspec.domain == "atari" else 1.0 / DRIVING_STEPS_PER_SECOND
     return train + steps * step_cost

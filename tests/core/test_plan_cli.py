@@ -195,3 +195,22 @@ def test_hardware_kinds_and_the_shipped_table(monkeypatch):
         assert 0 < cost_table.atari_step_seconds(kind) < 0.01
     assert cost_table.update_seconds("avx2", "atari", "fp32", 84 * 84) == pytest.approx(
         cost_table.AVX2_ATARI_FP32_UPDATE_SECONDS, rel=1e-12)
+
+
+def test_the_estimate_counts_every_evaluated_checkpoint(tmp_path, monkeypatch):
+    """--eval-every N evaluates after every N-th epoch before the last as well: each is one more evaluation's
+    steps in the estimate (5 epochs, every 2: epochs 2 and 4 besides the final one)."""
+    from gabril_bench.runner.grid import expand_grid
+
+    monkeypatch.setenv("GABRIL_BENCH_DATA", str(tmp_path / "data"))
+    monkeypatch.setattr(estimate, "seconds_per_sample", lambda *a, **k: 0.0)  # training costs nothing here
+    monkeypatch.setattr(estimate, "seconds_per_atari_step", lambda costs=None: 0.001)
+
+    def seconds(every):
+        cells = expand_grid("Breakout-normal-v0", "bc", "0", "quick", epochs=5, eval_every=every)
+        return estimate.estimate_plan(cells, data_root=None).seconds
+
+    one = 8 * 1500 * 0.001  # quick: 8 episodes of at most 1500 steps
+    assert seconds(None) == pytest.approx(one)
+    assert seconds(2) == pytest.approx(3 * one)
+    assert seconds(5) == pytest.approx(one)  # the final checkpoint is the cell's own evaluation
