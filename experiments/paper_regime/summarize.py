@@ -29,7 +29,6 @@ from gabril_bench.runner.intermediate import read_intermediate
 from gabril_bench.runner.store import ResultStore
 from gabril_bench.stats.degenerate import cell_flags
 from gabril_bench.stats.sizing import seeds_for_sd, seeds_needed, spread_components
-from gabril_bench.training.budgets import resolve_budget
 
 #: The target of the calibration: the paper's per-game ratio within this distance.
 RATIO_TOLERANCE = 0.15
@@ -64,7 +63,7 @@ def cell_rows(store: ResultStore, key: str) -> pd.DataFrame:
     """Every evaluated checkpoint of a done cell: intermediate epochs and the final one, with ``epoch``."""
     spec = store.read_spec(key)
     final = store.read_episodes(key).copy()
-    final["epoch"] = resolve_budget(spec["budget"], spec.get("train") or {}).epochs
+    final["epoch"] = cell_budget(spec).epochs
     inter = read_intermediate(store.cell_dir(key))
     rows = pd.concat([inter[inter["epoch"] != final["epoch"].iloc[0]], final], ignore_index=True) if len(inter) else final
     rows["cell"] = key
