@@ -55,6 +55,8 @@ def main() -> None:
     p.add_argument("--max-lag", type=int, default=8, help="largest lag in agent steps (default 8)")
     p.add_argument("--data-root", default=None, help="data root (default: $GABRIL_BENCH_DATA, else the cache)")
     args = p.parse_args()
+    if args.max_lag < 1:
+        p.error("--max-lag must be at least 1 (the summary compares lags -1 and +1)")
     lines = ["| game | episodes | closest lag (agent steps) | distance at lag 0 | distance at -1 minus +1 | "
              "distance by lag |", "|---|---|---|---|---|---|"]
     for game in [g.strip() for g in args.games.split(",") if g.strip()]:

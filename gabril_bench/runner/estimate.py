@@ -314,6 +314,7 @@ def format_duration(seconds: float) -> str:
 
 def _cell_seconds(tspec, budget, cell, data_root, device, optim_for, threads, costs) -> float | None:
     from .data_request import data_request_for
+    from .intermediate import checkpoint_epochs
 
     if tspec.domain not in ("atari", "driving"):
         return None
@@ -337,8 +338,8 @@ def _cell_seconds(tspec, budget, cell, data_root, device, optim_for, threads, co
     train = budget.epochs * per_epoch * optim.batch_size * seconds_per_sample(
         tuple(info.obs_shape), tspec.domain, budget.precision, budget.threads or threads, device, costs)
     episodes = int(cell.eval.get("episodes", budget.eval_episodes))
-    every = cell.eval.get("every")  # --eval-every: one more evaluation after every N-th epoch before the last
-    evaluations = 1 + ((budget.epochs - 1) // int(every) if every else 0)
+    every = cell.eval.get("every")  # --eval-every: the intermediate checkpoints are evaluated too
+    evaluations = 1 + len(checkpoint_epochs(budget.epochs, int(every) if every else None))
     steps = evaluations * episodes * int(cell.eval.get("max_steps", budget.eval_max_steps))
     step_cost = seconds_per_atari_step(costs) if tspec.domain == "atari" else 1.0 / DRIVING_STEPS_PER_SECOND
     return train + steps * step_cost

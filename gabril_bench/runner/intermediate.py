@@ -31,6 +31,13 @@ def eval_every(spec: CellSpec) -> int | None:
     return int(every) if every else None
 
 
+def checkpoint_epochs(epochs: int, every: int | None) -> list[int]:
+    """The epochs evaluated besides the final one: every ``every``-th before the last (none without ``every``)."""
+    if not every:
+        return []
+    return list(range(every, epochs, every))
+
+
 def intermediate_evaluator(cell: ResolvedCell, *, method: Any, device: Any, cell_dir: Path, fresh: bool,
                            progress: bool = False) -> Callable[[int, dict[str, float]], None] | None:
     """The ``on_epoch`` callback of :func:`~gabril_bench.training.engine.train_method` for this cell, or None.
@@ -43,9 +50,10 @@ def intermediate_evaluator(cell: ResolvedCell, *, method: Any, device: Any, cell
         path.unlink()
     if every is None:
         return None
+    checkpoints = set(checkpoint_epochs(epochs, every))  # the final checkpoint is the cell's own evaluation
 
     def on_epoch(epoch: int, _logs: dict[str, float]) -> None:
-        if epoch % every or epoch >= epochs:  # the final checkpoint is the cell's own evaluation
+        if epoch not in checkpoints:
             return
         import pandas as pd
         import torch
