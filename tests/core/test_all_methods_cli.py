@@ -17,6 +17,7 @@ PAPER_COLUMNS = ["BC", "ViSaRL", "AGIL", "Contrastive", "CGL", "GRIL", "GABRIL",
                  "OREO + GABRIL"]
 
 
+@pytest.mark.slow  # out of the default run (keeps it under 15 minutes on 2 cores); `pytest -m slow`
 def test_all_methods_one_call_artefacts_once_report_in_paper_order(tmp_path, capsys, monkeypatch):
     data = tmp_path / "data"
     write_random_play_dataset(data, "Breakout", episodes=2, max_steps=40, seed=3)

@@ -131,6 +131,7 @@ def test_kill_minus_9_loses_at_most_the_cell_in_flight(tmp_path, data_root):
     assert not any(p.name.endswith(".tmp") for p in Path(store).rglob("*"))
 
 
+@pytest.mark.slow  # out of the default run (keeps it under 15 minutes on 2 cores); `pytest -m slow`
 def test_kill_minus_9_mid_training_resumes_from_the_last_epoch(tmp_path, data_root):
     """A cell killed while training resumes from its per-epoch state, with the uninterrupted result."""
     from gabril_bench.training.train_state import STATE_FILE, read_summary

@@ -6,8 +6,9 @@ with a plugin method, then ``gabril-bench check --against`` the committed baseli
 The broken versions are in :mod:`gabril_bench.testing.broken_methods`. Each regression must fail, and on
 the signal that is meant to catch it; the honest methods must pass, whatever the torch thread count.
 
-The default run uses training seed 0 of the baseline's three (the check's tolerance accounts for it); the
-slow tests rerun the recipe's full 3-seed grid.
+The default run uses training seed 0 of the baseline's three (the check's tolerance accounts for it) and
+keeps one honest pass and one regression per kind of signal (actions, gaze); the slow run (``pytest -m slow``)
+adds the other regressions, the honest gaze method, the thread-count check and the recipe's full 3-seed grid.
 """
 
 from __future__ import annotations
@@ -73,6 +74,7 @@ def test_an_unchanged_method_passes(tmp_path, capsys):
                                                             if line.startswith("ok")}
 
 
+@pytest.mark.slow  # out of the default run (keeps it under 15 minutes on 2 cores); `pytest -m slow`
 def test_an_unchanged_gaze_method_passes(tmp_path, capsys):
     register_gate_plugin("gate-gabril")
     _run(tmp_path / "s", "gate-gabril")
@@ -83,8 +85,8 @@ def test_an_unchanged_gaze_method_passes(tmp_path, capsys):
 
 @pytest.mark.parametrize("plugin,broken,caught_by", [
     ("gate-bc", "ConstantActBC", {"val_act_acc"}),
-    ("gate-bc", "RandomActBC", {"val_act_acc"}),
-    ("gate-bc", "LabelBlindBC", {"val_acc", "val_ce"}),
+    pytest.param("gate-bc", "RandomActBC", {"val_act_acc"}, marks=pytest.mark.slow),  # same signal as above
+    pytest.param("gate-bc", "LabelBlindBC", {"val_acc", "val_ce"}, marks=pytest.mark.slow),
     ("gate-gabril", "UnregularisedGabril", {"val_gaze_alignment"}),
 ])
 def test_a_broken_method_fails_on_its_signal(tmp_path, capsys, plugin, broken, caught_by):
@@ -96,6 +98,7 @@ def test_a_broken_method_fails_on_its_signal(tmp_path, capsys, plugin, broken, c
     assert "result: FAILED" in out and all(s in out.splitlines()[-1] for s in caught_by)
 
 
+@pytest.mark.slow  # out of the default run (keeps it under 15 minutes on 2 cores); `pytest -m slow`
 def test_a_learning_rate_100x_too_high_fails(tmp_path, capsys, monkeypatch):
     from gabril_bench.training import budgets
 
@@ -111,6 +114,7 @@ def test_a_learning_rate_100x_too_high_fails(tmp_path, capsys, monkeypatch):
     assert cell_failed or {"val_acc", "val_ce"} & failed, out
 
 
+@pytest.mark.slow  # out of the default run (keeps it under 15 minutes on 2 cores); `pytest -m slow`
 def test_the_thread_count_does_not_change_the_result(tmp_path, capsys):
     """The ci budget pins one torch thread per cell: the same cell under 1 and 2 ambient threads is bitwise equal."""
     register_gate_plugin("gate-bc")

@@ -131,6 +131,7 @@ def test_a_short_sigkill_campaign_loses_nothing(tmp_path, short_grid):
     assert_whole_and_equal(store, reference)
 
 
+@pytest.mark.slow  # out of the default run (keeps it under 15 minutes on 2 cores); `pytest -m slow`
 def test_three_runners_started_together_compute_every_cell_once(tmp_path, short_grid):
     """Each cell is computed by exactly one of them (the state is read again under the cell's lock)."""
     args, reference = short_grid

@@ -34,7 +34,7 @@ def _train(name: str, precision: str):
     return method, result
 
 
-@pytest.mark.parametrize("name", ["bc", "gabril"])
+@pytest.mark.parametrize("name", ["bc", pytest.param("gabril", marks=pytest.mark.slow)])  # gabril: slow run only
 def test_bf16_trains_with_finite_losses_and_fp32_weights(name, monkeypatch):
     monkeypatch.setenv(precision.FORCE_BF16_ENV, "1")  # really bf16, also on a CPU without native bf16
     method, result = _train(name, "bf16")

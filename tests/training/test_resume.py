@@ -115,7 +115,8 @@ def test_a_finished_state_resumes_straight_past_training(tmp_path):
         assert torch.equal(value, again.state_dict()[key])
 
 
-@pytest.mark.parametrize("damage", ["garbage", "missing", "cut-short", "summary-garbage"])
+@pytest.mark.parametrize("damage", ["garbage"] + [pytest.param(d, marks=pytest.mark.slow)  # one in the default run
+                                    for d in ("missing", "cut-short", "summary-garbage")])
 def test_a_damaged_log_or_summary_beside_a_saved_state_still_gives_the_uninterrupted_result(tmp_path, damage):
     """Corruption of an unfinished cell's files (issue 12): the log must hold the saved epochs, else the run
     starts over (it used to die on a garbage log, or resume with rows missing); the result equals an
