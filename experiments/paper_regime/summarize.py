@@ -8,6 +8,11 @@ a_t from a_(t-1) alone on the demonstrations). Only BC and data statistics enter
 script refuses a store that holds another method's cells, so no gaze method's score can steer a decision.
 
     python experiments/paper_regime/summarize.py --store STORE [--episodes-csv OUT.csv] [--json OUT.json]
+        [--include-unfinished]
+
+``--include-unfinished`` also reads the checkpoints that cells not yet done (still running, or cut off) have
+evaluated so far, so that a study stopped part-way still gives its curve; the ``epochs`` column of the
+per-episode rows then says how far each cell was meant to go.
 """
 
 from __future__ import annotations
@@ -59,15 +64,24 @@ def copy_ceiling(store: ResultStore, key: str) -> float:
     return float(action_statistics(episodes, task.info().num_actions)["prev_action_accuracy"])
 
 
-def cell_rows(store: ResultStore, key: str) -> pd.DataFrame:
-    """Every evaluated checkpoint of a done cell: intermediate epochs and the final one, with ``epoch``."""
-    spec = store.read_spec(key)
-    final = store.read_episodes(key).copy()
-    final["epoch"] = cell_budget(spec).epochs
+def cell_rows(store: ResultStore, key: str, done: bool = True) -> pd.DataFrame:
+    """Every evaluated checkpoint of a cell, with ``epoch``: the intermediate epochs, and the final one when the
+    cell is ``done`` (a cell not done has only the intermediate checkpoints it has reached)."""
     inter = read_intermediate(store.cell_dir(key))
-    rows = pd.concat([inter[inter["epoch"] != final["epoch"].iloc[0]], final], ignore_index=True) if len(inter) else final
+    if done:
+        final = store.read_episodes(key).copy()
+        final["epoch"] = cell_budget(store.read_spec(key)).epochs
+        rows = pd.concat([inter[inter["epoch"] != final["epoch"].iloc[0]], final], ignore_index=True) if len(inter) else final
+    else:
+        rows = inter.copy()
     rows["cell"] = key
     return rows
+
+
+def unfinished_keys(store: ResultStore) -> list[str]:
+    """Cells that are not done but have evaluated at least one intermediate checkpoint."""
+    done = set(store.iter_done())
+    return [k for k in store.keys() if k not in done and not read_intermediate(store.cell_dir(k)).empty]
 
 
 def seeds_for_difference(part: pd.DataFrame, difference: float = 0.2, z: float = 2.0) -> float:
@@ -103,17 +117,21 @@ def held_out_accuracy(store: ResultStore, key: str) -> dict[int, float]:
     return {int(e): float(a) for e, a in zip(log["epoch"], log["val_acc"])}
 
 
-def summarize(store_path: str) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """(per-game-and-epoch table, all per-episode rows) of a BC-only calibration store."""
+def summarize(store_path: str, include_unfinished: bool = False) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(per-game-and-epoch table, all per-episode rows) of a BC-only calibration store; with
+    ``include_unfinished``, also the checkpoints reached by cells that are not done."""
     store = ResultStore(store_path)
-    keys = list(store.iter_done())
+    done = list(store.iter_done())
+    keys = done + (unfinished_keys(store) if include_unfinished else [])
     if not keys:
         raise SystemExit(f"{store_path}: no done cells; run the calibration first (experiments/paper_regime/README.md)")
     methods = {store.read_spec(k)["method"] for k in keys}
     if methods != {"bc"}:
         raise SystemExit(f"{store_path} holds cells of {sorted(methods - {'bc'})}: the calibration reads BC only, "
                          "so that no gaze method's score enters it; give a store of BC cells")
-    rows = pd.concat([cell_rows(store, k) for k in keys], ignore_index=True)
+    rows = pd.concat([cell_rows(store, k, done=k in done) for k in keys], ignore_index=True)
+    planned = {k: cell_budget(store.read_spec(k)).epochs for k in keys}
+    rows["epochs"] = rows["cell"].map(planned)
     acc = {k: held_out_accuracy(store, k) for k in keys}
     rows["val_acc"] = [acc[c].get(int(e), math.nan) for c, e in zip(rows["cell"], rows["epoch"])]
     rows["variant"] = rows["task"].str.extract(r"-(normal|confounded)")[0]
@@ -208,14 +226,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--store", required=True, help="result store of the BC calibration cells")
     p.add_argument("--episodes-csv", default=None, help="also write every per-episode row (all checkpoints) here")
     p.add_argument("--json", default=None, help="also write the table as JSON here")
+    p.add_argument("--include-unfinished", action="store_true",
+                   help="also read the checkpoints of cells not done yet (running, or cut off)")
     args = p.parse_args(argv)
-    table, rows = summarize(args.store)
+    table, rows = summarize(args.store, include_unfinished=args.include_unfinished)
     print(markdown(table))
     print()
     print(protocol_markdown(protocol_table(rows)))
     if args.episodes_csv:
         cols = [c for c in ("game", "variant", "task", "train_seed", "epoch", "episode", "eval_seed", "score", "length",
-                            "top_action", "top_action_share", "repeat_rate", "val_acc", "budget", "cell") if c in rows.columns]
+                            "top_action", "top_action_share", "repeat_rate", "val_acc", "budget", "epochs", "cell") if c in rows.columns]
         rows.sort_values(["game", "variant", "train_seed", "epoch", "episode"])[cols].to_csv(args.episodes_csv, index=False)
     if args.json:
         Path(args.json).write_text(json.dumps(json.loads(table.to_json(orient="records")), indent=1) + "\n")
