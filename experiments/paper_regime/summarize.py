@@ -122,6 +122,7 @@ def summarize(store_path: str, include_unfinished: bool = False) -> tuple[pd.Dat
     ``include_unfinished``, also the checkpoints reached by cells that are not done."""
     store = ResultStore(store_path)
     done = list(store.iter_done())
+    done_set = set(done)
     keys = done + (unfinished_keys(store) if include_unfinished else [])
     if not keys:
         raise SystemExit(f"{store_path}: no done cells; run the calibration first (experiments/paper_regime/README.md)")
@@ -129,7 +130,7 @@ def summarize(store_path: str, include_unfinished: bool = False) -> tuple[pd.Dat
     if methods != {"bc"}:
         raise SystemExit(f"{store_path} holds cells of {sorted(methods - {'bc'})}: the calibration reads BC only, "
                          "so that no gaze method's score enters it; give a store of BC cells")
-    rows = pd.concat([cell_rows(store, k, done=k in done) for k in keys], ignore_index=True)
+    rows = pd.concat([cell_rows(store, k, done=k in done_set) for k in keys], ignore_index=True)
     planned = {k: cell_budget(store.read_spec(k)).epochs for k in keys}
     rows["epochs"] = rows["cell"].map(planned)
     acc = {k: held_out_accuracy(store, k) for k in keys}
