@@ -78,9 +78,8 @@ def cell_rows(store: ResultStore, key: str, done: bool = True) -> pd.DataFrame:
     return rows
 
 
-def unfinished_keys(store: ResultStore) -> list[str]:
-    """Cells that are not done but have evaluated at least one intermediate checkpoint."""
-    done = set(store.iter_done())
+def unfinished_keys(store: ResultStore, done: set[str]) -> list[str]:
+    """Cells not in ``done`` that have evaluated at least one intermediate checkpoint."""
     return [k for k in store.keys() if k not in done and not read_intermediate(store.cell_dir(k)).empty]
 
 
@@ -123,7 +122,7 @@ def summarize(store_path: str, include_unfinished: bool = False) -> tuple[pd.Dat
     store = ResultStore(store_path)
     done = list(store.iter_done())
     done_set = set(done)
-    keys = done + (unfinished_keys(store) if include_unfinished else [])
+    keys = done + (unfinished_keys(store, done_set) if include_unfinished else [])
     if not keys:
         raise SystemExit(f"{store_path}: no done cells; run the calibration first (experiments/paper_regime/README.md)")
     methods = {store.read_spec(k)["method"] for k in keys}
