@@ -6,14 +6,12 @@ Heavy imports (torch for validation) happen inside the ``func``s.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import signal
 import sys
-from collections.abc import Iterator
 from typing import Any
 
 from ..errors import GabrilBenchError
+from ..termination import terminations_raise
 
 __all__ = ["register_import", "register_list"]
 
@@ -49,7 +47,8 @@ def run_import(args: argparse.Namespace) -> int:
     log = (lambda s: None) if quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     notice = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731 - waiting for a lock: always said
     try:
-        with _unwind_on_termination():
+        # a polite kill unwinds the import, whose `finally` removes its staging folder
+        with terminations_raise():
             result = import_data(args.paths, root, replace=args.replace, log=log, notice=notice)
     except GabrilBenchError as exc:
         raise one_line(exc) from None
@@ -71,27 +70,6 @@ def run_import(args: argparse.Namespace) -> int:
     else:
         print(f"data root: {root}  (see it with `gabril-bench data list`; `gabril-bench run` now uses it)")
     return 0
-
-
-@contextlib.contextmanager
-def _unwind_on_termination() -> Iterator[None]:
-    """Turn SIGTERM and SIGHUP into ``SystemExit(128 + signal)`` for the duration, so that the import's
-    ``finally`` runs (its staging folder is removed) when the command is killed politely."""
-    def leave(signum: int, _frame: object) -> None:
-        raise SystemExit(128 + signum)
-
-    old = {}
-    try:
-        for sig in (signal.SIGTERM, signal.SIGHUP):
-            if signal.getsignal(sig) is not signal.SIG_IGN:  # under nohup a hangup stays ignored
-                old[sig] = signal.signal(sig, leave)
-    except ValueError:  # not the main thread: signals cannot be handled here
-        pass
-    try:
-        yield
-    finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler)
 
 
 def register_list(actions: argparse._SubParsersAction) -> None:

@@ -14,6 +14,7 @@ import sys
 
 from .. import __version__
 from ..errors import GabrilBenchError
+from ..termination import Terminated
 
 # Order = order in --help.
 SUBCOMMAND_MODULES = ["list_cmd", "show", "data", "run", "calibrate", "run_cell", "status", "report", "explain", "check",
@@ -55,6 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("gabril-bench: interrupted", file=sys.stderr)
         return 130
+    except Terminated as exc:  # SIGTERM or SIGHUP: the stack has unwound (locks released); exit 128 + signal
+        print(f"gabril-bench: stopped by {exc.signal_name}", file=sys.stderr)
+        raise
     except BrokenPipeError:  # `gabril-bench list | head`
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0

@@ -305,7 +305,7 @@ def run(args: argparse.Namespace) -> int:
         measure_for_plan([p.cell for p in planned if p.action == "run"], grid=grid, args=args, workers=workers)
         prepare_data([p.cell for p in planned if p.action == "run"], data_root=grid["data_root"],
                      progress=not args.quiet)
-    results = executor.run(store.root, to_run, progress=not args.quiet)
+    results = _run_stoppable(executor, store, to_run, progress=not args.quiet)
     submitted = [k for k, state in results.items() if state == "submitted"]
     if submitted:
         print(f"{len(submitted)} cells submitted; follow them with `gabril-bench status {store.root}`, then "
@@ -324,6 +324,23 @@ def run(args: argparse.Namespace) -> int:
               f"`gabril-bench report {store.root} --stats --plots plots/`, "
               f"`gabril-bench report {store.root} --metrics validation`, `gabril-bench explain {store.root}/cells/KEY --out explain/ --store {store.root}`")
     return 1 if failed else 0
+
+
+def _run_stoppable(executor, store, keys: list[str], *, progress: bool) -> dict[str, str]:
+    """``executor.run``, stopped cleanly by Ctrl-C, SIGTERM or SIGHUP: the cells in flight release their locks
+    (keeping their training state), and one line says how far the grid got and how to go on."""
+    from ..runner.executors import store_states
+    from ..runner.store import STATUS_DONE
+    from ..termination import Terminated, terminations_raise
+
+    try:
+        with terminations_raise():
+            return executor.run(store.root, keys, progress=progress)
+    except (KeyboardInterrupt, Terminated):
+        done = sum(state == STATUS_DONE for state in store_states(store.root, keys).values())
+        print(f"gabril-bench: stopped with {done} of {len(keys)} cells done; the cells in flight keep their "
+              "training state: rerun the same command to go on from there", file=sys.stderr)
+        raise
 
 
 def print_plan(planned: list, header: list[str], *, verbose: bool = False) -> None:

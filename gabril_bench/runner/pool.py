@@ -9,15 +9,22 @@
   workers do not oversubscribe the machine.
 * A worker that dies (OOM killer, segfault) breaks the pool: the cells it held are left to the store's
   stale-lock rule, the pool is rebuilt once, and the cells that had not finished are tried again.
+* A launcher asked to stop (Ctrl-C, SIGTERM, SIGHUP; see :mod:`gabril_bench.termination`) stops its workers
+  before it exits: each releases its cell's lock and leaves its training state, so the next run resumes the
+  cell at once, and no orphan goes on training. Without this a SIGTERM to the launcher alone left the workers
+  running their cells to the end, their locks held.
 """
 
 from __future__ import annotations
 
 import os
+import signal
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from ..errors import StoreError
+from ..termination import TERMINATING_SIGNALS, Terminated
 from .executors import Executor, GridProgress, apply_env, cell_label, forwarded_env, store_states
 
 
@@ -69,16 +76,71 @@ def _init_worker(slots, gpu_ids: list[str], threads: int, env: dict[str, str],
 
     torch.set_num_threads(threads)
     _WORKER["threads"] = threads
+    for sig in (signal.SIGINT, *TERMINATING_SIGNALS):
+        signal.signal(sig, _worker_stop)
+
+
+def _worker_stop(signum: int, _frame: object) -> None:
+    """A stop signal in a worker (Ctrl-C reaches every process of the terminal; the launcher sends SIGTERM).
+
+    Mid-cell it raises :class:`Terminated`, so that the cell's ``finally`` releases its lock; the worker then
+    runs no further cell and leaves when the pool shuts down. Between cells it just ends. Later signals do
+    nothing, so that they cannot cut that unwinding short (a handler that does nothing, not SIG_IGN: a signal
+    already on its way when the handler changes would raise "ignored due to race condition").
+    """
+    for sig in (signal.SIGINT, *TERMINATING_SIGNALS):
+        signal.signal(sig, _ignore_signal)
+    _WORKER["stopping"] = True
+    if _WORKER.get("busy"):
+        raise Terminated(signum)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(128 + signum)
+
+
+def _ignore_signal(_signum: int, _frame: object) -> None:
+    pass
+
+
+#: What a worker reports for a cell it was stopped in, or did not start because it was stopping.
+STOPPED = "stopped"
 
 
 def _pool_task(store_root: str, key: str, device: str | None, progress: bool = False) -> tuple[str, str, int]:
     from ..progress import line_mode
     from .cell import run_cell
 
-    # Workers share the launcher's terminal or log: their epoch lines say whose they are, and draw no bars.
-    with line_mode(f"  [{cell_label(store_root, key)}] "):
-        state = run_cell(store_root, key, progress=progress, device=device)
+    if _WORKER.get("stopping"):  # a cell already queued to this worker when the stop came: not started
+        return key, STOPPED, os.getpid()
+    _WORKER["busy"] = True
+    try:
+        # Workers share the launcher's terminal or log: their epoch lines say whose they are, and draw no bars.
+        with line_mode(f"  [{cell_label(store_root, key)}] "):
+            state = run_cell(store_root, key, progress=progress, device=device)
+    except Terminated:  # the cell's lock is released by now; its training state stays for the next run
+        state = STOPPED
+    finally:
+        _WORKER["busy"] = False
     return key, state, os.getpid()
+
+
+def stop_workers(timeout_s: float = 60.0) -> int:
+    """Ask every worker process of this launcher to stop (SIGTERM), wait up to ``timeout_s`` for them to
+    release their cells, then kill what is left (its lock goes stale as after a crash); returns how many
+    were stopped."""
+    import multiprocessing as mp
+    import time
+
+    workers = mp.active_children()
+    for proc in workers:
+        proc.terminate()
+    deadline = time.monotonic() + timeout_s
+    for proc in workers:
+        proc.join(max(0.0, deadline - time.monotonic()))
+        if proc.is_alive():
+            proc.kill()
+            proc.join(5)
+    return len(workers)
 
 
 # --------------------------------------------------------------------------------- launcher side
@@ -143,7 +205,8 @@ class PoolExecutor(Executor):
                     slots.put(i)
             broken = False
             with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                                     initargs=(slots, gpus, threads, env, _launcher_notes()), **kwargs) as pool:
+                                     initargs=(slots, gpus, threads, env, _launcher_notes()), **kwargs) as pool, \
+                    _stopping_workers_on_exit(pool, progress):
                 futures = {pool.submit(_pool_task, str(store_root), key, self.device, progress): key
                            for key in remaining}
                 for fut in as_completed(futures):
@@ -179,3 +242,22 @@ class PoolExecutor(Executor):
                 print(f"pool: a worker died; restarting the pool for {len(remaining)} cells", flush=True)
         # The store is the truth (a cell another worker held shows as running, a dead one as pending).
         return store_states(store_root, keys)
+
+
+class _stopping_workers_on_exit:
+    """When the launcher is stopped (Ctrl-C, :class:`Terminated`), cancel the queued cells and stop the workers
+    before the pool's own exit, which would otherwise wait for every queued cell to run."""
+
+    def __init__(self, pool, progress: bool):
+        self.pool, self.progress = pool, progress
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None and issubclass(exc_type, (KeyboardInterrupt, Terminated)):
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            stopped = stop_workers()
+            if self.progress:
+                print(f"pool: stopped {stopped} workers; their cells keep their training state", flush=True)
+        return False
