@@ -15,18 +15,14 @@ import pytest
 
 from gabril_bench.runner.store import ResultStore
 from gabril_bench.termination import Terminated, terminations_raise
-from gabril_bench.testing.datasets import write_random_play_dataset
 from gabril_bench.training.train_state import STATE_FILE, read_summary
 
 TASKS = "Breakout-confounded-v0,Freeway-normal-v0"
 
 
-@pytest.fixture(scope="module")
-def data_root(tmp_path_factory):
-    root = tmp_path_factory.mktemp("gabril-data")
-    for game in ("Breakout", "Freeway"):
-        write_random_play_dataset(root, game, episodes=2, max_steps=60, seed=1)
-    return root
+@pytest.fixture
+def data_root(smoke_data):
+    return smoke_data  # the runner tests' tiny random-play data (conftest.py)
 
 
 def _command(store: Path, data_root: Path, epochs: int, jobs: int) -> list[str]:
