@@ -25,6 +25,10 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"no cell {args.key!r} in store {args.store} (write the specs with "
                           "`gabril-bench run ... --emit-commands`)")
     store.read_spec(args.key)  # a damaged spec (unreadable, or naming another key): one line, nothing written
-    state = run_cell(store.root, args.key, progress=not args.quiet, device=args.device)
+    from ..termination import terminations_raise
+
+    # `kill`, a scheduler's or GNU parallel's SIGTERM: the cell releases its lock and keeps its training state
+    with terminations_raise():
+        state = run_cell(store.root, args.key, progress=not args.quiet, device=args.device)
     print(f"{args.key}: {state}")
     return 0 if state in ("done", "running") else 1

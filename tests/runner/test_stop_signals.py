@@ -88,6 +88,26 @@ def test_sigterm_to_the_launcher_stops_its_workers_and_releases_their_cells(tmp_
     _assert_released(store, workers)
 
 
+def test_sigterm_to_run_cell_releases_the_cell(tmp_path, data_root):
+    """`run-cell` (a line of `--emit-commands`, run by GNU parallel or a scheduler that sends SIGTERM)."""
+    store = tmp_path / "store"
+    emit = _command(store, data_root, epochs=400, jobs=1) + ["--emit-commands"]
+    lines = subprocess.run(emit, capture_output=True, text=True, check=True).stdout.splitlines()
+    key = lines[0].split()[3]  # gabril-bench run-cell STORE KEY --quiet
+    proc = subprocess.Popen([sys.executable, "-m", "gabril_bench.cli.main", "run-cell", str(store), key],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_until_training(store, proc, cells=1)
+        workers = _worker_pids(store)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 128 + signal.SIGTERM and "stopped by SIGTERM" in err and "Traceback" not in err
+    _assert_released(store, workers)
+
+
 @pytest.mark.slow  # out of the default run (keeps it under 15 minutes on 2 cores); `pytest -m slow`
 def test_ctrl_c_stops_the_pool_and_the_rerun_resumes_each_cell(tmp_path, data_root):
     """Ctrl-C reaches every process of the terminal's group: the launcher and its workers stop, and the same
