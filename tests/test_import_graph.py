@@ -24,8 +24,8 @@ layer, so a new package or top-level module must be placed. The layers:
    their alignment, network building blocks.
 8. ``registry``, ``task``, ``params``, ``requirements``, ``cell_spec``, ``extensions``: the plugin registry,
    the entry-point groups, and the declarative values plugins and cells are made of.
-9. ``errors``, ``atomic``, ``notes``, ``progress``, ``__init__``: the leaves every layer may use (error classes,
-   atomic writes, one-line notes, progress lines, the version).
+9. ``errors``, ``atomic``, ``notes``, ``progress``, ``termination``, ``__init__``: the leaves every layer may use
+   (error classes, atomic writes, one-line notes, progress lines, stop signals as an exception, the version).
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ LAYERS: list[set[str]] = [
     {"method", "training_view", "stats"},
     {"envs", "data", "gaze", "nets"},
     {"registry", "task", "params", "requirements", "cell_spec", "extensions"},
-    {"errors", "atomic", "notes", "progress", "__init__"},
+    {"errors", "atomic", "notes", "progress", "termination", "__init__"},
 ]
 
 
