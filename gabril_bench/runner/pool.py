@@ -54,6 +54,8 @@ def visible_gpu_ids() -> list[str]:
 
 # --------------------------------------------------------------------------------- worker side
 _WORKER: dict = {}
+#: What stops a worker: Ctrl-C (it reaches every process of the terminal) and the polite kills.
+_WORKER_STOP_SIGNALS = (signal.SIGINT, *TERMINATING_SIGNALS)
 
 
 def _init_worker(slots, gpu_ids: list[str], threads: int, env: dict[str, str],
@@ -76,7 +78,7 @@ def _init_worker(slots, gpu_ids: list[str], threads: int, env: dict[str, str],
 
     torch.set_num_threads(threads)
     _WORKER["threads"] = threads
-    for sig in (signal.SIGINT, *TERMINATING_SIGNALS):
+    for sig in _WORKER_STOP_SIGNALS:
         signal.signal(sig, _worker_stop)
 
 
@@ -88,7 +90,7 @@ def _worker_stop(signum: int, _frame: object) -> None:
     nothing, so that they cannot cut that unwinding short (a handler that does nothing, not SIG_IGN: a signal
     already on its way when the handler changes would raise "ignored due to race condition").
     """
-    for sig in (signal.SIGINT, *TERMINATING_SIGNALS):
+    for sig in _WORKER_STOP_SIGNALS:
         signal.signal(sig, _ignore_signal)
     _WORKER["stopping"] = True
     if _WORKER.get("busy"):
