@@ -39,8 +39,8 @@ def add_grid_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval-max-steps", type=positive_int, default=None, help="override the budget's evaluation step cap")
     p.add_argument("--eval-every", type=positive_int, default=None, metavar="N",
                    help="also evaluate every N epochs (the official script: 100), storing those scores beside the "
-                        "final ones (intermediate_episodes.csv); the report uses the final checkpoint; part of the "
-                        "cell identity only when given")
+                        "final ones (intermediate_episodes.csv); the report uses the final checkpoint; default: the "
+                        "budget's (paper-cpu: 8, the others: none); part of the cell identity when set")
     p.add_argument("--data-root", default=None,
                    help="demonstration data root (default: $GABRIL_BENCH_DATA, else ~/.cache/gabril-bench/data)")
     p.add_argument("--store", default=None,

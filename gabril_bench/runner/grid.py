@@ -213,8 +213,9 @@ def _as_dicts(resolved, config) -> tuple[dict[str, Any], dict[str, Any] | None]:
     """The identity's dicts of a (frozen) budget and optimiser config, made once per pair: ``asdict`` deep-copies
     and a plan computes thousands of keys. Callers get copies (their fields are scalars)."""
     fields = asdict(resolved)
-    if fields.get("threads") is None:  # added later: budgets that leave it unset keep their earlier identity
-        fields.pop("threads", None)
+    for late in ("threads", "eval_every"):  # added later: budgets that leave them unset keep their earlier identity
+        if fields.get(late) is None:
+            fields.pop(late, None)
     return fields, (asdict(config) if config is not None else None)
 
 
@@ -361,8 +362,8 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
 
     ``epochs`` overrides the budget's training epochs and ``precision`` its training precision (``fp32`` or
     ``bf16``; each budget has its own default); the resolved budget is part of each cell's identity.
-    ``eval_every`` also evaluates every that many epochs (:mod:`gabril_bench.runner.intermediate`); only
-    then does the cell's ``eval`` identity hold ``"every"``. ``predictor_epochs`` overrides the budget's gaze
+    ``eval_every`` also evaluates every that many epochs (:mod:`gabril_bench.runner.intermediate`; default:
+    the budget's ``eval_every``); only then does the cell's ``eval`` identity hold ``"every"``. ``predictor_epochs`` overrides the budget's gaze
     predictor epochs (Atari scale, as the budget field) only in the cells whose method uses the predictor
     (their ``train`` holds it); the other cells keep their keys.
     """
@@ -371,7 +372,6 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
             raise ConfigError(f"{name} must be a positive integer, got {value!r}; leave it out for the budget's value")
     if eval_every is not None and (isinstance(eval_every, bool) or not isinstance(eval_every, int) or eval_every < 1):
         raise ConfigError(f"eval_every must be a positive number of epochs, got {eval_every!r}")
-    evaluation_extra = {"every": int(eval_every)} if eval_every else {}
     train: dict[str, Any] = {}
     if epochs is not None:
         if isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1:
@@ -386,6 +386,8 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
         if precision != get_budget(budget).precision:  # only a change is an override
             train["precision"] = precision
     b = resolve_budget(budget, train)
+    every = eval_every if eval_every is not None else b.eval_every  # the budget's own checkpoints, unless given
+    evaluation_extra = {"every": int(every)} if every else {}
     task_names = parse_task_expr(tasks)
     method_items = parse_method_expr(methods)
     seed_list = parse_seeds(seeds)

@@ -13,6 +13,12 @@
   regulariser's attention-gaze alignment far above BC's (measured; see docs/ci-recipe.md). One torch thread
   per cell, so results do not depend on the runner's core count. Sized so that BC and a method with a gaze
   predictor run in about 5 minutes on a 2-core AVX2-only runner (docs/results/2026-12-24-ci-grid-avx2.md).
+* ``paper-cpu``: the paper's regime on a 2-core CPU: ``quick`` trained to 48 epochs in fp32 (about 4300
+  updates), evaluated every 8 epochs as well as at the end. At that length confounded BC on the synthetic
+  MsPacman and Seaquest data keeps the paper's share of normal BC, above uniform-random play; at 16-40 epochs
+  it does not (docs/budgets.md, calibrated with BC and data statistics only). The intermediate checkpoints
+  are there because the ratio moves from checkpoint to checkpoint: a report can show the neighbours of the
+  final one.
 * ``paper``: the official schedule (500 epochs, batch 512, StepLR halving every 100, fp32, 100 evaluation
   episodes of up to 5000 steps); a GPU job.
 
@@ -56,6 +62,8 @@ class Budget:
     # bitwise reproducible only at a fixed thread count, so a budget whose results are compared across
     # machines (``ci``) fixes it.
     threads: int | None = None
+    # Also evaluate every that many epochs (`run --eval-every` overrides it); None: the final checkpoint only.
+    eval_every: int | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -80,6 +88,11 @@ BUDGETS: dict[str, Budget] = {
     "ci": Budget("ci", epochs=4, max_updates_per_epoch=50, eval_episodes=4, eval_max_steps=400, batch_size=64,
                  predictor_epochs=1, vqvae_epochs=1, pretrain_max_updates_per_epoch=40, num_episodes=6,
                  scale_lr_schedule=False, precision="bf16", threads=1),
+    # The paper's regime on the embedded data, sized with BC only (docs/budgets.md, the paper-cpu budget). The
+    # predictor's 8 epochs: where its held-out curve flattens on the 6-episode data.
+    "paper-cpu": Budget("paper-cpu", epochs=48, max_updates_per_epoch=None, eval_episodes=8, eval_max_steps=1500,
+                        batch_size=64, predictor_epochs=8, vqvae_epochs=6, scale_lr_schedule=False,
+                        precision="fp32", eval_every=8),
     "paper": Budget("paper", epochs=500, max_updates_per_epoch=None, eval_episodes=100, eval_max_steps=5000),
 }
 #: Budgets that existed once; a store's cells made under them show as stale, with this reason.
@@ -156,7 +169,8 @@ def describe_budget(name: str, overrides: Mapping[str, Any] | None = None, domai
     precision = "bf16 autocast" if budget.precision == "bf16" else "fp32"
     epochs = f"{budget.epochs} epoch" + ("s" if budget.epochs != 1 else "")
     threads = f", {budget.threads} torch thread" + ("s" if budget.threads != 1 else "") if budget.threads else ""
-    return f"{name} ({epochs}, batch {optim.batch_size}, lr {optim.lr:g} {schedule}, {precision}{threads})"
+    every = f", evaluated every {budget.eval_every} epochs" if budget.eval_every else ""
+    return f"{name} ({epochs}, batch {optim.batch_size}, lr {optim.lr:g} {schedule}, {precision}{threads}{every})"
 
 
 def optim_for(domain: str, budget: Budget) -> OptimConfig:

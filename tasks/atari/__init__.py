@@ -37,6 +37,17 @@ SUITES = [
     for variant in VARIANTS
 ]
 
+#: The games on which the ``paper-cpu`` budget puts BC in the paper's regime (confounded BC keeping the paper's
+#: share of normal BC, above uniform-random play), calibrated with BC and data statistics only (docs/budgets.md).
+PAPER_CPU_GAMES = ("MsPacman", "Seaquest")
+SUITES.append(SuiteSpec(
+    name="paper-cpu", version=VERSION,
+    summary="the paper's regime on a CPU: " + ", ".join(PAPER_CPU_GAMES) + " normal and confounded, every method "
+            "and GABRIL at reg, 3 seeds, paper-cpu budget",
+    tasks=tuple(task_id(g, v) for g in PAPER_CPU_GAMES for v in VARIANTS),
+    # GABRIL twice: at its default (the official Atari teacher target) and at `reg` (the human-mask target)
+    methods=("all", "gabril[preset=reg]"), seeds=(0, 1, 2), budget="paper-cpu"))
+
 
 # ---------------------------------------------------------------------------------------------------
 # Scaling studies (the paper's Fig. 5): GABRIL vs the amount of gaze and of gaze-included data.
