@@ -1,5 +1,6 @@
 """``gabril-bench report [STORE]``: per-game scores and ABC (markdown, CSV, LaTeX), optionally beside the paper's;
-``--metrics validation``: the held-out validation table instead; ``--metrics without-digit`` /
+``--metrics validation``: the held-out validation table instead; ``--metrics regime``: whether BC's
+confounded/normal ratio is the paper's (:mod:`gabril_bench.report.regime`); ``--metrics without-digit`` /
 ``digit-attention``: what the confounded cells' policies do without the digit, and where they look."""
 
 from __future__ import annotations
@@ -29,10 +30,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "human-normalised) with stratified bootstrap intervals, and P(improvement over BC)")
     p.add_argument("--bootstrap-reps", type=positive_int, default=2000, help="bootstrap resamples for --stats (2000)")
     p.add_argument("--bootstrap-seed", type=nonnegative_int, default=0, help="bootstrap generator seed for --stats (0)")
-    p.add_argument("--metrics", choices=["scores", "validation", "without-digit", "digit-attention"],
+    p.add_argument("--metrics", choices=["scores", "validation", "regime", "without-digit", "digit-attention"],
                    default="scores",
                    help="scores: the paper's score/ABC tables (default); validation: per task x method, the "
                         "final held-out accuracy, cross-entropy, majority baseline and gaze alignment; "
+                        "regime: BC normal against BC confounded per game and checkpoint, beside the paper's "
+                        "ratio and random play (is the benchmark in the paper's regime?); "
                         "without-digit: the confounded cells' policies evaluated in the normal env (no digit); "
                         "digit-attention: their attention share inside --region and correlation with gaze")
     p.add_argument("--episodes", type=positive_int, default=None,
@@ -324,6 +327,8 @@ def run(args: argparse.Namespace) -> int:
     store = existing_store(args.store)
     if getattr(args, "metrics", "scores") == "validation":
         return run_validation_report(store, args)
+    if getattr(args, "metrics", "scores") == "regime":
+        return run_regime_report(store, args)
     if getattr(args, "metrics", "scores") in ("without-digit", "digit-attention"):
         return run_confounded_report(store, args)
     fmt = "json" if getattr(args, "json", False) else args.format
@@ -363,6 +368,22 @@ def run_validation_report(store, args: argparse.Namespace) -> int:
         for fmt, ext in (("markdown", "md"), ("csv", "csv"), ("latex", "tex")):
             (out / f"validation.{ext}").write_text(render_validation(store, fmt=fmt))
         print(f"wrote {out}/validation.md, validation.csv, validation.tex")
+    return 0
+
+
+def run_regime_report(store, args: argparse.Namespace) -> int:
+    """``--metrics regime``: BC normal against BC confounded per game and checkpoint (and regime.md/.csv/.json
+    with ``--out``); ``--allow-incomplete`` also reads the checkpoints of cells still running."""
+    from ..report.regime import render_regime
+
+    opts = {"include_unfinished": args.allow_incomplete, "with_random": not args.no_random}
+    print(render_regime(store, fmt="json" if getattr(args, "json", False) else args.format, **opts))
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        for fmt, ext in (("markdown", "md"), ("csv", "csv"), ("latex", "tex"), ("json", "json")):
+            (out / f"regime.{ext}").write_text(render_regime(store, fmt=fmt, **opts))
+        print(f"wrote {out}/regime.md, regime.csv, regime.tex, regime.json")
     return 0
 
 

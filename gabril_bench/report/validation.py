@@ -4,7 +4,8 @@ Per task x method (the method label of the score tables: parameters and budget o
 mean ± sd over training seeds of the final epoch's held-out metrics (see
 :mod:`gabril_bench.training.validation`): Atari ``val_acc``, ``val_ce``, ``val_act_acc`` (of the action
 ``act()`` plays), ``val_majority_acc`` (the constant
-most-frequent-action baseline) and ``val_gaze_alignment`` (Pearson of attention map and human gaze mask,
+most-frequent-action baseline), ``val_copy_acc`` (the copy ceiling: repeating the expert's previous action;
+cells trained before it was logged show none) and ``val_gaze_alignment`` (Pearson of attention map and human gaze mask,
 the measure of ``gabril-bench explain``); driving ``val_action_mse``, ``val_act_mse``, ``val_mean_action_mse`` (the constant
 mean-action baseline) and ``val_gaze_alignment``. Values come from each done cell's ``status.json``
 (``validation``), else from the last row of its ``train_log.csv``.
@@ -29,7 +30,8 @@ from ..errors import ConfigError
 #: (column, header) shown per domain, in order.
 COLUMNS = {
     "atari": [("val_acc", "val acc"), ("val_ce", "val CE"), ("val_act_acc", "act() acc"),
-              ("val_majority_acc", "majority acc"), ("val_gaze_alignment", "gaze alignment")],
+              ("val_majority_acc", "majority acc"), ("val_copy_acc", "copy acc"),
+              ("val_gaze_alignment", "gaze alignment")],
     "driving": [("val_action_mse", "val action MSE"), ("val_act_mse", "act() MSE"),
                 ("val_mean_action_mse", "mean-action MSE"), ("val_gaze_alignment", "gaze alignment")],
 }

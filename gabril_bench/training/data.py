@@ -112,6 +112,9 @@ class TrainingData:
     glyphs: torch.Tensor | None = None  # uint8 (A, H, W) digit images
     meta: dict[str, Any] = field(default_factory=dict)
     _mask_frames: torch.Tensor | None = None
+    # int64 (N,) the expert's action one step earlier in the episode, on every variant (-1 at an episode's
+    # first step): the copy baseline of validation, whether or not a digit shows it
+    expert_prev_actions: torch.Tensor | None = None
 
     # ----------------------------------------------------------------- sizes
     @property
@@ -223,7 +226,7 @@ class TrainingData:
     def to(self, device: torch.device | str) -> TrainingData:
         """Move tensors to ``device`` (the whole uint8 dataset fits on a GPU)."""
         for name in ("frames", "stack_index", "actions", "prev_actions", "gaze_xy", "gaze_valid",
-                     "train_idx", "val_idx", "glyphs", "_mask_frames"):
+                     "train_idx", "val_idx", "glyphs", "_mask_frames", "expert_prev_actions"):
             value = getattr(self, name)
             if value is not None:
                 setattr(self, name, value.to(device))
@@ -255,10 +258,13 @@ def build_training_data(demo: DemoSet, info: TaskInfo, *, seed: int, gaze_fracti
     idx = stack_indices(lengths, k)
     t_in_ep = np.concatenate([np.arange(n) for n in lengths])
     actions = demo.actions
+    has_prev = t_in_ep >= 1
+    expert_prev = np.full(len(t_in_ep), -1, dtype=np.int64)
+    if demo.discrete:
+        expert_prev[has_prev] = np.asarray(actions)[np.nonzero(has_prev)[0] - 1]
     prev = np.full(len(t_in_ep), -1, dtype=np.int64)
     if info.confounded:
-        has_prev = t_in_ep >= 1
-        prev[has_prev] = np.asarray(actions)[np.nonzero(has_prev)[0] - 1]
+        prev[has_prev] = expert_prev[has_prev]
         if info.confound_randomness > 0:
             prev = random_digits(prev, has_prev, info.confound_randomness, seed, int(np.max(actions)) + 1)
     keep = t_in_ep >= 1 if info.drop_first else np.ones(len(t_in_ep), dtype=bool)
@@ -297,6 +303,7 @@ def build_training_data(demo: DemoSet, info: TaskInfo, *, seed: int, gaze_fracti
         stack_index=torch.from_numpy(idx[keep_idx]),
         actions=act,
         prev_actions=torch.from_numpy(prev[keep_idx]),
+        expert_prev_actions=torch.from_numpy(expert_prev[keep_idx]),
         gaze_xy=torch.from_numpy(demo.gaze_xy[keep_idx]).float(),
         gaze_valid=torch.from_numpy(gaze_valid),
         frame_gaze_xy=demo.gaze_xy,

@@ -5,8 +5,11 @@ trains on them. After each epoch the engine evaluates the policy on them (eval m
 training precision, batches of :data:`VAL_BATCH`, the global RNGs untouched) and logs:
 
 * Atari (discrete): ``val_ce`` (mean action cross-entropy of the policy's logits), ``val_acc`` (accuracy of
-  the argmax action) and ``val_majority_acc`` (accuracy of always predicting the training split's most
-  frequent action: a constant baseline, repeated in every row so that a row reads alone);
+  the argmax action), ``val_majority_acc`` (accuracy of always predicting the training split's most
+  frequent action: a constant baseline, repeated in every row so that a row reads alone) and
+  ``val_copy_acc`` (accuracy of predicting each held-out action by the expert's previous one, over the
+  held-out samples that have one: the copy ceiling, what the confounded variant's digit gives away when it
+  always shows the previous action, the official default; a constant baseline too);
 * driving (continuous): ``val_action_mse`` (mean squared error of the predicted action vector, over samples
   and action dimensions, as the training loss) and ``val_mean_action_mse`` (the same for the constant
   prediction of the training split's mean action);
@@ -44,7 +47,7 @@ from .data import TrainingData
 
 #: Held-out samples per forward pass.
 VAL_BATCH = 512
-DISCRETE_KEYS = ("val_ce", "val_acc", "val_majority_acc", "val_act_acc")
+DISCRETE_KEYS = ("val_ce", "val_acc", "val_majority_acc", "val_copy_acc", "val_act_acc")
 CONTINUOUS_KEYS = ("val_action_mse", "val_mean_action_mse", "val_act_mse")
 GAZE_KEYS = ("val_gaze_alignment", "val_gaze_kl")
 
@@ -60,6 +63,19 @@ def majority_action(actions: torch.Tensor, num_actions: int | None = None) -> in
         raise ValueError(f"majority_action needs a non-empty (N,) action tensor, got shape {tuple(actions.shape)}")
     counts = torch.bincount(actions.detach().cpu().long(), minlength=num_actions or 0)
     return int(counts.argmax())  # argmax returns the first maximum: the lowest index wins a tie
+
+
+def copy_accuracy(data: TrainingData, idx: torch.Tensor) -> float:
+    """Accuracy of predicting the action of each sample in ``idx`` by the expert's action one step earlier in
+    the same episode, over the samples that have one (NaN when none has, or the data does not record it)."""
+    prev = data.expert_prev_actions
+    if prev is None or not data.info.discrete or len(idx) == 0:
+        return math.nan
+    shown, target = prev[idx], data.actions[idx]
+    has = shown >= 0
+    if not bool(has.any()):
+        return math.nan
+    return int((target[has] == shown[has]).sum()) / int(has.sum())
 
 
 @dataclass
@@ -84,6 +100,7 @@ def prepare_validation(data: TrainingData) -> ValidationSet:
         if len(idx) and len(train_actions):
             acc = int((val_actions == majority_action(train_actions, info.num_actions)).sum()) / len(idx)
         baselines["val_majority_acc"] = acc
+        baselines["val_copy_acc"] = copy_accuracy(data, idx)
     else:
         mse = math.nan
         if len(idx) and len(train_actions):

@@ -26,7 +26,7 @@ def add_cell(store: ResultStore, task: str, method: str, seed: int, scores: list
     store.write_spec(key, {"key": key, "task": task, "method": method, "params": params, "seed": seed,
                            "budget": budget, "eval": {"episodes": len(scores), "max_steps": 30},
                            "label": f"{task} / {method} / seed {seed}", "params_hash": phash,
-                           "domain": domain, **budget_identity(budget, None, domain)})
+                           "domain": domain, "task_options": dict(opts), **budget_identity(budget, None, domain)})
     rows = [{"cell": key, "task": task, "domain": domain,
              "game": opts.get("game", opts.get("scenario", task)),
              "variant": opts.get("variant", opts.get("split", "")), "method": method, "params_hash": phash,

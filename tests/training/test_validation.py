@@ -20,6 +20,7 @@ from gabril_bench.training.engine import _EpochLog, train_method
 from gabril_bench.training.validation import (
     GAZE_KEYS,
     VAL_BATCH,
+    copy_accuracy,
     majority_action,
     prepare_validation,
     validate,
@@ -70,7 +71,7 @@ def test_majority_action_and_baseline_on_a_hand_built_split(atari):
     actions[:6] = torch.tensor([2, 2, 1, 0, 2, 1])  # training majority: 2
     actions[6:10] = torch.tensor([2, 1, 2, 3])  # 2 of 4 held-out samples are 2
     data.actions = actions
-    assert prepare_validation(data).baselines == {"val_majority_acc": 0.5}
+    assert prepare_validation(data).baselines["val_majority_acc"] == 0.5
     out = validate(_method("bc", info), data, device=CPU)
     assert out["val_majority_acc"] == 0.5
 
@@ -291,3 +292,32 @@ def test_act_accuracy_measures_what_evaluation_plays(atari):
     assert b["val_acc"] == a["val_acc"] and b["val_ce"] == a["val_ce"]
     expected = float((data.actions[data.val_idx] == 2).float().mean())
     assert b["val_act_acc"] == pytest.approx(expected)
+
+
+def test_copy_accuracy_is_the_expert_repeating_its_previous_action(atari):
+    info, demo = atari
+    data = build_training_data(demo, info, seed=3)
+    # directly from the demonstrations: sample i's action against the same episode's action one step earlier
+    actions = np.asarray(demo.actions)
+    t_in_ep = np.concatenate([np.arange(n) for n in demo.lengths])
+    keep = np.nonzero(t_in_ep >= 1)[0]  # the official loader drops each episode's first step (drop_first)
+    held = data.val_idx.numpy()
+    expected = float(np.mean([actions[keep[i]] == actions[keep[i] - 1] for i in held]))
+    assert prepare_validation(data).baselines["val_copy_acc"] == pytest.approx(expected)
+    # on the normal variant no digit is drawn, yet the baseline is there
+    assert not info.confounded and bool((data.prev_actions == -1).all())
+    data.actions = data.actions.clone()
+    data.expert_prev_actions = torch.tensor([1, 1, 2, -1] + [0] * (data.num_samples - 4))
+    data.actions[:4] = torch.tensor([1, 2, 2, 3])
+    assert copy_accuracy(data, torch.arange(4)) == pytest.approx(2 / 3)  # the -1 (no previous step) is left out
+    assert math.isnan(copy_accuracy(data, torch.tensor([3])))
+
+
+def test_copy_accuracy_equals_the_digit_on_the_confounded_variant():
+    info = tiny_info("atari", num_actions=4, confounded=True)
+    demo = tiny_demo("atari", num_actions=4, episodes=3, length=30)
+    data = build_training_data(demo, info, seed=0)
+    held = data.val_idx
+    shown = data.prev_actions[held]
+    digit = float((data.actions[held][shown >= 0] == shown[shown >= 0]).float().mean())
+    assert prepare_validation(data).baselines["val_copy_acc"] == pytest.approx(digit)
