@@ -343,11 +343,7 @@ def run(args: argparse.Namespace) -> int:
         if note:
             print(note, file=sys.stderr)
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        for each, ext in (("markdown", "md"), ("csv", "csv"), ("latex", "tex"), ("json", "json")):
-            (out / f"report.{ext}").write_text(build_report(store, fmt=each, **opts))
-        print(f"wrote {out}/report.md, report.csv, report.tex, report.json")
+        write_formats(args.out, "report", lambda each: build_report(store, fmt=each, **opts))
     if getattr(args, "plots", None):
         from ..report.plots import write_all_plots
 
@@ -357,17 +353,23 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def write_formats(folder: str, name: str, render, *, json: bool = True) -> None:
+    """Write ``render(fmt)`` as <name>.md, .csv, .tex (and .json) into ``folder`` and say so."""
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    formats = [("markdown", "md"), ("csv", "csv"), ("latex", "tex")] + ([("json", "json")] if json else [])
+    for fmt, ext in formats:
+        (out / f"{name}.{ext}").write_text(render(fmt))
+    print(f"wrote {out}/" + ", ".join(f"{name}.{ext}" for _, ext in formats))
+
+
 def run_validation_report(store, args: argparse.Namespace) -> int:
     """``--metrics validation``: the held-out metrics table (and validation.md/.csv/.tex with ``--out``)."""
     from ..report.validation import render_validation
 
     print(render_validation(store, fmt=args.format))
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        for fmt, ext in (("markdown", "md"), ("csv", "csv"), ("latex", "tex")):
-            (out / f"validation.{ext}").write_text(render_validation(store, fmt=fmt))
-        print(f"wrote {out}/validation.md, validation.csv, validation.tex")
+        write_formats(args.out, "validation", lambda fmt: render_validation(store, fmt=fmt), json=False)
     return 0
 
 
@@ -379,11 +381,7 @@ def run_regime_report(store, args: argparse.Namespace) -> int:
     opts = {"include_unfinished": args.allow_incomplete, "with_random": not args.no_random}
     print(render_regime(store, fmt="json" if getattr(args, "json", False) else args.format, **opts))
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        for fmt, ext in (("markdown", "md"), ("csv", "csv"), ("latex", "tex"), ("json", "json")):
-            (out / f"regime.{ext}").write_text(render_regime(store, fmt=fmt, **opts))
-        print(f"wrote {out}/regime.md, regime.csv, regime.tex, regime.json")
+        write_formats(args.out, "regime", lambda fmt: render_regime(store, fmt=fmt, **opts))
     return 0
 
 
@@ -406,9 +404,5 @@ def run_confounded_report(store, args: argparse.Namespace) -> int:
         table = region_attention_table(store, frames=args.frames, region=region, games=games)
     print(render(table, fmt="json" if getattr(args, "json", False) else args.format))
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        for fmt, ext in (("markdown", "md"), ("csv", "csv"), ("latex", "tex"), ("json", "json")):
-            (out / f"{args.metrics}.{ext}").write_text(render(table, fmt=fmt))
-        print(f"wrote {out}/{args.metrics}.md, .csv, .tex, .json")
+        write_formats(args.out, args.metrics, lambda fmt: render(table, fmt=fmt))
     return 0
