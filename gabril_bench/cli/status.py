@@ -104,6 +104,58 @@ def stale_lines(stale: list[dict[str, Any]]) -> list[str]:
             "reported; rerun to recompute" for s in stale]
 
 
+def running_lines(store, cells: list[dict[str, Any]], now: float | None = None) -> list[str]:
+    """One line per running cell: where it runs, for how long, how far it is and its last checkpoint's score."""
+    import time
+
+    from ..atomic import read_json
+    from ..runner.intermediate import read_intermediate
+    from ..training.train_state import SUMMARY_FILE
+
+    now = time.time() if now is None else now
+    lines = []
+    for cell in sorted(cells, key=lambda c: c["label"]):
+        where = store.cell_dir(cell["key"])
+        try:
+            status = store.read_status(cell["key"])
+        except Exception:  # a status being replaced: the line says less, the table already counted it
+            status = {}
+        parts = [cell["label"]]
+        if status.get("host"):
+            parts.append(f"on {status['host']} (pid {status.get('pid', '?')})")
+        if status.get("started"):
+            parts.append(f"for {_minutes(now - float(status['started']))}")
+        try:
+            summary = read_json(where / SUMMARY_FILE)
+        except (OSError, ValueError):
+            summary = None
+        if isinstance(summary, dict) and summary.get("tag") == cell["key"] and summary.get("epoch") is not None:
+            total = summary.get("total_epochs")
+            age = f", saved {_minutes(now - float(summary['saved']))} ago" if summary.get("saved") else ""
+            parts.append(f"epoch {summary['epoch']}" + (f"/{total}" if total else "") + age)
+        else:
+            parts.append("no epoch finished yet")
+        try:
+            rows = read_intermediate(where)
+        except (OSError, ValueError):
+            rows = None
+        if rows is not None and len(rows) and "epoch" in rows.columns and "score" in rows.columns:
+            last = rows[rows["epoch"] == rows["epoch"].max()]
+            parts.append(f"checkpoint epoch {int(last['epoch'].iloc[0])}: {last['score'].mean():.1f} over "
+                         f"{len(last)} episodes")
+        lines.append(", ".join(parts))
+    return lines
+
+
+def _minutes(seconds: float) -> str:
+    seconds = max(0.0, seconds)
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
 def run(args: argparse.Namespace) -> int:
     from ..stats.degenerate import describe, meanings
     store = existing_store(args.store)  # a missing folder is an error, not "no cells"
@@ -137,6 +189,11 @@ def run(args: argparse.Namespace) -> int:
               "lock):")
         for c in stale_locks:
             print(f"  {c['stale_lock']['text']} {c['label']} ({c['key']}): {c['stale_lock']['why']}")
+    running = [c for c in data["cells"] if c["state"] == "running"]
+    if running:
+        print("running cells (epochs done; the last intermediate checkpoint's mean score, with --eval-every):")
+        for line in running_lines(store, running):
+            print(f"  {line}")
     flagged = sorted((c for c in data["cells"] if c["degenerate"]), key=lambda c: c["label"])
     flagged_groups = [g for g in data["groups"] if g["degenerate"]]
     if flagged or flagged_groups:
