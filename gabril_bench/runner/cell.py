@@ -278,6 +278,7 @@ def _execute_cell(cell: ResolvedCell, store: ResultStore, *, progress: bool, dev
     on_epoch = intermediate_evaluator(cell, method=method, device=dev, cell_dir=cell_dir,
                                       fresh=not (cell_dir / STATE_FILE).exists(), progress=progress)
     # Per-epoch training state in the cell folder: a preempted, killed or requeued attempt resumes from it.
+    trained_from = time.time()
     result = train_cell(cell, method, data, folder=cell_dir, device=dev, progress=progress, on_epoch=on_epoch)
     check_finite_weights(method)
     # Human gaze is for training only: poison it before the policy plays, so a method that kept a reference to
@@ -290,6 +291,8 @@ def _execute_cell(cell: ResolvedCell, store: ResultStore, *, progress: bool, dev
                              seed=cell.seed, max_steps=int(cell.spec.eval["max_steps"]), progress=progress)
     from ..stats.degenerate import cell_flags
 
+    if not result.resumed_from_epoch and not (needs.gaze_predictor or needs.vqvae):  # whole BC-equivalent cells
+        _teach_estimate(cell, dev, seconds=time.time() - trained_from)
     rows = [episode_row(doc, cell.tspec, demo, ep) for ep in episodes]
     frame = pd.DataFrame(rows)
     extra = {"train_seconds": result.seconds, "updates": result.updates,
@@ -305,6 +308,22 @@ def _execute_cell(cell: ResolvedCell, store: ResultStore, *, progress: bool, dev
              # degenerate results (constant action/score), so status.json shows them without recomputing
              "degenerate": cell_flags(frame)}
     return frame, extra
+
+
+def _teach_estimate(cell: ResolvedCell, device, *, seconds: float) -> None:
+    """Tell later plans how long this cell really took against what a plan estimates for it
+    (:func:`~gabril_bench.runner.estimate.record_finished_cell`); never fails the cell."""
+    import torch
+
+    from .estimate import predicted_cell_seconds, record_finished_cell
+
+    try:
+        predicted = predicted_cell_seconds(cell.tspec, cell.budget, dict(cell.spec.eval), data_root=cell.spec.data_root,
+                                           device=str(device), threads=torch.get_num_threads())
+    except Exception:  # an estimate that cannot be made teaches nothing
+        return
+    if predicted is not None:
+        record_finished_cell(cell.tspec.domain, cell.budget.name, predicted, seconds)
 
 
 def save_checkpoint(path: Path, method, spec: dict) -> None:

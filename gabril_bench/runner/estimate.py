@@ -17,6 +17,12 @@ evaluation steps from the budget's episodes x step cap (also an upper bound), on
 (``--eval-every`` adds checkpoints). Methods that do more per
 update than BC (several encoder passes, a gaze predictor) cost more: the figure is a BC-equivalent floor,
 and the printout says so.
+
+The per-update figure is a microbenchmark; a real cell also gathers its batches, validates every epoch,
+plays its policy at evaluation and shares the machine with its sibling workers. So every cell that runs whole
+here (and whose estimate is a minute or more) records its actual over estimated seconds
+(:func:`record_finished_cell`), and later plans of the same domain and budget multiply by the median of the
+last :data:`KEPT_CELL_RATIOS` (:func:`finished_cell_correction`), saying so.
 """
 
 from __future__ import annotations
@@ -265,6 +271,7 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
     costs = costs or Costs()
     total, notes, unknown = 0.0, [], 0
     memo: dict[tuple, float | None] = {}
+    corrections: dict[tuple[str, str], tuple[float, int] | None] = {}
     for cell in cells:
         tspec = registry.tasks.get(cell.task)
         budget = cell.resolved_budget
@@ -272,14 +279,85 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
                json.dumps(cell.eval, sort_keys=True, default=str))
         if key not in memo:
             memo[key] = _cell_seconds(tspec, budget, cell, data_root, device, optim_for, threads, costs)
+            where = (tspec.domain, budget.name)
+            if memo[key] is not None and where not in corrections:
+                corrections[where] = finished_cell_correction(*where, costs)
+            if memo[key] is not None and corrections[where] is not None:
+                memo[key] *= corrections[where][0]
         if memo[key] is None:
             unknown += 1
         else:
             total += memo[key]
     if unknown:
         notes.append(f"{unknown} cells not estimated (data size unknown before loading, or a CARLA server)")
+    learned = [(b, c) for (_, b), c in sorted(corrections.items()) if c is not None]
+    if learned:
+        notes.append("corrected by the cells finished here (" + ", ".join(
+            f"{b}: x{ratio:.2f} from {n} cell{'s' * (n != 1)}" for b, (ratio, n) in learned) + ")")
     notes.append("BC-equivalent: methods with several encoder passes or a gaze predictor take longer")
     return PlanEstimate(len(cells), total, notes, source=cost_source_phrase(costs, device))
+
+
+#: Cells whose estimate is below this many seconds do not teach the correction (fixed costs dominate them).
+MIN_LEARNING_SECONDS = 60.0
+#: How many finished cells per (domain, budget) the correction keeps (the most recent).
+KEPT_CELL_RATIOS = 10
+
+
+def _correction_key(domain: str, budget: str) -> str:
+    return machine_key("finished-cells", domain=domain, budget=budget)
+
+
+def record_finished_cell(domain: str, budget: str, predicted: float, actual: float) -> None:
+    """Keep ``actual / predicted`` of a cell that ran whole here, for later plans of the same domain and budget.
+
+    The per-update figure is a microbenchmark of BC's step on random tensors: a real cell also gathers its
+    batches, validates every epoch, plays its policy at evaluation and shares the machine with its sibling
+    workers. The ratio measures all of that at once. Best effort: a cache that cannot be written is skipped.
+    """
+    if not (predicted >= MIN_LEARNING_SECONDS and math.isfinite(actual) and actual > 0):
+        return
+    from ..atomic import atomic_write_bytes
+
+    path = cache_file()
+    try:
+        table = json.loads(path.read_text()) if path.is_file() else {}
+        if not isinstance(table, dict):
+            table = {}
+        entry = table.get(_correction_key(domain, budget))
+        ratios = list(entry.get("ratios", [])) if isinstance(entry, dict) else []
+        ratios = [r for r in ratios if isinstance(r, (int, float)) and r > 0][-(KEPT_CELL_RATIOS - 1):]
+        table[_correction_key(domain, budget)] = {
+            "ratios": ratios + [round(actual / predicted, 4)],
+            "measured": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(path, json.dumps(table, indent=1).encode())
+    except (OSError, ValueError):
+        pass
+
+
+def finished_cell_correction(domain: str, budget: str, costs: Costs | None = None) -> tuple[float, int] | None:
+    """(median actual / estimated seconds, cells) of the cells of ``domain`` and ``budget`` finished here."""
+    table = (costs or Costs())._read()
+    entry = table.get(_correction_key(domain, budget))
+    ratios = [r for r in entry.get("ratios", []) if isinstance(r, (int, float)) and r > 0] if isinstance(entry, dict) else []
+    if not ratios:
+        return None
+    ordered = sorted(ratios)
+    mid = len(ordered) // 2
+    median = ordered[mid] if len(ordered) % 2 else (ordered[mid - 1] + ordered[mid]) / 2
+    return float(median), len(ratios)
+
+
+def predicted_cell_seconds(tspec, budget, evaluation: dict[str, Any], *, data_root: str | None, device: str,
+                           threads: int | None) -> float | None:
+    """The plan's estimate of one cell (before any correction), for a cell described by its parts."""
+    from types import SimpleNamespace
+
+    from ..training.budgets import optim_for
+
+    return _cell_seconds(tspec, budget, SimpleNamespace(eval=evaluation), data_root, device, optim_for, threads,
+                         Costs())
 
 
 def cost_source_phrase(costs: Costs, device: str = "cpu") -> str:
