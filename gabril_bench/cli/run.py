@@ -31,6 +31,11 @@ def add_grid_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--predictor-epochs", type=positive_int, default=None, metavar="N",
                    help="override the budget's gaze-predictor pretraining epochs (official Atari: 1000; driving "
                         "trains half as many); part of the identity of the cells whose method uses the predictor")
+    p.add_argument("--lr-schedule", default=None, choices=["scaled", "first-epochs"],
+                   help="the learning rate's StepLR halving (official: every 100 of 500 epochs): scaled (its period "
+                        "scaled to the budget's epochs, so a short run sees the whole decay; the paper budget's) or "
+                        "first-epochs (the official period, so a short run is the first epochs of the official "
+                        "schedule, a constant rate; the CPU budgets'); part of the cell identity when it differs")
     p.add_argument("--precision", default=None, choices=["fp32", "bf16"],
                    help="training precision: fp32 (the official arithmetic; the paper budget's) or bf16 autocast "
                         "(the quick budget's default: measured about 2x faster on these CPUs with the same learning, "
@@ -222,7 +227,7 @@ def resolve_grid_args(args: argparse.Namespace) -> dict:
             "suite_budget": suite.budget if suite else None, "budget_from": budget_from, "seeds_from": seeds_from,
             "eval_episodes": get("eval_episodes"), "eval_max_steps": get("eval_max_steps"),
             "eval_every": get("eval_every"), "epochs": get("epochs"), "precision": get("precision"),
-            "predictor_epochs": get("predictor_epochs"),
+            "predictor_epochs": get("predictor_epochs"), "lr_schedule": get("lr_schedule"),
             "data_root": get("data_root"), "store": store}
 
 
@@ -264,7 +269,7 @@ def run(args: argparse.Namespace) -> int:
                         eval_episodes=grid["eval_episodes"], eval_max_steps=grid["eval_max_steps"],
                         data_root=grid["data_root"], epochs=grid["epochs"],
                         precision=grid["precision"], eval_every=grid["eval_every"],
-                        predictor_epochs=grid["predictor_epochs"])
+                        predictor_epochs=grid["predictor_epochs"], lr_schedule=grid["lr_schedule"])
     if grid["pairs"]:
         cells = keep_pairs(cells, grid["pairs"])
     from .plan_summary import confirm, summarise_plan

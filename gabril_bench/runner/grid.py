@@ -353,11 +353,16 @@ def uses_gaze_predictor(mspec: Any, params: Any) -> bool:
     return bool(mspec.load().requirements_for(params).gaze_predictor)
 
 
+#: ``--lr-schedule`` names -> :attr:`Budget.scale_lr_schedule`.
+LR_SCHEDULES = {"scaled": True, "first-epochs": False}
+
+
 def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: str,
                 *, eval_episodes: int | None = None, eval_max_steps: int | None = None,
                 data_root: str | None = None, with_data_identity: bool = True,
                 epochs: int | None = None, precision: str | None = None,
-                eval_every: int | None = None, predictor_epochs: int | None = None) -> list[Cell]:
+                eval_every: int | None = None, predictor_epochs: int | None = None,
+                lr_schedule: str | None = None) -> list[Cell]:
     """All cells of the grid; methods incompatible with a task's domain are skipped.
 
     ``epochs`` overrides the budget's training epochs and ``precision`` its training precision (``fp32`` or
@@ -365,7 +370,10 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
     ``eval_every`` also evaluates every that many epochs (:mod:`gabril_bench.runner.intermediate`; default:
     the budget's ``eval_every``); only then does the cell's ``eval`` identity hold ``"every"``. ``predictor_epochs`` overrides the budget's gaze
     predictor epochs (Atari scale, as the budget field) only in the cells whose method uses the predictor
-    (their ``train`` holds it); the other cells keep their keys.
+    (their ``train`` holds it); the other cells keep their keys. ``lr_schedule`` overrides the budget's
+    StepLR timing: ``scaled`` (the official halving with its period scaled to the budget's epochs, so a short
+    run sees the whole decay) or ``first-epochs`` (the official period, so a short run is the first epochs of
+    the official schedule); only a change is an override.
     """
     for name, value in (("eval_episodes", eval_episodes), ("eval_max_steps", eval_max_steps)):
         if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
@@ -385,6 +393,12 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
             raise ConfigError(f"unknown precision {precision!r}; choose fp32 or bf16")
         if precision != get_budget(budget).precision:  # only a change is an override
             train["precision"] = precision
+    if lr_schedule is not None:
+        if lr_schedule not in LR_SCHEDULES:
+            raise ConfigError(f"unknown lr_schedule {lr_schedule!r}; choose {' or '.join(LR_SCHEDULES)}")
+        scaled = LR_SCHEDULES[lr_schedule]
+        if scaled != get_budget(budget).scale_lr_schedule:  # only a change is an override
+            train["scale_lr_schedule"] = scaled
     b = resolve_budget(budget, train)
     every = eval_every if eval_every is not None else b.eval_every  # the budget's own checkpoints, unless given
     evaluation_extra = {"every": int(every)} if every else {}

@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import json
 
+import pytest
+
 from gabril_bench import registry
 from gabril_bench.runner.cell import cell_budget, resolved_spec
 from gabril_bench.runner.grid import expand_grid, stale_reason
@@ -60,3 +62,23 @@ def test_the_suite_holds_the_calibrated_games_every_method_and_gabril_at_reg():
     assert len({c.key for c in cells}) == len(cells)
     gabril = {json.dumps(c.params, sort_keys=True) for c in cells if c.method == "gabril"}
     assert len(gabril) == 2
+
+
+def test_the_lr_schedule_is_an_override_only_when_it_changes_the_budgets():
+    from gabril_bench.errors import ConfigError
+    from gabril_bench.training.budgets import optim_for
+
+    (plain,) = expand_grid("Alien-confounded-v0", "bc", 0, "paper-cpu", with_data_identity=False)
+    (same,) = expand_grid("Alien-confounded-v0", "bc", 0, "paper-cpu", with_data_identity=False,
+                          lr_schedule="first-epochs")
+    (scaled,) = expand_grid("Alien-confounded-v0", "bc", 0, "paper-cpu", with_data_identity=False,
+                            lr_schedule="scaled")
+    assert plain.key == same.key and scaled.key != plain.key
+    assert scaled.train == {"scale_lr_schedule": True}
+    # the official halving every 100 of 500 epochs, scaled to 48 epochs: every 10
+    assert optim_for("atari", scaled.resolved_budget).lr_step_epochs == 10
+    assert optim_for("atari", plain.resolved_budget).lr_step_epochs == 100  # never reached in 48 epochs
+    (paper,) = expand_grid("Alien-confounded-v0", "bc", 0, "paper", with_data_identity=False, lr_schedule="scaled")
+    assert paper.train == {}  # the paper budget scales already: no override
+    with pytest.raises(ConfigError, match="lr_schedule"):
+        expand_grid("Alien-confounded-v0", "bc", 0, "paper-cpu", with_data_identity=False, lr_schedule="cosine")
