@@ -313,9 +313,10 @@ def record_finished_cell(domain: str, budget: str, predicted: float, actual: flo
 
     The per-update figure is a microbenchmark of BC's step on random tensors: a real cell also gathers its
     batches, validates every epoch, plays its policy at evaluation and shares the machine with its sibling
-    workers. The ratio measures all of that at once. Best effort: a cache that cannot be written is skipped.
+    workers. The ratio measures all of that at once. Not recorded while the machine is oversubscribed
+    (:func:`oversubscribed`). Best effort: a cache that cannot be written is skipped.
     """
-    if not (predicted >= MIN_LEARNING_SECONDS and math.isfinite(actual) and actual > 0):
+    if not (predicted >= MIN_LEARNING_SECONDS and math.isfinite(actual) and actual > 0) or oversubscribed():
         return
     from ..atomic import atomic_write_bytes
 
@@ -334,6 +335,16 @@ def record_finished_cell(domain: str, budget: str, predicted: float, actual: flo
         atomic_write_bytes(path, json.dumps(table, indent=1).encode())
     except (OSError, ValueError):
         pass
+
+
+def oversubscribed() -> bool:
+    """Whether more is running here than there are cores (1-minute load average above cores + 0.5): a cell
+    timed then measures the other work as well, so it teaches no correction (a run's own workers, one per
+    core, stay below it)."""
+    try:
+        return os.getloadavg()[0] > (os.cpu_count() or 1) + 0.5
+    except (OSError, AttributeError):  # no load average on this platform: nothing to judge by
+        return False
 
 
 def finished_cell_correction(domain: str, budget: str, costs: Costs | None = None) -> tuple[float, int] | None:

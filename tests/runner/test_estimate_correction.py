@@ -14,13 +14,35 @@ from gabril_bench.runner.estimate import (
     finished_cell_correction,
     record_finished_cell,
 )
+from gabril_bench.runner.estimate import oversubscribed as REAL_GUARD
 from gabril_bench.runner.grid import expand_grid
 
 
 @pytest.fixture(autouse=True)
 def _own_costs(tmp_path, monkeypatch):
-    """Each test its own costs.json: the session's shared data root may hold other tests' finished cells."""
+    """Each test its own costs.json (the session's shared data root may hold other tests' finished cells), on a
+    machine taken as quiet (the load guard has its own test)."""
+    from gabril_bench.runner import estimate
+
     monkeypatch.setenv("GABRIL_BENCH_DATA", str(tmp_path / "data"))
+    monkeypatch.setattr(estimate, "oversubscribed", lambda: False)
+
+
+def test_a_cell_timed_on_an_oversubscribed_machine_teaches_nothing(monkeypatch):
+    import os
+
+    from gabril_bench.runner import estimate
+
+    monkeypatch.setattr(estimate, "oversubscribed", REAL_GUARD)  # the real guard, on a faked load average
+    cores = os.cpu_count() or 1
+    monkeypatch.setattr(os, "getloadavg", lambda: (cores * 2.0, 0.0, 0.0))
+    assert estimate.oversubscribed()
+    record_finished_cell("atari", "quick", 100.0, 300.0)
+    assert finished_cell_correction("atari", "quick") is None
+    monkeypatch.setattr(os, "getloadavg", lambda: (float(cores), 0.0, 0.0))  # a run's own workers, one per core
+    assert not estimate.oversubscribed()
+    record_finished_cell("atari", "quick", 100.0, 120.0)
+    assert finished_cell_correction("atari", "quick") == (pytest.approx(1.2), 1)
 
 
 def test_the_median_of_the_recent_finished_cells_is_kept_per_domain_and_budget():
