@@ -368,9 +368,9 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
     ``epochs`` overrides the budget's training epochs and ``precision`` its training precision (``fp32`` or
     ``bf16``; each budget has its own default); the resolved budget is part of each cell's identity.
     ``eval_every`` also evaluates every that many epochs (:mod:`gabril_bench.runner.intermediate`; default:
-    the budget's ``eval_every``); only then does the cell's ``eval`` identity hold ``"every"``. ``predictor_epochs`` overrides the budget's gaze
-    predictor epochs (Atari scale, as the budget field) only in the cells whose method uses the predictor
-    (their ``train`` holds it); the other cells keep their keys. ``lr_schedule`` overrides the budget's
+    the budget's ``eval_every``); only then does the cell's ``eval`` identity hold ``"every"``.
+    ``predictor_epochs`` overrides the budget's gaze predictor epochs (Atari scale, as the budget field) only
+    in the cells whose method uses the predictor (their ``train`` holds it); the other cells keep their keys. ``lr_schedule`` overrides the budget's
     StepLR timing: ``scaled`` (the official halving with its period scaled to the budget's epochs, so a short
     run sees the whole decay) or ``first-epochs`` (the official period, so a short run is the first epochs of
     the official schedule); only a change is an override.

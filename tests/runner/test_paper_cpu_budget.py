@@ -6,13 +6,13 @@ import dataclasses
 import json
 
 import pytest
+from gabril_bench_tasks.atari import PAPER_CPU_GAMES
 
 from gabril_bench import registry
 from gabril_bench.runner.cell import cell_budget, resolved_spec
 from gabril_bench.runner.grid import expand_grid, stale_reason
 from gabril_bench.training import budgets
 from gabril_bench.training.budgets import describe_budget, get_budget
-from gabril_bench_tasks.atari import PAPER_CPU_GAMES
 
 
 def test_paper_cpu_is_quick_trained_to_48_epochs_in_fp32():
