@@ -109,6 +109,7 @@ def running_lines(store, cells: list[dict[str, Any]], now: float | None = None) 
     import time
 
     from ..atomic import read_json
+    from ..runner.estimate import format_duration
     from ..runner.intermediate import read_intermediate
     from ..training.train_state import SUMMARY_FILE
 
@@ -124,14 +125,14 @@ def running_lines(store, cells: list[dict[str, Any]], now: float | None = None) 
         if status.get("host"):
             parts.append(f"on {status['host']} (pid {status.get('pid', '?')})")
         if status.get("started"):
-            parts.append(f"for {_minutes(now - float(status['started']))}")
+            parts.append(f"for {format_duration(max(0.0, now - float(status['started'])))}")
         try:
             summary = read_json(where / SUMMARY_FILE)
         except (OSError, ValueError):
             summary = None
         if isinstance(summary, dict) and summary.get("tag") == cell["key"] and summary.get("epoch") is not None:
             total = summary.get("total_epochs")
-            age = f", saved {_minutes(now - float(summary['saved']))} ago" if summary.get("saved") else ""
+            age = f", saved {format_duration(max(0.0, now - float(summary['saved'])))} ago" if summary.get("saved") else ""
             parts.append(f"epoch {summary['epoch']}" + (f"/{total}" if total else "") + age)
         else:
             parts.append("no epoch finished yet")
@@ -145,15 +146,6 @@ def running_lines(store, cells: list[dict[str, Any]], now: float | None = None) 
                          f"{len(last)} episodes")
         lines.append(", ".join(parts))
     return lines
-
-
-def _minutes(seconds: float) -> str:
-    seconds = max(0.0, seconds)
-    if seconds < 90:
-        return f"{seconds:.0f} s"
-    if seconds < 5400:
-        return f"{seconds / 60:.0f} min"
-    return f"{seconds / 3600:.1f} h"
 
 
 def run(args: argparse.Namespace) -> int:

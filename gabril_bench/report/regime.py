@@ -186,19 +186,15 @@ def regime_table(rows: pd.DataFrame, random: dict[str, tuple[float, int]] | None
 
 
 def _verdict(entry: dict[str, Any]) -> str:
-    """``yes``, ``no`` or ``?`` (everything holds but the copy ceiling was not logged)."""
-    rnd = entry["random"]
+    """``yes``, ``no`` or ``?`` (every condition that can be judged holds, but random play or the copy ceiling
+    is unknown)."""
+    rnd, ceiling, acc = entry["random"], entry["confounded_copy_acc"], entry["confounded_val_acc"]
+    known = math.isfinite(rnd) and math.isfinite(ceiling) and math.isfinite(acc)
     holds = (abs(entry["ratio"] - entry["paper_ratio"]) <= RATIO_TOLERANCE
+             and not entry["normal_flags"] and not entry["confounded_flags"]
              and (not math.isfinite(rnd) or (entry["confounded_mean"] > rnd and entry["normal_mean"] > rnd))
-             and not entry["normal_flags"] and not entry["confounded_flags"])
-    if not holds:
-        return "no"
-    ceiling, acc = entry["confounded_copy_acc"], entry["confounded_val_acc"]
-    if not (math.isfinite(ceiling) and math.isfinite(acc)):
-        return "?"
-    if not math.isfinite(rnd):
-        return "?"
-    return "yes" if acc < ceiling - PINNED_MARGIN else "no"
+             and not (math.isfinite(ceiling) and math.isfinite(acc) and acc >= ceiling - PINNED_MARGIN))
+    return "no" if not holds else ("yes" if known else "?")
 
 
 def _num(value: float, digits: int = 1) -> str:

@@ -31,6 +31,7 @@ import json
 import math
 import os
 import socket
+import statistics
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -106,6 +107,7 @@ class Costs:
     measured: list[tuple[str, float, float]] = field(default_factory=list)  # (what, seconds, shipped seconds)
     _table: dict | None = None
     _fresh: dict[str, float] = field(default_factory=dict)  # measured by this object: not measured twice
+    unreadable: bool = False  # costs.json exists but could not be read (then a finished cell leaves it as it is)
 
     def __post_init__(self) -> None:
         if self.measure not in MEASURE_MODES:
@@ -117,18 +119,22 @@ class Costs:
             try:
                 table = json.loads(path.read_text()) if path.is_file() else {}
             except (OSError, ValueError):
-                table = {}
+                table, self.unreadable = {}, True
             self._table = table if isinstance(table, dict) else {}
         return self._table
 
     def _write(self, key: str, seconds: float, load: float | None) -> None:
+        self.put(key, {"seconds": seconds, "busy": load})
+
+    def put(self, key: str, entry: dict[str, Any]) -> None:
+        """Store ``entry`` (stamped with the time) under ``key`` in ``costs.json``; a cache that cannot be
+        written only costs a measurement next time."""
         from ..atomic import atomic_write_bytes
 
         table = self._read()
-        table[key] = {"seconds": seconds, "busy": load,
-                      "measured": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        table[key] = {**entry, "measured": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         path = cache_file()
-        try:  # a cache that cannot be written only costs a measurement next time
+        try:
             path.parent.mkdir(parents=True, exist_ok=True)
             atomic_write_bytes(path, json.dumps(table, indent=1).encode())
         except OSError:
@@ -318,23 +324,17 @@ def record_finished_cell(domain: str, budget: str, predicted: float, actual: flo
     """
     if not (predicted >= MIN_LEARNING_SECONDS and math.isfinite(actual) and actual > 0) or oversubscribed():
         return
-    from ..atomic import atomic_write_bytes
+    costs = Costs()
+    kept = _kept_ratios(costs, domain, budget)[-(KEPT_CELL_RATIOS - 1):]
+    if costs.unreadable:  # not overwritten for a cell's sake: the damage stays for the user to see
+        return
+    costs.put(_correction_key(domain, budget), {"ratios": kept + [round(actual / predicted, 4)]})
 
-    path = cache_file()
-    try:
-        table = json.loads(path.read_text()) if path.is_file() else {}
-        if not isinstance(table, dict):
-            table = {}
-        entry = table.get(_correction_key(domain, budget))
-        ratios = list(entry.get("ratios", [])) if isinstance(entry, dict) else []
-        ratios = [r for r in ratios if isinstance(r, (int, float)) and r > 0][-(KEPT_CELL_RATIOS - 1):]
-        table[_correction_key(domain, budget)] = {
-            "ratios": ratios + [round(actual / predicted, 4)],
-            "measured": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-        path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_bytes(path, json.dumps(table, indent=1).encode())
-    except (OSError, ValueError):
-        pass
+
+def _kept_ratios(costs: Costs, domain: str, budget: str) -> list[float]:
+    entry = costs._read().get(_correction_key(domain, budget))
+    ratios = entry.get("ratios", []) if isinstance(entry, dict) else []
+    return [float(r) for r in ratios if isinstance(r, (int, float)) and r > 0]
 
 
 def oversubscribed() -> bool:
@@ -349,15 +349,8 @@ def oversubscribed() -> bool:
 
 def finished_cell_correction(domain: str, budget: str, costs: Costs | None = None) -> tuple[float, int] | None:
     """(median actual / estimated seconds, cells) of the cells of ``domain`` and ``budget`` finished here."""
-    table = (costs or Costs())._read()
-    entry = table.get(_correction_key(domain, budget))
-    ratios = [r for r in entry.get("ratios", []) if isinstance(r, (int, float)) and r > 0] if isinstance(entry, dict) else []
-    if not ratios:
-        return None
-    ordered = sorted(ratios)
-    mid = len(ordered) // 2
-    median = ordered[mid] if len(ordered) % 2 else (ordered[mid - 1] + ordered[mid]) / 2
-    return float(median), len(ratios)
+    ratios = _kept_ratios(costs or Costs(), domain, budget)
+    return (float(statistics.median(ratios)), len(ratios)) if ratios else None
 
 
 def predicted_cell_seconds(tspec, budget, evaluation: dict[str, Any], *, data_root: str | None, device: str,
