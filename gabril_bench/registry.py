@@ -112,7 +112,10 @@ class TaskSpec:
     :class:`gabril_bench.task.TaskBase` for the optional hooks' defaults): calling it with ``(spec)``
     returns a task object, and its ``eval_rows`` is asked before any is built. ``options`` holds the task's
     identity parameters (for example ``{"game": "Breakout", "variant": "confounded"}``).
-    ``requires`` names external needs such as ``"carla-server"``.
+    ``requires`` names external needs such as ``"carla-server"``. ``setting`` (``key=value``) marks a task that
+    is another task with one thing changed that only some methods see (``gaze=shift:+8``: the same frames and
+    actions, other gaze): reports put its results in the plain task's row, as a column of their own
+    (``gabril@gaze=shift:+8``), so they share that row's BC baseline instead of merging with it.
     """
 
     name: str
@@ -124,6 +127,7 @@ class TaskSpec:
     requires: tuple[str, ...] = ()
     tags: tuple[str, ...] = ()
     distribution: str = ""
+    setting: str = ""
 
     def load(self, budget: Any = None):
         """The task object; with ``budget`` (a :class:`~gabril_bench.training.budgets.Budget` or its name),

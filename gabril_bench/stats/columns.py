@@ -38,17 +38,28 @@ def method_columns(df: pd.DataFrame) -> pd.Series:
 
         labels = pd.Series([label(m, p, d) for m, p, d in zip(df["method"], df["params"], domains)],
                            index=df.index, dtype=object)
-    if "train" in df.columns:  # budget overrides (--epochs, --precision) make a separate column, never a merge
-        suffix = df["train"].fillna("").map(_train_label)
-        labels = labels + suffix
-    return labels
+    # budget overrides (--epochs, --precision) and a task's setting (its gaze rewritten) make a separate
+    # column, never a merge
+    train = df["train"].fillna("") if "train" in df.columns else pd.Series([""] * len(df), index=df.index)
+    settings = _task_settings(df["task"]) if "task" in df.columns else pd.Series([""] * len(df), index=df.index)
+    return labels + pd.Series([_suffix(t, s) for t, s in zip(train, settings)], index=df.index, dtype=object)
 
 
-def _train_label(train_json: str) -> str:
-    if not train_json:
-        return ""
-    train = json.loads(train_json)
-    return "@" + ",".join(f"{k}={v}" for k, v in sorted(train.items())) if train else ""
+def _suffix(train_json: str, setting: str) -> str:
+    train = json.loads(train_json) if train_json else {}
+    parts = [f"{k}={v}" for k, v in sorted(train.items())] + ([setting] if setting else [])
+    return "@" + ",".join(parts) if parts else ""
+
+
+def _task_settings(tasks: pd.Series) -> pd.Series:
+    """Each row's task ``setting`` (:class:`~gabril_bench.registry.TaskSpec`); "" for plain or unknown tasks."""
+    known: dict[str, str] = {}
+    for task in tasks.unique():
+        try:
+            known[task] = registry.tasks.get(task).setting
+        except Exception:  # a task not registered here: nothing says it is a setting of another
+            known[task] = ""
+    return tasks.map(known)
 
 
 def default_params(method: str, domain: str | None) -> dict | None:

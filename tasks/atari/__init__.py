@@ -161,3 +161,43 @@ def randomness_task(game: str, randomness: float) -> TaskSpec:
 
 
 TASKS += [randomness_task(game, p) for game in GAMES for p in RANDOMNESS_LEVELS]
+
+
+# ---------------------------------------------------------------------------------------------------
+# Gaze variants (does the gaze's content matter?): the same task with only its gaze rewritten before
+# masks or a gaze predictor are built from it (gaze_variants.py): shifted in time by K steps
+# (``shiftgaze+8``: where the expert looks 8 steps later) or pushed off the confounder digit's region
+# (``offdigitgaze``). Option ``gaze_variant``; ids ``<Game>-<variant>-<shiftgaze+K|offdigitgaze[M]>-v0``.
+# Registered for the confounded variant of every game; :func:`gaze_variant_task` makes any other.
+# The ``gaze-content`` suite runs GABRIL at ``reg`` (the human-mask target) on the ``paper-cpu`` games.
+# ---------------------------------------------------------------------------------------------------
+GAZE_VARIANTS = ("shift:-8", "shift:+8", "off-digit")
+
+
+def gaze_variant_task(game: str, variant: str, gaze_variant: str) -> TaskSpec:
+    """The ``game``/``variant`` task whose gaze is rewritten by ``gaze_variant`` (e.g. ``"shift:+8"``)."""
+    from .gaze_variants import parse_gaze_variant
+
+    rewrite = parse_gaze_variant(gaze_variant)
+    what = (f"gaze shifted by {rewrite.amount:+d} steps" if rewrite.kind == "shift"
+            else f"gaze pushed {rewrite.amount} px off the digit's region")
+    return TaskSpec(
+        name=f"{game}-{variant}-{rewrite.id_part}-{VERSION}", version=VERSION,
+        summary=f"Atari {game}, {variant}; {what} (frames, actions and split as the plain task)",
+        factory="gabril_bench_tasks.atari.task:AtariTask", domain="atari",
+        options={"game": game, "variant": variant, "gaze_variant": rewrite.text},
+        tags=("atari", variant, "gaze-variant"), setting=f"gaze={rewrite.text}",
+    )
+
+
+TASKS += [gaze_variant_task(game, "confounded", v) for game in GAMES for v in GAZE_VARIANTS]
+
+SUITES.append(SuiteSpec(
+    name="gaze-content", version=VERSION,
+    summary="does the gaze's content matter? GABRIL at reg on " + ", ".join(PAPER_CPU_GAMES)
+            + " confounded, with the recorded gaze and with it shifted -8/+8 steps or pushed off the digit; "
+              "3 seeds, paper-cpu budget",
+    tasks=tuple(name for g in PAPER_CPU_GAMES
+                for name in (task_id(g, "confounded"),
+                             *(gaze_variant_task(g, "confounded", v).name for v in GAZE_VARIANTS))),
+    methods=("gabril[preset=reg]",), seeds=(0, 1, 2), budget="paper-cpu"))

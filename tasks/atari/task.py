@@ -26,6 +26,12 @@ class AtariTask(TaskBase):
         self.missing_gaze: str | None = spec.options.get("missing_gaze")
         # The official --randomness: a confounded sample shows a random action's digit with this probability.
         self.randomness: float = float(spec.options.get("randomness", 0.0))
+        # Gaze rewritten before anything is built from it (gaze_variants.py); None: the recorded gaze.
+        self.gaze_variant = None
+        if spec.options.get("gaze_variant") is not None:
+            from .gaze_variants import parse_gaze_variant
+
+            self.gaze_variant = parse_gaze_variant(spec.options["gaze_variant"])
 
     def info(self) -> TaskInfo:
         from gabril_bench.envs.atari_games import NUM_ACTIONS
@@ -63,6 +69,12 @@ class AtariTask(TaskBase):
         return {"game": self.game, "episodes": episodes, "max_steps": max_steps, "seed": 0}
 
     def data_identity(self, request: DataRequest) -> dict[str, Any]:
+        ident = self._source_identity(request)
+        if self.gaze_variant is not None:  # only then, so the keys of the plain tasks stay as they were
+            ident["gaze_variant"] = self.gaze_variant.text
+        return ident
+
+    def _source_identity(self, request: DataRequest) -> dict[str, Any]:
         path = self._real_file(request)
         if path is not None:
             from gabril_bench.data.gabril_atari import missing_gaze_rule
@@ -105,7 +117,12 @@ class AtariTask(TaskBase):
             n = s["episodes"]
         else:
             n = request.num_episodes if request.num_episodes is not None else min(20, demo.num_episodes)
-        return demo.first_episodes(min(n, demo.num_episodes)) if n < demo.num_episodes else demo
+        demo = demo.first_episodes(min(n, demo.num_episodes)) if n < demo.num_episodes else demo
+        if self.gaze_variant is not None:
+            from .gaze_variants import apply_gaze_variant
+
+            demo = apply_gaze_variant(demo, self.gaze_variant)
+        return demo
 
     # ------------------------------------------------------------ evaluation
     def evaluate(self, policy: PolicyFn, *, episodes: int, seed: int, max_steps: int | None = None,
