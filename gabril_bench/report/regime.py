@@ -17,6 +17,10 @@ and the final one):
 * the degenerate flags of the checkpoint's cells (:mod:`gabril_bench.stats.degenerate`);
 * the seeds per method a 20 % difference between two methods would need at this spread
   (:func:`gabril_bench.stats.sizing.seeds_for_sd`);
+* the ratio's 90 % interval from a stratified bootstrap over training seeds (each variant's seeds
+  resampled on their own; episodes are never resampled, as everywhere in the statistics), and where it
+  lies against the paper's band: ``inside``, ``outside`` or ``overlaps`` (the seeds do not settle whether
+  the game is in the regime); ``-`` below 2 seeds a variant;
 * **in regime**: the ratio within :data:`RATIO_TOLERANCE` of the paper's, both variants above random play,
   no flag, and confounded BC's held-out accuracy more than :data:`PINNED_MARGIN` below the copy ceiling
   (``?`` when the ceiling or random play is unknown and everything else holds). A cell trained before the
@@ -39,6 +43,8 @@ from ..errors import ConfigError
 RATIO_TOLERANCE = 0.15
 #: Confounded BC's held-out accuracy counts as pinned at the copy ceiling within this distance of it.
 PINNED_MARGIN = 0.02
+#: Coverage of the ratio's bootstrap interval.
+RATIO_CI = 0.90
 #: The method the regime is read from.
 REFERENCE_METHOD = "bc"
 VARIANTS = ("normal", "confounded")
@@ -180,9 +186,39 @@ def regime_table(rows: pd.DataFrame, random: dict[str, tuple[float, int]] | None
         entry["random"] = float(random.get(game, (math.nan, 0))[0])
         entry["ratio"] = entry["confounded_mean"] / entry["normal_mean"] if entry["normal_mean"] > 0 else math.nan
         entry["paper_ratio"] = float(paper.get(game, math.nan))
+        entry["ratio_low"], entry["ratio_high"] = ratio_interval(
+            [block[block["variant"] == v].groupby("train_seed")["score"].mean().to_numpy(float) for v in VARIANTS])
+        entry["band"] = _band(entry)
         entry["in_regime"] = _verdict(entry)
         table.append(entry)
     return pd.DataFrame(table)
+
+
+def ratio_interval(runs: list[np.ndarray], ci: float = RATIO_CI) -> tuple[float, float]:
+    """Bootstrap interval of confounded / normal from per-seed means ``[normal runs, confounded runs]``
+    (each variant's seeds resampled on their own); NaNs below 2 seeds a variant or at a zero normal mean."""
+    from ..stats.bootstrap import bootstrap_statistic
+
+    if min(len(r) for r in runs) < 2 or not runs[0].mean() > 0:
+        return math.nan, math.nan
+
+    def ratio(tasks: list[np.ndarray]) -> float:
+        base = tasks[0].mean()
+        return float(tasks[1].mean() / base) if base > 0 else math.inf
+
+    interval = bootstrap_statistic(runs, ratio, ci=ci)
+    return interval.low, interval.high
+
+
+def _band(entry: dict[str, Any]) -> str:
+    """Where the ratio's interval lies against the paper's band: inside, outside, overlaps (- unknown)."""
+    low, high, paper = entry["ratio_low"], entry["ratio_high"], entry["paper_ratio"]
+    if not (math.isfinite(low) and math.isfinite(paper)):
+        return "-"
+    lo, hi = paper - RATIO_TOLERANCE, paper + RATIO_TOLERANCE
+    if lo <= low and high <= hi:
+        return "inside"
+    return "outside" if high < lo or low > hi else "overlaps"
 
 
 def _verdict(entry: dict[str, Any]) -> str:
@@ -195,6 +231,10 @@ def _verdict(entry: dict[str, Any]) -> str:
              and (not math.isfinite(rnd) or (entry["confounded_mean"] > rnd and entry["normal_mean"] > rnd))
              and not (math.isfinite(ceiling) and math.isfinite(acc) and acc >= ceiling - PINNED_MARGIN))
     return "no" if not holds else ("yes" if known else "?")
+
+
+def _ci_text(low: float, high: float, band: str) -> str:
+    return f"[{low:.2f}, {high:.2f}] ({band})" if math.isfinite(low) and math.isfinite(high) else "-"
 
 
 def _num(value: float, digits: int = 1) -> str:
@@ -237,7 +277,8 @@ def _markdown(table: pd.DataFrame, other: int, with_random: bool, latex: bool) -
     from .tables import _render
 
     pm = "$\\pm$" if latex else "±"
-    header = ["Game", "Budget", "BC", "epoch", "BC normal", "BC confounded", "ratio", "paper", "random",
+    header = ["Game", "Budget", "BC", "epoch", "BC normal", "BC confounded", "ratio", "ratio 90 % CI (band)",
+              "paper", "random",
               "conf. held-out acc / copy ceiling", "flags", "seeds for 20 % (normal / conf.)", "in regime"]
     body = []
     for r in table.itertuples():
@@ -245,7 +286,8 @@ def _markdown(table: pd.DataFrame, other: int, with_random: bool, latex: bool) -
         body.append([str(r.setting), str(r.budget), display_name(str(r.method)), str(r.epoch),
                      f"{_num(r.normal_mean)} {pm} {_num(r.normal_sd)} ({r.normal_seeds})",
                      f"{_num(r.confounded_mean)} {pm} {_num(r.confounded_sd)} ({r.confounded_seeds})",
-                     _num(r.ratio, 2), _num(r.paper_ratio, 2), _num(r.random),
+                     _num(r.ratio, 2), _ci_text(r.ratio_low, r.ratio_high, r.band), _num(r.paper_ratio, 2),
+                     _num(r.random),
                      f"{_num(r.confounded_val_acc, 3)} / {_num(r.confounded_copy_acc, 3)}", flags or "-",
                      f"{_num(r.normal_seeds_for_20pct, 0)} / {_num(r.confounded_seeds_for_20pct, 0)}",
                      str(r.in_regime)])
@@ -264,6 +306,9 @@ def _markdown(table: pd.DataFrame, other: int, with_random: bool, latex: bool) -
         "digit gives away); - for cells trained before it was logged",
         "seeds for 20 %: training seeds per method for a 20 % difference of this mean to be two standard "
         "errors at this spread",
+        f"ratio CI: {int(100 * RATIO_CI)} % stratified bootstrap interval over training seeds (episodes not "
+        f"resampled), against the paper's ratio ± {RATIO_TOLERANCE}: inside, outside or overlaps (the seeds do "
+        "not settle it); - below 2 seeds a variant",
         f"in regime: ratio within {RATIO_TOLERANCE} of the paper's, both variants above random play, no "
         f"degenerate flag, confounded held-out accuracy more than {PINNED_MARGIN} below the copy ceiling "
         "(?: all else holds, the ceiling or random play is unknown)",

@@ -102,3 +102,34 @@ def test_the_command_line_prints_it_and_writes_its_files(tmp_path, capsys):
     assert {p.name for p in out.iterdir()} == {"regime.md", "regime.csv", "regime.tex", "regime.json"}
     csv = pd.read_csv(out / "regime.csv")
     assert list(csv["epoch"]) == [8, FINAL] and csv["ratio"].iloc[-1] == pytest.approx(0.75)
+
+
+def test_the_ratio_interval_comes_from_the_seeds_and_says_whether_they_settle_the_band():
+    import math
+
+    import numpy as np
+
+    from gabril_bench.report.regime import _band, ratio_interval
+
+    tight = [np.array([1000.0, 1010.0, 990.0]), np.array([730.0, 735.0, 725.0])]
+    low, high = ratio_interval(tight)
+    assert low <= 0.73 <= high and high - low < 0.05
+    wide = [np.array([600.0, 1400.0, 1000.0]), np.array([200.0, 1300.0, 700.0])]
+    wlow, whigh = ratio_interval(wide)
+    assert whigh - wlow > 0.5  # the seeds' spread, not the episodes', makes the interval
+    assert math.isnan(ratio_interval([np.array([1000.0]), np.array([700.0, 710.0])])[0])  # one seed: no interval
+    paper = 0.73
+    assert _band({"ratio_low": low, "ratio_high": high, "paper_ratio": paper}) == "inside"
+    assert _band({"ratio_low": wlow, "ratio_high": whigh, "paper_ratio": paper}) == "overlaps"
+    assert _band({"ratio_low": 0.1, "ratio_high": 0.3, "paper_ratio": paper}) == "outside"
+    assert _band({"ratio_low": math.nan, "ratio_high": math.nan, "paper_ratio": paper}) == "-"
+
+
+def test_the_report_shows_the_interval_column(tmp_path):
+    store = _store(tmp_path)
+    table = regime_table(regime_rows(store), {"MsPacman": (368.0, 16)})
+    final = table.iloc[-1]
+    assert final["ratio_low"] <= final["ratio"] <= final["ratio_high"]
+    assert final["band"] in {"inside", "overlaps"}
+    text = render_regime(store, with_random=False)
+    assert "ratio 90 % CI (band)" in text and f"({final['band']})" in text
