@@ -98,10 +98,11 @@ def order_methods(labels) -> list[str]:
 
 def display_name(label: str) -> str:
     """A column label as a table shows it: the method's registered display name, then the label's
-    ``[parameters]``."""
-    base, _, rest = label.partition("[")
+    ``[parameters]`` and ``@overrides``."""
+    cut = min((i for i in (label.find("["), label.find("@")) if i >= 0), default=len(label))
+    base, rest = label[:cut], label[cut:]
     try:
         name = registry.methods.get(base).label
     except Exception:
         name = base
-    return name + (f"[{rest}" if rest else "")
+    return name + rest
