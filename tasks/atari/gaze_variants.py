@@ -8,13 +8,13 @@ gaze masks (and a gaze predictor trained on them) differ. Two kinds:
   looks ahead in time (where the expert will look), K < 0 lags behind. Steps whose t+K falls outside the
   episode have no gaze (marked invalid, as a blink is).
 * ``off-digit[:M]``: gaze that falls on the confounder digit's box, widened by M pixels (default 15, the
-  Atari mask's sigma), is pushed straight out of that region to its nearest edge inside the frame. The
-  digit's region then gets little gaze weight whatever the expert looked at, while gaze elsewhere is
-  untouched. The gaze was recorded on frames without the digit, so this isolates "gaze away from the digit"
-  from "gaze on the right things".
+  Atari mask's sigma), is pushed straight out of that region to its nearest edge inside the frame; gaze
+  elsewhere is untouched. No gaze point then lies within M pixels of the digit, though the masks' wide
+  Gaussians and their memory of earlier frames still reach into it. The gaze was recorded on frames without
+  the digit, so this separates "gaze away from the digit" from "gaze on the right things".
 
 Task options carry a variant as text (``gaze_variant: "shift:+8"``); :func:`parse_gaze_variant` checks it.
-Measured use: docs/tasks.md, gaze variants.
+Guide: docs/tasks.md, gaze variants.
 """
 
 from __future__ import annotations
