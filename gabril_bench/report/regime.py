@@ -170,9 +170,11 @@ def regime_table(rows: pd.DataFrame, random: dict[str, tuple[float, int]] | None
         game = str(block["game"].iloc[0])
         entry: dict[str, Any] = {"setting": setting, "game": game, "budget": budget, "method": label,
                                  "epoch": int(epoch)}
+        runs = []
         for variant in VARIANTS:
             part = block[block["variant"] == variant]
             per_seed = part.groupby("train_seed")["score"].mean()
+            runs.append(per_seed.to_numpy(float))
             mean = float(per_seed.mean())
             sd = float(per_seed.std(ddof=1)) if len(per_seed) > 1 else math.nan
             entry[f"{variant}_mean"], entry[f"{variant}_sd"] = mean, sd
@@ -186,8 +188,7 @@ def regime_table(rows: pd.DataFrame, random: dict[str, tuple[float, int]] | None
         entry["random"] = float(random.get(game, (math.nan, 0))[0])
         entry["ratio"] = entry["confounded_mean"] / entry["normal_mean"] if entry["normal_mean"] > 0 else math.nan
         entry["paper_ratio"] = float(paper.get(game, math.nan))
-        entry["ratio_low"], entry["ratio_high"] = ratio_interval(
-            [block[block["variant"] == v].groupby("train_seed")["score"].mean().to_numpy(float) for v in VARIANTS])
+        entry["ratio_low"], entry["ratio_high"] = ratio_interval(runs)
         entry["band"] = _band(entry)
         entry["in_regime"] = _verdict(entry)
         table.append(entry)

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import ConfigError
-from ..stats.columns import display_name, method_columns, order_methods
+from ..stats.columns import display_name, method_columns, order_methods, refuse_merged_tasks
 
 
 @dataclass
@@ -37,25 +37,9 @@ class ScoreTable:
 def per_seed_scores(df: pd.DataFrame) -> pd.DataFrame:
     """One row per (variant, game, method column, training seed): mean over its episodes."""
     df = df.assign(column=method_columns(df))
-    _refuse_merged_tasks(df)
+    refuse_merged_tasks(df)
     return (df.groupby(["variant", "game", "column", "train_seed"], as_index=False)
               .agg(score=("score", "mean"), episodes=("score", "size")))
-
-
-def _refuse_merged_tasks(df: pd.DataFrame) -> None:
-    """Two tasks whose results would land in one table cell (same variant, game and method column, e.g. a
-    confounded task and its ``-rand0.25`` twin) would be averaged together without a word: refuse instead."""
-    if "task" not in df.columns or df.empty:
-        return
-    tasks = df.groupby(["variant", "game", "column"])["task"].unique()
-    merged = tasks[tasks.map(len) > 1]
-    if merged.empty:
-        return
-    (variant, game, column), names = next(iter(merged.items()))
-    raise ConfigError(
-        f"the store holds {column} results of {len(names)} tasks that share one table cell ({game}, {variant}): "
-        f"{', '.join(sorted(map(str, names)))}. They differ in data or protocol, so averaging them would mix "
-        "two experiments; report them from separate stores (`gabril-bench run --store`), one task each")
 
 
 def score_table(df: pd.DataFrame) -> ScoreTable:

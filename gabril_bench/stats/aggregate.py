@@ -34,11 +34,12 @@ def seed_scores(df: pd.DataFrame) -> pd.DataFrame:
 
     ``column`` is the method label as in the report (parameters appended when a method has several
     settings)."""
-    from .columns import method_columns
+    from .columns import method_columns, refuse_merged_tasks
 
     if df.empty:
         return pd.DataFrame(columns=["domain", "variant", "game", "column", "train_seed", "score", "episodes"])
     df = df.assign(column=method_columns(df))
+    refuse_merged_tasks(df)
     if "domain" not in df.columns:
         df = df.assign(domain="atari")
     return (df.groupby(["domain", "variant", "game", "column", "train_seed"], as_index=False)

@@ -13,6 +13,7 @@ import json
 import pandas as pd
 
 from .. import registry
+from ..errors import ConfigError
 
 PAPER_ORDER = ["bc", "visarl", "agil", "contrastive", "cgl", "gril", "gabril", "gmd", "gmd+gabril", "oreo",
                "oreo+gabril"]
@@ -42,7 +43,8 @@ def method_columns(df: pd.DataFrame) -> pd.Series:
     # column, never a merge
     train = df["train"].fillna("") if "train" in df.columns else pd.Series([""] * len(df), index=df.index)
     settings = _task_settings(df["task"]) if "task" in df.columns else pd.Series([""] * len(df), index=df.index)
-    return labels + pd.Series([_suffix(t, s) for t, s in zip(train, settings)], index=df.index, dtype=object)
+    suffixes = {pair: _suffix(*pair) for pair in set(zip(train, settings))}  # a few distinct pairs, many rows
+    return labels + pd.Series([suffixes[pair] for pair in zip(train, settings)], index=df.index, dtype=object)
 
 
 def _suffix(train_json: str, setting: str) -> str:
@@ -60,6 +62,23 @@ def _task_settings(tasks: pd.Series) -> pd.Series:
         except Exception:  # a task not registered here: nothing says it is a setting of another
             known[task] = ""
     return tasks.map(known)
+
+
+def refuse_merged_tasks(df: pd.DataFrame) -> None:
+    """Two tasks whose results would land in one table cell (same variant, game and method ``column``, e.g. a
+    confounded task and its ``-rand0.25`` twin) would be averaged together without a word: refuse instead.
+    Every per-seed aggregation calls it (the report tables and the statistics)."""
+    if "task" not in df.columns or df.empty:
+        return
+    tasks = df.groupby(["variant", "game", "column"])["task"].unique()
+    merged = tasks[tasks.map(len) > 1]
+    if merged.empty:
+        return
+    (variant, game, column), names = next(iter(merged.items()))
+    raise ConfigError(
+        f"the store holds {column} results of {len(names)} tasks that share one table cell ({game}, {variant}): "
+        f"{', '.join(sorted(map(str, names)))}. They differ in data or protocol, so averaging them would mix "
+        "two experiments; report them from separate stores (`gabril-bench run --store`), one task each")
 
 
 def default_params(method: str, domain: str | None) -> dict | None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pandas as pd
 import pytest
 from _report_fakes import fake_store
 
@@ -28,3 +29,13 @@ def test_a_gaze_variant_is_a_column_beside_the_plain_task_and_shares_its_bc(tmp_
     assert "150.0" in row and "120.0" in row  # one row, both columns, not an average of 135
     abc = next(line for line in md.splitlines() if line.startswith("| Mean ABC"))
     assert abc.endswith("| 50.0% | 20.0% |")  # the variant's ABC against the plain task's BC: (120 - 100) / 100
+
+
+def test_the_statistics_refuse_the_merge_too(tmp_path):
+    from gabril_bench.stats.aggregate import seed_scores
+
+    store = fake_store(tmp_path / "s", {("MsPacman-confounded-v0", "bc"): [[100, 120]],
+                                        ("MsPacman-confounded-rand0.25-v0", "bc"): [[600, 640]]})
+    rows = pd.concat([store.read_episodes(key) for key in store.keys()], ignore_index=True)
+    with pytest.raises(ConfigError, match="share one table cell"):
+        seed_scores(rows)
