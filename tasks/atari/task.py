@@ -32,6 +32,12 @@ class AtariTask(TaskBase):
             from .gaze_variants import parse_gaze_variant
 
             self.gaze_variant = parse_gaze_variant(spec.options["gaze_variant"])
+        # A named setting of the synthetic expert (expert_presets.py); None: the default expert.
+        self.expert: str | None = spec.options.get("expert")
+        if self.expert is not None:
+            from .expert_presets import expert_overrides
+
+            expert_overrides(self.expert)  # an unknown name fails here, before any cell starts
 
     def info(self) -> TaskInfo:
         from gabril_bench.envs.atari_games import NUM_ACTIONS
@@ -60,7 +66,12 @@ class AtariTask(TaskBase):
         from gabril_bench.data.roots import data_root
 
         root = data_root(request.data_root)
-        return find_gabril_atari(root / "gabril-atari", self.game) or find_gabril_atari(root, self.game)
+        found = find_gabril_atari(root / "gabril-atari", self.game) or find_gabril_atari(root, self.game)
+        if found is not None and self.expert is not None:  # the preset would be silently ignored on human data
+            raise ConfigError(f"{self.spec.name} sets the synthetic expert ({self.expert!r}), but real data for "
+                              f"{self.game} is under the data root ({found}); run the plain task "
+                              f"({self.game}-{self.variant}-v0) on real data, or point --data-root elsewhere")
+        return found
 
     def _synthetic_settings(self, request: DataRequest) -> dict[str, Any]:
         episodes, max_steps = SYNTHETIC_SETTINGS.get(request.budget, SYNTHETIC_SETTINGS["quick"])
@@ -68,10 +79,24 @@ class AtariTask(TaskBase):
             episodes = request.num_episodes
         return {"game": self.game, "episodes": episodes, "max_steps": max_steps, "seed": 0}
 
+    def _planner(self):
+        """The synthetic expert's planner settings: the default, or this task's preset applied to it."""
+        if self.expert is None:
+            return None
+        from gabril_bench_tasks.atari.synthetic.expert import PlannerConfig
+
+        from .expert_presets import expert_overrides
+
+        return PlannerConfig(**expert_overrides(self.expert))
+
     def data_identity(self, request: DataRequest) -> dict[str, Any]:
         ident = self._source_identity(request)
         if self.gaze_variant is not None:  # only then, so the keys of the plain tasks stay as they were
             ident["gaze_variant"] = self.gaze_variant.text
+        if self.expert is not None:  # the overrides too, so redefining a preset makes its cells stale
+            from .expert_presets import expert_overrides
+
+            ident["expert"] = {"preset": self.expert, "planner": expert_overrides(self.expert)}
         return ident
 
     def _source_identity(self, request: DataRequest) -> dict[str, Any]:
@@ -110,7 +135,8 @@ class AtariTask(TaskBase):
                 ) from None
             s = self._synthetic_settings(request)
             path = ensure_synthetic_dataset(self.game, episodes=s["episodes"], seed=s["seed"],
-                                            max_steps=s["max_steps"], data_root=request.data_root, progress=progress)
+                                            max_steps=s["max_steps"], data_root=request.data_root, progress=progress,
+                                            planner=self._planner())
         # the official loader clips gaze to [0, 1]; missing_gaze="invalid" marks values <= -1 missing instead
         demo = read_gabril_atari(path, clip_gaze=True, missing_gaze=self.missing_gaze)
         if synthetic:  # the cache may hold a larger file; its first episodes are the requested set
