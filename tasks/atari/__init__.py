@@ -6,6 +6,8 @@ Light module: specs only. The task objects live in :mod:`gabril_bench_tasks.atar
 from gabril_bench.envs.atari_games import GAMES
 from gabril_bench.registry import SuiteSpec, TaskSpec
 
+from .expert_presets import EXPERT_PRESETS, expert_overrides
+
 VERSION = "v0"
 VARIANTS = ("normal", "confounded")
 
@@ -211,23 +213,15 @@ SUITES.append(SuiteSpec(
 # ---------------------------------------------------------------------------------------------------
 def expert_task(game: str, variant: str, preset: str) -> TaskSpec:
     """The ``game``/``variant`` task on synthetic data from the expert preset ``preset`` (e.g. ``"hold3"``)."""
-    from .expert_presets import EXPERT_PRESETS, expert_overrides
-
-    expert_overrides(preset)  # an unknown preset fails here, naming the known ones
+    overrides = expert_overrides(preset)  # an unknown preset fails here, naming the known ones
     return TaskSpec(
         name=f"{game}-{variant}-{preset}-{VERSION}", version=VERSION,
         summary=f"Atari {game}, {variant}; synthetic demonstrations of the '{preset}' expert "
-                f"({', '.join(f'{k}={v}' for k, v in EXPERT_PRESETS[preset].items())})",
+                f"({', '.join(f'{k}={v}' for k, v in overrides.items())})",
         factory="gabril_bench_tasks.atari.task:AtariTask", domain="atari",
         options={"game": game, "variant": variant, "expert": preset},
         tags=("atari", variant, "expert", preset),
     )
 
 
-def _expert_tasks() -> list[TaskSpec]:
-    from .expert_presets import EXPERT_PRESETS
-
-    return [expert_task(g, v, p) for p in EXPERT_PRESETS for g in GAMES for v in VARIANTS]
-
-
-TASKS += _expert_tasks()
+TASKS += [expert_task(g, v, p) for p in EXPERT_PRESETS for g in GAMES for v in VARIANTS]

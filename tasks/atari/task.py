@@ -32,12 +32,14 @@ class AtariTask(TaskBase):
             from .gaze_variants import parse_gaze_variant
 
             self.gaze_variant = parse_gaze_variant(spec.options["gaze_variant"])
-        # A named setting of the synthetic expert (expert_presets.py); None: the default expert.
+        # A named setting of the synthetic expert (expert_presets.py); None: the default expert. An unknown
+        # name fails here, before any cell starts.
         self.expert: str | None = spec.options.get("expert")
+        self.expert_overrides: dict[str, Any] | None = None
         if self.expert is not None:
             from .expert_presets import expert_overrides
 
-            expert_overrides(self.expert)  # an unknown name fails here, before any cell starts
+            self.expert_overrides = expert_overrides(self.expert)
 
     def info(self) -> TaskInfo:
         from gabril_bench.envs.atari_games import NUM_ACTIONS
@@ -80,23 +82,19 @@ class AtariTask(TaskBase):
         return {"game": self.game, "episodes": episodes, "max_steps": max_steps, "seed": 0}
 
     def _planner(self):
-        """The synthetic expert's planner settings: the default, or this task's preset applied to it."""
-        if self.expert is None:
+        """The synthetic expert's planner settings: None for the default, else this task's preset applied."""
+        if self.expert_overrides is None:
             return None
         from gabril_bench_tasks.atari.synthetic.expert import PlannerConfig
 
-        from .expert_presets import expert_overrides
-
-        return PlannerConfig(**expert_overrides(self.expert))
+        return PlannerConfig(**self.expert_overrides)
 
     def data_identity(self, request: DataRequest) -> dict[str, Any]:
         ident = self._source_identity(request)
         if self.gaze_variant is not None:  # only then, so the keys of the plain tasks stay as they were
             ident["gaze_variant"] = self.gaze_variant.text
         if self.expert is not None:  # the overrides too, so redefining a preset makes its cells stale
-            from .expert_presets import expert_overrides
-
-            ident["expert"] = {"preset": self.expert, "planner": expert_overrides(self.expert)}
+            ident["expert"] = {"preset": self.expert, "planner": dict(self.expert_overrides)}
         return ident
 
     def _source_identity(self, request: DataRequest) -> dict[str, Any]:

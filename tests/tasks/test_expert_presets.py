@@ -19,6 +19,7 @@ from gabril_bench_tasks.atari.synthetic.action_stats import action_statistics
 from gabril_bench_tasks.atari.synthetic.expert import PlannerConfig
 
 from gabril_bench import registry
+from gabril_bench.data.gabril_atari import read_gabril_atari
 from gabril_bench.errors import ConfigError
 from gabril_bench.runner.data_request import data_request_for
 from gabril_bench.testing.datasets import write_random_play_dataset
@@ -82,8 +83,6 @@ def test_the_hold2_expert_repeats_its_previous_action_less_often(tmp_path):
     for name, planner in (("default", None), ("hold2", PlannerConfig(**EXPERT_PRESETS["hold2"]))):
         path = generate.synthesize_game("MsPacman", episodes=1, max_steps=200, out_dir=tmp_path / name,
                                         progress=False, planner=planner, jobs=1)
-        from gabril_bench.data.gabril_atari import read_gabril_atari
-
         demo = read_gabril_atari(path)
         repeats[name] = action_statistics([demo.actions], int(np.max(demo.actions)) + 1)["p_repeat"]
     assert repeats["hold2"] < repeats["default"] - 0.08, repeats
