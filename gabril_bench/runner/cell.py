@@ -291,7 +291,7 @@ def _execute_cell(cell: ResolvedCell, store: ResultStore, *, progress: bool, dev
                              seed=cell.seed, max_steps=int(cell.spec.eval["max_steps"]), progress=progress)
     from ..stats.degenerate import cell_flags
 
-    if not result.resumed_from_epoch and not (needs.gaze_predictor or needs.vqvae):  # whole BC-equivalent cells
+    if not result.resumed_from_epoch:  # a resumed cell's time is partial; pretraining is not in its time
         _teach_estimate(cell, dev, seconds=time.time() - trained_from)
     rows = [episode_row(doc, cell.tspec, demo, ep) for ep in episodes]
     frame = pd.DataFrame(rows)
@@ -323,7 +323,7 @@ def _teach_estimate(cell: ResolvedCell, device, *, seconds: float) -> None:
     except Exception:  # an estimate that cannot be made teaches nothing
         return
     if predicted is not None:
-        record_finished_cell(cell.tspec.domain, cell.budget.name, predicted, seconds)
+        record_finished_cell(cell.tspec.domain, cell.budget.name, predicted, seconds, method=cell.spec.method)
 
 
 def save_checkpoint(path: Path, method, spec: dict) -> None:

@@ -14,13 +14,16 @@ from __future__ import annotations
 #: docs/results/2026-12-24-quickstart-avx2.md). bf16 runs fp32 on this kind (no native bf16 kernels).
 AVX2_ATARI_FP32_UPDATE_SECONDS = 64 / 257
 
+#: AVX512-BF16 EPYC, fp32, 84 x 84 Atari frames, batch 64, one thread (measured: see the table below).
+AVX512_ATARI_FP32_UPDATE_SECONDS = 64 / 302
+
 #: Seconds per BC update of 84 x 84 Atari frames, batch 64, one thread: kind -> precision used -> seconds.
 ATARI_UPDATE_SECONDS: dict[str, dict[str, float]] = {
     "avx2": {"fp32": AVX2_ATARI_FP32_UPDATE_SECONDS},
-    # AMD EPYC with AVX512-BF16 (docs/performance.md, "Training", run 3): BC at batch 512 on 2 threads ran
-    # 1.74x (fp32) and 3.46x (bf16) the official loop's 266 samples/s; scaled to batch 64 on one thread by the
-    # Xeon's own ratio of the two settings (325/697 fp32, 779/1749 bf16): 216 and 410 samples/s.
-    "avx512-bf16": {"fp32": 64 / 216, "bf16": 64 / 410},
+    # AMD EPYC with AVX512-BF16, 2 vCPU: measured 302 samples/s fp32 and 699 bf16 at batch 64 on one thread
+    # (the runner's own measurement at the start of a run, load average below 0.6, 2026-12-25;
+    # docs/results/2026-12-25-avx512-bf16-costs.md).
+    "avx512-bf16": {"fp32": AVX512_ATARI_FP32_UPDATE_SECONDS, "bf16": 64 / 699},
     # Intel Xeon with AMX-BF16, measured at batch 64 on one thread: 325 samples/s fp32, 779 bf16
     # (docs/budgets.md, "Precision").
     "amx": {"fp32": 64 / 325, "bf16": 64 / 779},
@@ -32,10 +35,11 @@ DRIVING_UPDATE_SECONDS: dict[str, dict[str, float]] = {
     # measured: 276 samples/s fp32 on the AVX2 EPYC (docs/driving.md, the driving-confounded suite)
     "avx2": {"fp32": 64 / 276},
     # measured: 900-980 samples/s bf16 on the AVX512-BF16 EPYC (same section); fp32 derived from the
-    # Atari figure by the AVX2 machine's driving/Atari ratio (0.232 / 0.30)
-    "avx512-bf16": {"fp32": 64 / 216 * (64 / 276) / AVX2_ATARI_FP32_UPDATE_SECONDS, "bf16": 64 / 940},
+    # Atari figure by the AVX2 machine's driving/Atari ratio (0.232 / 0.249)
+    "avx512-bf16": {"fp32": AVX512_ATARI_FP32_UPDATE_SECONDS * (64 / 276) / AVX2_ATARI_FP32_UPDATE_SECONDS,
+                    "bf16": 64 / 940},
     # derived: the Atari figures times the driving/Atari ratios above (not measured on this kind)
-    "amx": {"fp32": 64 / 325 * (64 / 276) / AVX2_ATARI_FP32_UPDATE_SECONDS, "bf16": 64 / 779 * (64 / 940) / (64 / 410)},
+    "amx": {"fp32": 64 / 325 * (64 / 276) / AVX2_ATARI_FP32_UPDATE_SECONDS, "bf16": 64 / 779 * (64 / 940) / (64 / 699)},
 }
 DRIVING_REFERENCE_PIXELS = 45 * 80
 
@@ -62,3 +66,15 @@ def update_seconds(kind: str, domain: str, precision_used: str, pixels: int, thr
 def atari_step_seconds(kind: str) -> float:
     """Shipped seconds per Atari evaluation step on CPU kind ``kind``."""
     return ATARI_STEP_SECONDS.get(kind, ATARI_STEP_SECONDS["avx2"])
+
+
+#: A whole cell of each built-in method (training and evaluation, not the gaze predictor's or VQ-VAE's
+#: pretraining) relative to BC's cell at the same budget: domain -> method -> factor. Measured at the
+#: ``paper-cpu`` budget cut to 8 epochs, fp32, one seed of MsPacman confounded, 2 cells side by side on a
+#: 2-core AVX512-BF16 EPYC (docs/results/2026-12-25-avx512-bf16-costs.md). A method not listed (a plugin's)
+#: is counted as BC until a cell of it finishes on the machine.
+METHOD_CELL_FACTORS: dict[str, dict[str, float]] = {"atari": {
+    "bc": 1.0, "visarl": 1.14, "agil": 1.95, "contrastive": 3.22, "cgl": 0.92, "gril": 1.0,
+    # GABRIL's two targets share the name: teacher 1.01, reg 1.09
+    "gabril": 1.05, "gmd": 1.11, "gmd+gabril": 1.23, "oreo": 1.33, "oreo+gabril": 1.27,
+}}

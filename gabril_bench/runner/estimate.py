@@ -14,15 +14,18 @@ calibrate`` and at the start of a ``run`` that really runs, never on ``--dry-run
 Training costs are per thread: a cell on T threads is counted at 1/T of the one-thread time. Updates
 come from the budget and the data size (episodes x step cap, an upper bound: episodes may end earlier);
 evaluation steps from the budget's episodes x step cap (also an upper bound), once per evaluated checkpoint
-(``--eval-every`` adds checkpoints). Methods that do more per
-update than BC (several encoder passes, a gaze predictor) cost more: the figure is a BC-equivalent floor,
-and the printout says so.
+(``--eval-every`` adds checkpoints). That is a BC-equivalent cell.
 
 The per-update figure is a microbenchmark; a real cell also gathers its batches, validates every epoch,
-plays its policy at evaluation and shares the machine with its sibling workers. So every cell that runs whole
-here (and whose estimate is a minute or more) records its actual over estimated seconds
-(:func:`record_finished_cell`), and later plans of the same domain and budget multiply by the median of the
-last :data:`KEPT_CELL_RATIOS` (:func:`finished_cell_correction`), saying so.
+plays its policy at evaluation and shares the machine with its sibling workers, and methods that do more
+per update than BC (several encoder passes, a gaze predictor at test time) cost more. So every cell that
+runs whole here (and whose estimate is a minute or more) records its actual over estimated seconds
+(:func:`record_finished_cell`) under its domain, budget and method, and later plans multiply each cell by
+the median of the last :data:`KEPT_CELL_RATIOS` of its own method (:func:`finished_cell_correction`). A
+method with no finished cell here takes BC's ratio times its shipped cost relative to BC
+(:data:`.cost_table.METHOD_CELL_FACTORS`); a method with neither (a plugin's) is counted as BC, and the
+printout names it as a floor. Pretraining a gaze predictor or VQ-VAE (once per task's data, shared by the
+cells) is not counted.
 """
 
 from __future__ import annotations
@@ -277,7 +280,7 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
     costs = costs or Costs()
     total, notes, unknown = 0.0, [], 0
     memo: dict[tuple, float | None] = {}
-    corrections: dict[tuple[str, str], tuple[float, int] | None] = {}
+    factors: dict[tuple[str, str, str], MethodFactor] = {}
     for cell in cells:
         tspec = registry.tasks.get(cell.task)
         budget = cell.resolved_budget
@@ -285,23 +288,63 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
                json.dumps(cell.eval, sort_keys=True, default=str))
         if key not in memo:
             memo[key] = _cell_seconds(tspec, budget, cell, data_root, device, optim_for, threads, costs)
-            where = (tspec.domain, budget.name)
-            if memo[key] is not None and where not in corrections:
-                corrections[where] = finished_cell_correction(*where, costs)
-            if memo[key] is not None and corrections[where] is not None:
-                memo[key] *= corrections[where][0]
         if memo[key] is None:
             unknown += 1
-        else:
-            total += memo[key]
+            continue
+        where = (tspec.domain, budget.name, cell.method)
+        if where not in factors:
+            factors[where] = method_factor(*where, costs)
+        total += memo[key] * factors[where].factor
     if unknown:
         notes.append(f"{unknown} cells not estimated (data size unknown before loading, or a CARLA server)")
-    learned = [(b, c) for (_, b), c in sorted(corrections.items()) if c is not None]
+    notes.extend(_factor_notes(factors))
+    return PlanEstimate(len(cells), total, notes, source=cost_source_phrase(costs, device))
+
+
+@dataclass(frozen=True)
+class MethodFactor:
+    """What one method's cells are multiplied by: ``factor`` times the BC-equivalent estimate, and whence."""
+
+    factor: float
+    #: "learned" (its own cells finished here), "shipped" (BC's ratio here, or 1, times the shipped cost
+    #: relative to BC) or "floor" (counted as BC: no measurement of the method anywhere)
+    source: str
+    cells: int = 0  # finished cells behind a learned factor, or behind BC's ratio for the others
+
+
+def method_factor(domain: str, budget: str, method: str, costs: Costs | None = None) -> MethodFactor:
+    """The correction of ``method``'s cells of ``domain`` and ``budget`` (see the module docstring)."""
+    costs = costs or Costs()
+    own = finished_cell_correction(domain, budget, costs, method=method)
+    if own is not None:
+        return MethodFactor(own[0], "learned", own[1])
+    bc = finished_cell_correction(domain, budget, costs, method="bc")
+    ratio, n = bc if bc is not None else (1.0, 0)
+    if method == "bc":
+        return MethodFactor(ratio, "learned" if bc else "shipped", n)
+    relative = cost_table.METHOD_CELL_FACTORS.get(domain, {}).get(method)
+    if relative is None:
+        return MethodFactor(ratio, "floor", n)
+    return MethodFactor(ratio * relative, "shipped", n)
+
+
+def _factor_notes(factors: dict[tuple[str, str, str], MethodFactor]) -> list[str]:
+    """The plan's lines on its method corrections: what was learned here, and which methods are a floor."""
+    notes = []
+    learned = [(b, m, f) for (_, b, m), f in sorted(factors.items()) if f.source == "learned"]
     if learned:
         notes.append("corrected by the cells finished here (" + ", ".join(
-            f"{b}: x{ratio:.2f} from {n} cell{'s' * (n != 1)}" for b, (ratio, n) in learned) + ")")
-    notes.append("BC-equivalent: methods with several encoder passes or a gaze predictor take longer")
-    return PlanEstimate(len(cells), total, notes, source=cost_source_phrase(costs, device))
+            f"{b} {m}: x{f.factor:.2f} from {f.cells} cell{'s' * (f.cells != 1)}" for b, m, f in learned) + ")")
+    shipped = sorted({m for (_, _, m), f in factors.items() if f.source == "shipped" and m != "bc"})
+    if shipped:
+        notes.append(f"{', '.join(shipped)}: BC's cost times the shipped cost relative to BC "
+                     "(until a cell of each finishes here)")
+    floor = sorted({m for (_, _, m), f in factors.items() if f.source == "floor"})
+    if floor:
+        notes.append(f"{', '.join(floor)}: counted as BC (no cost measured for {'it' if len(floor) == 1 else 'them'}"
+                     "; a floor until a cell finishes here)")
+    notes.append("not counted: pretraining a gaze predictor or VQ-VAE, once per task's data")
+    return notes
 
 
 #: Cells whose estimate is below this many seconds do not teach the correction (fixed costs dominate them).
@@ -310,12 +353,13 @@ MIN_LEARNING_SECONDS = 60.0
 KEPT_CELL_RATIOS = 10
 
 
-def _correction_key(domain: str, budget: str) -> str:
-    return machine_key("finished-cells", domain=domain, budget=budget)
+def _correction_key(domain: str, budget: str, method: str) -> str:
+    return machine_key("finished-cells", domain=domain, budget=budget, method=method)
 
 
-def record_finished_cell(domain: str, budget: str, predicted: float, actual: float) -> None:
-    """Keep ``actual / predicted`` of a cell that ran whole here, for later plans of the same domain and budget.
+def record_finished_cell(domain: str, budget: str, predicted: float, actual: float, *, method: str = "bc") -> None:
+    """Keep ``actual / predicted`` of a cell that ran whole here, for later plans of the same domain, budget
+    and method (``predicted``: the BC-equivalent estimate, before any correction).
 
     The per-update figure is a microbenchmark of BC's step on random tensors: a real cell also gathers its
     batches, validates every epoch, plays its policy at evaluation and shares the machine with its sibling
@@ -325,14 +369,14 @@ def record_finished_cell(domain: str, budget: str, predicted: float, actual: flo
     if not (predicted >= MIN_LEARNING_SECONDS and math.isfinite(actual) and actual > 0) or oversubscribed():
         return
     costs = Costs()
-    kept = _kept_ratios(costs, domain, budget)[-(KEPT_CELL_RATIOS - 1):]
+    kept = _kept_ratios(costs, domain, budget, method)[-(KEPT_CELL_RATIOS - 1):]
     if costs.unreadable:  # not overwritten for a cell's sake: the damage stays for the user to see
         return
-    costs.put(_correction_key(domain, budget), {"ratios": kept + [round(actual / predicted, 4)]})
+    costs.put(_correction_key(domain, budget, method), {"ratios": kept + [round(actual / predicted, 4)]})
 
 
-def _kept_ratios(costs: Costs, domain: str, budget: str) -> list[float]:
-    entry = costs._read().get(_correction_key(domain, budget))
+def _kept_ratios(costs: Costs, domain: str, budget: str, method: str) -> list[float]:
+    entry = costs._read().get(_correction_key(domain, budget, method))
     ratios = entry.get("ratios", []) if isinstance(entry, dict) else []
     return [float(r) for r in ratios if isinstance(r, (int, float)) and r > 0]
 
@@ -347,9 +391,11 @@ def oversubscribed() -> bool:
         return False
 
 
-def finished_cell_correction(domain: str, budget: str, costs: Costs | None = None) -> tuple[float, int] | None:
-    """(median actual / estimated seconds, cells) of the cells of ``domain`` and ``budget`` finished here."""
-    ratios = _kept_ratios(costs or Costs(), domain, budget)
+def finished_cell_correction(domain: str, budget: str, costs: Costs | None = None, *,
+                             method: str = "bc") -> tuple[float, int] | None:
+    """(median actual / estimated seconds, cells) of the cells of ``domain``, ``budget`` and ``method``
+    finished here."""
+    ratios = _kept_ratios(costs or Costs(), domain, budget, method)
     return (float(statistics.median(ratios)), len(ratios)) if ratios else None
 
 

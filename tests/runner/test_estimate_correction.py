@@ -1,4 +1,4 @@
-"""Plans learn from the cells that finished here: actual over estimated seconds, per domain and budget."""
+"""Plans learn from the cells that finished here: actual over estimated seconds, per domain, budget and method."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from gabril_bench.runner import cost_table
 from gabril_bench.runner.estimate import (
     KEPT_CELL_RATIOS,
     MIN_LEARNING_SECONDS,
@@ -64,7 +65,7 @@ def test_a_plan_multiplies_by_it_and_says_so():
     record_finished_cell("atari", "quick", 100.0, 125.0)
     after = estimate_plan(cells, data_root=None, threads=1)
     assert after.seconds == pytest.approx(before.seconds * 1.25)
-    assert any("corrected by the cells finished here (quick: x1.25 from 1 cell)" in n for n in after.notes)
+    assert any("corrected by the cells finished here (quick bc: x1.25 from 1 cell)" in n for n in after.notes)
     other = estimate_plan(expand_grid("Seaquest-confounded-v0", "bc", "0", "starter"), data_root=None, threads=1)
     assert not any("finished here" in n for n in other.notes)  # another budget learns on its own
 
@@ -80,6 +81,48 @@ def test_a_damaged_cache_teaches_nothing_and_breaks_nothing():
     assert finished_cell_correction("atari", "quick") == (pytest.approx(1.3), 1)
 
 
+def plan(methods: str):
+    """The estimate of one Seaquest cell per method of ``methods`` at the quick budget."""
+    return estimate_plan(expand_grid("Seaquest-confounded-v0", methods, "0", "quick"), data_root=None, threads=1)
+
+
+def test_each_method_learns_its_own_ratio(monkeypatch):
+    monkeypatch.setattr(cost_table, "METHOD_CELL_FACTORS", {"atari": {}})
+    bc, gril = plan("bc").seconds, plan("gril").seconds
+    assert bc == pytest.approx(gril)  # nothing known of GRIL yet: a BC-equivalent floor
+    assert any("gril: counted as BC" in n for n in plan("bc,gril").notes)
+    record_finished_cell("atari", "quick", 100.0, 120.0, method="bc")
+    record_finished_cell("atari", "quick", 100.0, 300.0, method="gril")
+    assert plan("bc").seconds == pytest.approx(bc * 1.2)
+    assert plan("gril").seconds == pytest.approx(gril * 3.0)  # its own cells, not BC's
+    assert plan("bc,gril").seconds == pytest.approx(bc * 1.2 + gril * 3.0)
+    notes = plan("bc,gril").notes
+    assert any("quick bc: x1.20 from 1 cell, quick gril: x3.00 from 1 cell" in n for n in notes)
+    assert not any("counted as BC" in n for n in notes)
+    assert finished_cell_correction("atari", "quick", method="agil") is None
+
+
+def test_a_method_with_no_cell_here_takes_bcs_ratio_times_its_shipped_cost(monkeypatch):
+    monkeypatch.setattr(cost_table, "METHOD_CELL_FACTORS", {"atari": {"agil": 1.5}})
+    bc = plan("bc").seconds
+    assert plan("agil").seconds == pytest.approx(bc * 1.5)
+    assert any("agil: BC's cost times the shipped cost relative to BC" in n for n in plan("agil").notes)
+    record_finished_cell("atari", "quick", 100.0, 120.0, method="bc")
+    assert plan("agil").seconds == pytest.approx(bc * 1.2 * 1.5)
+    record_finished_cell("atari", "quick", 100.0, 110.0, method="agil")  # its own cell wins over the table
+    assert plan("agil").seconds == pytest.approx(bc * 1.1)
+
+
+def test_every_shipped_method_factor_names_a_registered_method():
+    from gabril_bench import registry
+
+    known = set(registry.methods.names())
+    for domain, table in cost_table.METHOD_CELL_FACTORS.items():
+        assert domain in ("atari", "driving")
+        assert set(table) <= known, set(table) - known
+        assert all(f > 0 for f in table.values())
+
+
 def test_a_cell_that_runs_whole_teaches_the_next_plan(tmp_path, monkeypatch):
     from gabril_bench.cli.main import main
     from gabril_bench.runner import estimate
@@ -92,3 +135,10 @@ def test_a_cell_that_runs_whole_teaches_the_next_plan(tmp_path, monkeypatch):
                  "--data-root", str(data), "--store", str(tmp_path / "s"), "--quiet", "--no-report"]) == 0
     learned = finished_cell_correction("atari", "smoke")
     assert learned is not None and learned[1] == 1 and learned[0] > 0
+    assert finished_cell_correction("atari", "smoke", method="agil") is None
+    # a method that pretrains a gaze predictor teaches its own ratio (its pretraining is not in the time)
+    assert main(["run", "--tasks", "Breakout-normal-v0", "--methods", "agil", "--seeds", "0", "--budget", "smoke",
+                 "--data-root", str(data), "--store", str(tmp_path / "s"), "--quiet", "--no-report"]) == 0
+    agil = finished_cell_correction("atari", "smoke", method="agil")
+    assert agil is not None and agil[1] == 1 and agil[0] > 0
+    assert finished_cell_correction("atari", "smoke")[1] == 1  # BC's own ratio is untouched
