@@ -281,6 +281,7 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
     total, notes, unknown = 0.0, [], 0
     memo: dict[tuple, float | None] = {}
     factors: dict[tuple[str, str, str], MethodFactor] = {}
+    pretrains = False
     for cell in cells:
         tspec = registry.tasks.get(cell.task)
         budget = cell.resolved_budget
@@ -295,9 +296,12 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
         if where not in factors:
             factors[where] = method_factor(*where, costs)
         total += memo[key] * factors[where].factor
+        pretrains = pretrains or _pretrains(cell)
     if unknown:
         notes.append(f"{unknown} cells not estimated (data size unknown before loading, or a CARLA server)")
     notes.extend(_factor_notes(factors))
+    if pretrains:
+        notes.append("not counted: pretraining the gaze predictor or VQ-VAE, once per task's data")
     return PlanEstimate(len(cells), total, notes, source=cost_source_phrase(costs, device))
 
 
@@ -343,8 +347,20 @@ def _factor_notes(factors: dict[tuple[str, str, str], MethodFactor]) -> list[str
     if floor:
         notes.append(f"{', '.join(floor)}: counted as BC (no cost measured for {'it' if len(floor) == 1 else 'them'}"
                      "; a floor until a cell finishes here)")
-    notes.append("not counted: pretraining a gaze predictor or VQ-VAE, once per task's data")
     return notes
+
+
+def _pretrains(cell) -> bool:
+    """Whether ``cell``'s method pretrains a gaze predictor or VQ-VAE under its parameters (no torch import;
+    False where the parameters cannot be resolved: the run says why)."""
+    from .. import registry
+
+    try:
+        mspec = registry.methods.get(cell.method)
+        needs = mspec.requirements_for(mspec.params.resolve(cell.params))
+    except Exception:
+        return False
+    return bool(needs.gaze_predictor or needs.vqvae)
 
 
 #: Cells whose estimate is below this many seconds do not teach the correction (fixed costs dominate them).

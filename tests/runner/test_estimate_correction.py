@@ -107,6 +107,8 @@ def test_a_method_with_no_cell_here_takes_bcs_ratio_times_its_shipped_cost(monke
     bc = plan("bc").seconds
     assert plan("agil").seconds == pytest.approx(bc * 1.5)
     assert any("agil: BC's cost times the shipped cost relative to BC" in n for n in plan("agil").notes)
+    assert any("not counted: pretraining the gaze predictor" in n for n in plan("agil").notes)
+    assert not any("pretraining" in n for n in plan("bc").notes)  # BC pretrains nothing
     record_finished_cell("atari", "quick", 100.0, 120.0, method="bc")
     assert plan("agil").seconds == pytest.approx(bc * 1.2 * 1.5)
     record_finished_cell("atari", "quick", 100.0, 110.0, method="agil")  # its own cell wins over the table
