@@ -112,8 +112,8 @@ def summarise_plan(planned: list, *, grid: dict, args, workers: int, local: bool
         est = estimate_plan(to_run, data_root=grid.get("data_root"), device=device, threads=threads, costs=costs)
         wall = (f"wall {format_duration(est.wall_seconds(workers))} on {workers} worker{'s' * (workers != 1)}"
                 if local else "wall time depends on the cluster")
-        lines.append(f"  estimate: {format_duration(est.seconds)} of compute for {len(to_run)} cell{'s' * (len(to_run) != 1)} ({wall}); "
-                     + "; ".join(est.notes))
+        lines.append(f"  estimate: {format_duration(est.seconds)} of compute for {len(to_run)} cell{'s' * (len(to_run) != 1)} ({wall})"
+                     + "".join(f"; {note}" for note in est.notes))
         lines.append(f"    from {cost_source_phrase(costs, device)}")
         if est.seconds / 3600 > CONFIRM_HOURS:
             reasons.append(f"it would take about {format_duration(est.seconds)} of compute here")

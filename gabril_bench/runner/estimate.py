@@ -281,7 +281,7 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
     total, notes, unknown = 0.0, [], 0
     memo: dict[tuple, float | None] = {}
     factors: dict[tuple[str, str, str], MethodFactor] = {}
-    pretrains = False
+    pretrains, asked = False, set()  # asked: the (method, params) whose requirements were resolved
     for cell in cells:
         tspec = registry.tasks.get(cell.task)
         budget = cell.resolved_budget
@@ -296,7 +296,10 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
         if where not in factors:
             factors[where] = method_factor(*where, costs)
         total += memo[key] * factors[where].factor
-        pretrains = pretrains or _pretrains(cell)
+        method_key = (cell.method, json.dumps(cell.params, sort_keys=True, default=str))
+        if not pretrains and method_key not in asked:  # once per method setting, not per cell
+            asked.add(method_key)
+            pretrains = _pretrains(cell)
     if unknown:
         notes.append(f"{unknown} cells not estimated (data size unknown before loading, or a CARLA server)")
     notes.extend(_factor_notes(factors))
