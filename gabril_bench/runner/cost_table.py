@@ -72,9 +72,9 @@ def atari_step_seconds(kind: str) -> float:
 #: pretraining) relative to BC's cell at the same budget: domain -> method -> factor. Measured at the
 #: ``paper-cpu`` budget cut to 8 epochs, fp32, one seed of MsPacman confounded, 2 cells side by side on a
 #: 2-core AVX512-BF16 EPYC (docs/results/2026-12-25-avx512-bf16-costs.md). A method not listed (a plugin's)
-#: is counted as BC until a cell of it finishes on the machine.
+#: is counted as BC until a cell of it finishes on the machine. Keys are method settings
+#: (:func:`.estimate.method_setting`): a setting not listed takes its method's factor.
 METHOD_CELL_FACTORS: dict[str, dict[str, float]] = {"atari": {
     "bc": 1.0, "visarl": 1.14, "agil": 1.95, "contrastive": 3.22, "cgl": 0.92, "gril": 1.0,
-    # GABRIL's two targets share the name: teacher 1.01, reg 1.09
-    "gabril": 1.05, "gmd": 1.11, "gmd+gabril": 1.23, "oreo": 1.33, "oreo+gabril": 1.27,
+    "gabril": 1.01, "gabril[target=reg]": 1.09, "gmd": 1.11, "gmd+gabril": 1.23, "oreo": 1.33, "oreo+gabril": 1.27,
 }}

@@ -20,11 +20,12 @@ The per-update figure is a microbenchmark; a real cell also gathers its batches,
 plays its policy at evaluation and shares the machine with its sibling workers, and methods that do more
 per update than BC (several encoder passes, a gaze predictor at test time) cost more. So every cell that
 runs whole here (and whose estimate is a minute or more) records its actual over estimated seconds
-(:func:`record_finished_cell`) under its domain, budget and method, and later plans multiply each cell by
-the median of the last :data:`KEPT_CELL_RATIOS` of its own method (:func:`finished_cell_correction`). A
-method with no finished cell here takes BC's ratio times its shipped cost relative to BC
-(:data:`.cost_table.METHOD_CELL_FACTORS`); a method with neither (a plugin's) is counted as BC, and the
-printout names it as a floor. Pretraining a gaze predictor or VQ-VAE (once per task's data, shared by the
+(:func:`record_finished_cell`) under its domain, budget and method setting (:func:`method_setting`: the
+method and its non-default parameters, as ``gabril[target=reg]``), and later plans multiply each cell by
+the median of the last :data:`KEPT_CELL_RATIOS` of its own setting (:func:`finished_cell_correction`), else
+of its method's default setting. A method with no finished cell here takes BC's ratio times its shipped
+cost relative to BC (:data:`.cost_table.METHOD_CELL_FACTORS`, per setting where one was measured); a
+method with neither (a plugin's) is counted as BC, and the printout names it as a floor. Pretraining a gaze predictor or VQ-VAE (once per task's data, shared by the
 cells) is not counted.
 """
 
@@ -292,7 +293,7 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
         if memo[key] is None:
             unknown += 1
             continue
-        where = (tspec.domain, budget.name, cell.method)
+        where = (tspec.domain, budget.name, method_setting(cell.method, cell.params, tspec.domain))
         if where not in factors:
             factors[where] = method_factor(*where, costs)
         total += memo[key] * factors[where].factor
@@ -319,17 +320,35 @@ class MethodFactor:
     cells: int = 0  # finished cells behind a learned factor, or behind BC's ratio for the others
 
 
+def method_setting(method: str, params: dict[str, Any], domain: str) -> str:
+    """The name a method's cost is kept under: ``method`` alone at its default parameters for ``domain``,
+    else ``method[k=v,...]`` naming the ones that differ (GABRIL's ``target=reg`` costs more than its
+    default teacher target); just ``method`` where its defaults cannot be resolved here."""
+    from ..stats.columns import default_params, param_label
+
+    return param_label(method, json.dumps(params, sort_keys=True, default=str), default_params(method, domain))
+
+
+def _base_method(setting: str) -> str:
+    return setting.split("[", 1)[0]
+
+
 def method_factor(domain: str, budget: str, method: str, costs: Costs | None = None) -> MethodFactor:
-    """The correction of ``method``'s cells of ``domain`` and ``budget`` (see the module docstring)."""
+    """The correction of the cells of ``method`` (a :func:`method_setting`) of ``domain`` and ``budget``:
+    its own learned ratio, else its method's default setting's, else BC's times the shipped factor of the
+    setting or of its method (see the module docstring)."""
     costs = costs or Costs()
-    own = finished_cell_correction(domain, budget, costs, method=method)
-    if own is not None:
-        return MethodFactor(own[0], "learned", own[1])
+    base = _base_method(method)
+    for setting in dict.fromkeys((method, base)):
+        own = finished_cell_correction(domain, budget, costs, method=setting)
+        if own is not None:
+            return MethodFactor(own[0], "learned", own[1])
     bc = finished_cell_correction(domain, budget, costs, method="bc")
     ratio, n = bc if bc is not None else (1.0, 0)
     if method == "bc":
         return MethodFactor(ratio, "learned" if bc else "shipped", n)
-    relative = cost_table.METHOD_CELL_FACTORS.get(domain, {}).get(method)
+    table = cost_table.METHOD_CELL_FACTORS.get(domain, {})
+    relative = table.get(method, table.get(base))
     if relative is None:
         return MethodFactor(ratio, "floor", n)
     return MethodFactor(ratio * relative, "shipped", n)
@@ -378,7 +397,8 @@ def _correction_key(domain: str, budget: str, method: str) -> str:
 
 def record_finished_cell(domain: str, budget: str, predicted: float, actual: float, *, method: str = "bc") -> None:
     """Keep ``actual / predicted`` of a cell that ran whole here, for later plans of the same domain, budget
-    and method (``predicted``: the BC-equivalent estimate, before any correction).
+    and method setting (``method``: a :func:`method_setting`; ``predicted``: the BC-equivalent estimate,
+    before any correction).
 
     The per-update figure is a microbenchmark of BC's step on random tensors: a real cell also gathers its
     batches, validates every epoch, plays its policy at evaluation and shares the machine with its sibling

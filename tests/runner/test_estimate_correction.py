@@ -13,6 +13,7 @@ from gabril_bench.runner.estimate import (
     cache_file,
     estimate_plan,
     finished_cell_correction,
+    method_setting,
     record_finished_cell,
 )
 from gabril_bench.runner.estimate import oversubscribed as REAL_GUARD
@@ -115,14 +116,36 @@ def test_a_method_with_no_cell_here_takes_bcs_ratio_times_its_shipped_cost(monke
     assert plan("agil").seconds == pytest.approx(bc * 1.1)
 
 
-def test_every_shipped_method_factor_names_a_registered_method():
+def test_every_shipped_method_factor_names_a_registered_method_setting():
     from gabril_bench import registry
 
     known = set(registry.methods.names())
     for domain, table in cost_table.METHOD_CELL_FACTORS.items():
         assert domain in ("atari", "driving")
-        assert set(table) <= known, set(table) - known
+        assert {s.split("[")[0] for s in table} <= known, set(table) - known
         assert all(f > 0 for f in table.values())
+        for setting in table:  # each key is what method_setting names a cell of that setting
+            if "[" in setting:
+                base, params = setting.rstrip("]").split("[")
+                overrides = dict(p.split("=") for p in params.split(","))
+                resolved = registry.methods.get(base).params.resolve(overrides, domain=domain).canonical()
+                assert method_setting(base, resolved, domain) == setting
+
+
+def test_a_methods_settings_keep_their_own_ratios(monkeypatch):
+    """GABRIL at its default target and at ``target=reg`` differ in cost: each plan uses its own setting's
+    shipped factor and learned ratio, and a setting with neither takes its method's."""
+    monkeypatch.setattr(cost_table, "METHOD_CELL_FACTORS", {"atari": {"gabril": 1.5, "gabril[target=reg]": 2.0}})
+    bc, teacher, reg = plan("bc").seconds, plan("gabril").seconds, plan("gabril[preset=reg]").seconds
+    assert teacher == pytest.approx(bc * 1.5) and reg == pytest.approx(bc * 2.0)
+    other = plan("gabril[lam=5]")  # a setting with no factor of its own: its method's
+    assert other.seconds == pytest.approx(bc * 1.5)
+    record_finished_cell("atari", "quick", 100.0, 300.0, method="gabril[target=reg]")
+    assert plan("gabril[preset=reg]").seconds == pytest.approx(bc * 3.0)
+    assert plan("gabril").seconds == pytest.approx(teacher)  # the default setting learned nothing
+    record_finished_cell("atari", "quick", 100.0, 110.0, method="gabril")
+    assert plan("gabril[lam=5]").seconds == pytest.approx(bc * 1.1)  # its method's learned ratio
+    assert any("gabril[target=reg]: x3.00 from 1 cell" in n for n in plan("gabril[preset=reg]").notes)
 
 
 def test_a_cell_that_runs_whole_teaches_the_next_plan(tmp_path, monkeypatch):
