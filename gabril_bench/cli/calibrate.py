@@ -91,7 +91,8 @@ def measure_for_plan(cells: list, *, grid: dict, args, workers: int) -> None:
     costs = Costs(measure="missing")
     device = plan_device(args)
     threads = max(1, (os.cpu_count() or 1) // max(1, workers))
-    est = estimate_plan(cells, data_root=grid.get("data_root"), device=device, threads=threads, costs=costs)
+    est = estimate_plan(cells, data_root=grid.get("data_root"), device=device, threads=threads, costs=costs,
+                        store_root=grid.get("store"))
     if costs.measured and not getattr(args, "quiet", False):
         print(f"costs measured here for the next plans ({cache_file()}): this plan would take "
               f"{format_duration(est.seconds)} of compute by them", flush=True)

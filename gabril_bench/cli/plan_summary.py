@@ -109,7 +109,8 @@ def summarise_plan(planned: list, *, grid: dict, args, workers: int, local: bool
 
         costs = costs or Costs()
         threads = max(1, (os.cpu_count() or 1) // max(1, workers))
-        est = estimate_plan(to_run, data_root=grid.get("data_root"), device=device, threads=threads, costs=costs)
+        est = estimate_plan(to_run, data_root=grid.get("data_root"), device=device, threads=threads, costs=costs,
+                            store_root=grid.get("store"))
         wall = (f"wall {format_duration(est.wall_seconds(workers))} on {workers} worker{'s' * (workers != 1)}"
                 if local else "wall time depends on the cluster")
         lines.append(f"  estimate: {format_duration(est.seconds)} of compute for {len(to_run)} cell{'s' * (len(to_run) != 1)} ({wall})"

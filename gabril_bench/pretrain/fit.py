@@ -10,28 +10,11 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import torch
 from torch import nn
 
-
-@dataclass(frozen=True)
-class FitConfig:
-    """Resolved pretraining schedule (what enters an artefact's identity)."""
-
-    epochs: int
-    lr: float
-    batch_size: int
-    lr_step_epochs: int  # 0: no scheduler (official Atari)
-    lr_gamma: float = 0.5
-    max_updates_per_epoch: int | None = None
-    seed: int = 1
-
-    def as_dict(self) -> dict:
-        return {"epochs": self.epochs, "lr": self.lr, "batch_size": self.batch_size,
-                "lr_step_epochs": self.lr_step_epochs, "lr_gamma": self.lr_gamma,
-                "max_updates_per_epoch": self.max_updates_per_epoch, "seed": self.seed}
+from .identity import FitConfig
 
 
 def fit(model: nn.Module, loss_fn: Callable[[torch.Tensor], torch.Tensor], train_idx: torch.Tensor,

@@ -78,3 +78,11 @@ METHOD_CELL_FACTORS: dict[str, dict[str, float]] = {"atari": {
     "bc": 1.0, "visarl": 1.14, "agil": 1.95, "contrastive": 3.22, "cgl": 0.92, "gril": 1.0,
     "gabril": 1.01, "gabril[target=reg]": 1.09, "gmd": 1.11, "gmd+gabril": 1.23, "oreo": 1.33, "oreo+gabril": 1.27,
 }}
+
+
+#: A pretraining update of each artefact kind, per sample, relative to the BC update's per-sample cost on the
+#: same frames (fp32). Measured at the ``paper-cpu`` budget on MsPacman confounded (predictor: 712 updates
+#: of batch 64 in 261 s; VQ-VAE: 534 in 210 s; both side by side on a 2-core AVX512-BF16 EPYC, against the
+#: BC update's 0.212 s per 64 samples; docs/results/2026-12-25-avx512-bf16-costs.md). Driving assumes the
+#: Atari figures.
+PRETRAIN_SAMPLE_FACTORS: dict[str, float] = {"gaze_predictor": 1.73, "vqvae": 1.86}

@@ -25,8 +25,8 @@ method and its non-default parameters, as ``gabril[target=reg]``), and later pla
 the median of the last :data:`KEPT_CELL_RATIOS` of its own setting (:func:`finished_cell_correction`), else
 of its method's default setting. A method with no finished cell here takes BC's ratio times its shipped
 cost relative to BC (:data:`.cost_table.METHOD_CELL_FACTORS`, per setting where one was measured); a
-method with neither (a plugin's) is counted as BC, and the printout names it as a floor. Pretraining a gaze predictor or VQ-VAE (once per task's data, shared by the
-cells) is not counted.
+method with neither (a plugin's) is counted as BC, and the printout names it as a floor. Pretraining a gaze predictor or VQ-VAE (once per data slice, shared by the
+cells) is counted once per artefact the store does not hold yet (:mod:`.pretrain_estimate`).
 """
 
 from __future__ import annotations
@@ -272,17 +272,18 @@ def training_samples(ident: dict[str, Any], budget, hint: CostHint | None = None
 
 
 def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", threads: int | None = None,
-                  costs: Costs | None = None) -> PlanEstimate:
-    """Compute seconds of ``cells`` (the ones to run) here; ``threads``: each cell's torch threads where
-    its budget does not fix them (None: all cores). See the module docstring for the sources."""
+                  costs: Costs | None = None, store_root: str | Path | None = None) -> PlanEstimate:
+    """Compute seconds of ``cells`` (the ones to run) here, their pretraining included; ``threads``: each
+    cell's torch threads where its budget does not fix them (None: all cores); ``store_root``: the store
+    whose trained artefacts are not counted again. See the module docstring for the sources."""
     from .. import registry
     from ..training.budgets import optim_for
+    from .pretrain_estimate import estimate_pretraining
 
     costs = costs or Costs()
     total, notes, unknown = 0.0, [], 0
     memo: dict[tuple, float | None] = {}
     factors: dict[tuple[str, str, str], MethodFactor] = {}
-    pretrains, asked = False, set()  # asked: the (method, params) whose requirements were resolved
     for cell in cells:
         tspec = registry.tasks.get(cell.task)
         budget = cell.resolved_budget
@@ -297,15 +298,14 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
         if where not in factors:
             factors[where] = method_factor(*where, costs)
         total += memo[key] * factors[where].factor
-        method_key = (cell.method, json.dumps(cell.params, sort_keys=True, default=str))
-        if not pretrains and method_key not in asked:  # once per method setting, not per cell
-            asked.add(method_key)
-            pretrains = _pretrains(cell)
     if unknown:
         notes.append(f"{unknown} cells not estimated (data size unknown before loading, or a CARLA server)")
     notes.extend(_factor_notes(factors))
-    if pretrains:
-        notes.append("not counted: pretraining the gaze predictor or VQ-VAE, once per task's data")
+    pretraining = estimate_pretraining(cells, data_root=data_root, store_root=store_root, device=device,
+                                       threads=threads, costs=costs)
+    total += pretraining.seconds
+    if (note := pretraining.note(format_duration)) is not None:
+        notes.append(note)
     return PlanEstimate(len(cells), total, notes, source=cost_source_phrase(costs, device))
 
 
@@ -370,19 +370,6 @@ def _factor_notes(factors: dict[tuple[str, str, str], MethodFactor]) -> list[str
         notes.append(f"{', '.join(floor)}: counted as BC (no cost measured for {'it' if len(floor) == 1 else 'them'}"
                      "; a floor until a cell finishes here)")
     return notes
-
-
-def _pretrains(cell) -> bool:
-    """Whether ``cell``'s method pretrains a gaze predictor or VQ-VAE under its parameters (no torch import;
-    False where the parameters cannot be resolved: the run says why)."""
-    from .. import registry
-
-    try:
-        mspec = registry.methods.get(cell.method)
-        needs = mspec.requirements_for(mspec.params.resolve(cell.params))
-    except Exception:
-        return False
-    return bool(needs.gaze_predictor or needs.vqvae)
 
 
 #: Cells whose estimate is below this many seconds do not teach the correction (fixed costs dominate them).

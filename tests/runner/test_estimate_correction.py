@@ -105,11 +105,11 @@ def test_each_method_learns_its_own_ratio(monkeypatch):
 
 def test_a_method_with_no_cell_here_takes_bcs_ratio_times_its_shipped_cost(monkeypatch):
     monkeypatch.setattr(cost_table, "METHOD_CELL_FACTORS", {"atari": {"agil": 1.5}})
+    # the cells alone: AGIL's gaze predictor costs nothing here (tests/runner/test_pretrain_estimate.py counts it)
+    monkeypatch.setattr(cost_table, "PRETRAIN_SAMPLE_FACTORS", {"gaze_predictor": 0.0, "vqvae": 0.0})
     bc = plan("bc").seconds
     assert plan("agil").seconds == pytest.approx(bc * 1.5)
     assert any("agil: BC's cost times the shipped cost relative to BC" in n for n in plan("agil").notes)
-    assert any("not counted: pretraining the gaze predictor" in n for n in plan("agil").notes)
-    assert not any("pretraining" in n for n in plan("bc").notes)  # BC pretrains nothing
     record_finished_cell("atari", "quick", 100.0, 120.0, method="bc")
     assert plan("agil").seconds == pytest.approx(bc * 1.2 * 1.5)
     record_finished_cell("atari", "quick", 100.0, 110.0, method="agil")  # its own cell wins over the table
@@ -135,6 +135,7 @@ def test_every_shipped_method_factor_names_a_registered_method_setting():
 def test_a_methods_settings_keep_their_own_ratios(monkeypatch):
     """GABRIL at its default target and at ``target=reg`` differ in cost: each plan uses its own setting's
     shipped factor and learned ratio, and a setting with neither takes its method's."""
+    monkeypatch.setattr(cost_table, "PRETRAIN_SAMPLE_FACTORS", {"gaze_predictor": 0.0, "vqvae": 0.0})
     monkeypatch.setattr(cost_table, "METHOD_CELL_FACTORS", {"atari": {"gabril": 1.5, "gabril[target=reg]": 2.0}})
     bc, teacher, reg = plan("bc").seconds, plan("gabril").seconds, plan("gabril[preset=reg]").seconds
     assert teacher == pytest.approx(bc * 1.5) and reg == pytest.approx(bc * 2.0)
@@ -161,7 +162,7 @@ def test_a_cell_that_runs_whole_teaches_the_next_plan(tmp_path, monkeypatch):
     learned = finished_cell_correction("atari", "smoke")
     assert learned is not None and learned[1] == 1 and learned[0] > 0
     assert finished_cell_correction("atari", "smoke", method="agil") is None
-    # a method that pretrains a gaze predictor teaches its own ratio (its pretraining is not in the time)
+    # a method that pretrains a gaze predictor teaches its own ratio (its pretraining is not in the cell's time)
     assert main(["run", "--tasks", "Breakout-normal-v0", "--methods", "agil", "--seeds", "0", "--budget", "smoke",
                  "--data-root", str(data), "--store", str(tmp_path / "s"), "--quiet", "--no-report"]) == 0
     agil = finished_cell_correction("atari", "smoke", method="agil")
