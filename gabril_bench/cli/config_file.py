@@ -188,6 +188,7 @@ SCHEMA: dict[str, Key] = {
     "predictor_epochs": Key("integer >= 1", _int_at_least(1), "grid"),
     "precision": Key("fp32 or bf16", _choice("fp32", "bf16"), "grid"),
     "lr_schedule": Key("scaled or first-epochs", _choice("scaled", "first-epochs"), "grid"),
+    "cpu_kernels": Key("native or avx2", _choice("native", "avx2"), "grid"),
     "eval_episodes": Key("integer >= 1", _int_at_least(1), "grid"),
     "eval_max_steps": Key("integer >= 1", _int_at_least(1), "grid"),
     "eval_every": Key("integer >= 1", _int_at_least(1), "grid"),

@@ -40,6 +40,10 @@ def add_grid_arguments(p: argparse.ArgumentParser) -> None:
                    help="training precision: fp32 (the official arithmetic; the paper budget's) or bf16 autocast "
                         "(the quick budget's default: measured about 2x faster on these CPUs with the same learning, "
                         "docs/budgets.md); part of the cell identity")
+    p.add_argument("--cpu-kernels", default=None, choices=["native", "avx2"],
+                   help="CPU kernels of the arithmetic: native (the CPU's best; every budget's default) or avx2 (AVX2 "
+                        "code on any x86 CPU, so fp32 results equal an AVX2-only machine's bitwise; slower where the "
+                        "CPU has AVX-512, and bf16 then runs fp32, as on AVX2 machines); part of the cell identity")
     p.add_argument("--eval-episodes", type=positive_int, default=None, help="override the budget's evaluation episodes")
     p.add_argument("--eval-max-steps", type=positive_int, default=None, help="override the budget's evaluation step cap")
     p.add_argument("--eval-every", type=positive_int, default=None, metavar="N",
@@ -228,6 +232,7 @@ def resolve_grid_args(args: argparse.Namespace) -> dict:
             "eval_episodes": get("eval_episodes"), "eval_max_steps": get("eval_max_steps"),
             "eval_every": get("eval_every"), "epochs": get("epochs"), "precision": get("precision"),
             "predictor_epochs": get("predictor_epochs"), "lr_schedule": get("lr_schedule"),
+            "cpu_kernels": get("cpu_kernels"),
             "data_root": get("data_root"), "store": store}
 
 
@@ -269,7 +274,8 @@ def run(args: argparse.Namespace) -> int:
                         eval_episodes=grid["eval_episodes"], eval_max_steps=grid["eval_max_steps"],
                         data_root=grid["data_root"], epochs=grid["epochs"],
                         precision=grid["precision"], eval_every=grid["eval_every"],
-                        predictor_epochs=grid["predictor_epochs"], lr_schedule=grid["lr_schedule"])
+                        predictor_epochs=grid["predictor_epochs"], lr_schedule=grid["lr_schedule"],
+                        cpu_kernels=grid["cpu_kernels"])
     if grid["pairs"]:
         cells = keep_pairs(cells, grid["pairs"])
     from .plan_summary import confirm, summarise_plan
@@ -279,6 +285,9 @@ def run(args: argparse.Namespace) -> int:
     # spec is written.
     planned = plan(cells, store, force=args.force, retry_failed=args.retry_failed, data_root=grid["data_root"],
                    require_available=args.require_available, write=False)
+    from ..runner.cpu_kernels import kernels_of_plan, pin_process
+
+    kernels = kernels_of_plan([p.cell for p in planned if p.action == "run"])  # one kind a run, said before writing
     local = not emit and (executor is None or executor.name in ("inprocess", "pool"))
     workers = getattr(executor, "jobs", None) or max(1, int(getattr(args, "jobs", None) or 1))
     # Estimated from cached or shipped costs, so that a dry run and the run it previews agree (and measure nothing)
@@ -303,6 +312,7 @@ def run(args: argparse.Namespace) -> int:
     # (the plan above said what is skipped and recomputed; -v named each cell)
     if args.force:
         reset_for_force(store, to_run)
+    pin_process(kernels)  # before this process computes (the cost measurement) and before workers start
     if executor.name in ("inprocess", "pool") and to_run:
         from .calibrate import measure_for_plan
 

@@ -236,10 +236,13 @@ def execute_cell(spec: dict[str, Any], store: ResultStore, *, progress: bool = T
     """Train and evaluate the cell of ``spec`` (its spec.json document); returns (per-episode DataFrame,
     status extras)."""
     from ..training.engine import torch_threads
+    from .cpu_kernels import ensure_kernels
 
-    cell = resolve_cell(spec, artefacts_dir=store.artefacts_dir)
+    cell = resolve_cell(spec, artefacts_dir=store.artefacts_dir)  # resolves; computes nothing yet
+    capability = ensure_kernels(cell.budget.cpu_kernels)  # before this cell computes anything
     with torch_threads(cell.budget.threads):  # a budget that fixes the threads gets them for training and evaluation
-        return _execute_cell(cell, store, progress=progress, device=device)
+        frame, extra = _execute_cell(cell, store, progress=progress, device=device)
+    return frame, {**extra, "cpu_kernels": cell.budget.cpu_kernels or "native", "cpu_capability": capability}
 
 
 def _execute_cell(cell: ResolvedCell, store: ResultStore, *, progress: bool, device: str | None):

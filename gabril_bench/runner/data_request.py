@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from ..cell_spec import CellSpec
-from ..task import DataRequest
+from ..task import CostHint, DataRequest
 from ..training.budgets import Budget, resolve_budget
 
 
@@ -30,3 +30,18 @@ def cell_budget(spec: CellSpec | Mapping[str, Any]) -> Budget:
     if isinstance(spec, CellSpec):
         return resolve_budget(spec.budget, spec.train)
     return resolve_budget(spec["budget"], spec.get("train"))
+
+
+def training_samples(ident: dict[str, Any], budget: Budget, hint: CostHint | None = None) -> float | None:
+    """An upper bound of a cell's training samples per epoch from its data identity (None: unknown); ``hint``:
+    the task's :meth:`~gabril_bench.task.Task.cost_hint`."""
+    if ident.get("source") == "synthetic" and "max_steps" in ident:  # Atari
+        return 0.95 * ident["episodes"] * ident["max_steps"]
+    if ident.get("source") == "synthetic" and "episodes_per_route" in ident:  # embedded driving
+        cap = ident.get("max_demo_steps")
+        if cap is None:  # whole routes (quick and paper budgets): at most the task's longest route
+            cap = hint.demo_steps if hint is not None and hint.demo_steps is not None else 500
+        return 0.95 * ident["episodes_per_route"] * len(ident.get("train_routes", [1])) * cap
+    if ident.get("source") == "real" and ident.get("bytes"):
+        return 0.95 * ident["bytes"] / (84 * 84)  # uint8 84x84 frames dominate a GABRIL Atari file
+    return None

@@ -43,10 +43,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from . import cost_table
+from .data_request import training_samples  # noqa: F401 - re-exported: the estimate's data size
 from .hardware import KIND_WORDS, cpu_kind, precision_here
 
 if TYPE_CHECKING:
-    from ..task import CostHint
+    pass
 
 #: A plan above this many compute-hours here asks for confirmation (whatever the machine's load).
 CONFIRM_HOURS = 3.0
@@ -173,17 +174,22 @@ class Costs:
 
 
 def seconds_per_sample(obs_shape: tuple[int, ...], domain: str, precision: str, threads: int | None,
-                       device: str = "cpu", costs: Costs | None = None) -> float:
-    """Training cost of one sample (BC forward, loss and backward, Adam step) on ``threads`` threads."""
+                       device: str = "cpu", costs: Costs | None = None, kernels: str | None = None) -> float:
+    """Training cost of one sample (BC forward, loss and backward, Adam step) on ``threads`` threads;
+    ``kernels``: the budget's ``cpu_kernels`` (None: native; ``avx2``: :mod:`.cpu_kernels`)."""
     costs = costs or Costs()
-    used = precision_here(device, precision)
+    pinned = kernels is not None and not device.startswith("cuda")
+    # AVX2 kernels have no native bf16: such a cell trains fp32, as on an AVX2-only machine
+    used = "fp32" if pinned else precision_here(device, precision)
+    parts = {"kernels": kernels} if pinned else {}  # native keys stay as they were before kernels were chosen
+    kind = kernels if pinned else costs.kind
     # cached and shipped as the seconds of one update of batch MEASURE_BATCH on one thread
     update = costs.get(machine_key("bc-update", shape=list(obs_shape), domain=domain, precision=used,
-                                   batch=MEASURE_BATCH, threads=1, device=device),
+                                   batch=MEASURE_BATCH, threads=1, device=device, **parts),
                        f"BC update, {domain} frames {'x'.join(map(str, obs_shape))}, {used}, batch {MEASURE_BATCH}, "
-                       f"1 thread",
-                       lambda: _measure_update(obs_shape, domain, precision, device),
-                       lambda: cost_table.update_seconds(costs.kind, domain, used, math.prod(obs_shape[-2:])))
+                       f"1 thread" + (f", {kernels.upper()} kernels" if pinned else ""),
+                       lambda: _measure_update(obs_shape, domain, used, device),
+                       lambda: cost_table.update_seconds(kind, domain, used, math.prod(obs_shape[-2:])))
     per_sample = update / MEASURE_BATCH
     if device.startswith("cuda"):
         return per_sample  # threads do not speed a GPU's update
@@ -256,21 +262,6 @@ def _measure_atari_step() -> float:
     return (time.perf_counter() - start) / n
 
 
-def training_samples(ident: dict[str, Any], budget, hint: CostHint | None = None) -> float | None:
-    """An upper bound of a cell's training samples per epoch from its data identity (None: unknown); ``hint``:
-    the task's :meth:`~gabril_bench.task.Task.cost_hint`."""
-    if ident.get("source") == "synthetic" and "max_steps" in ident:  # Atari
-        return 0.95 * ident["episodes"] * ident["max_steps"]
-    if ident.get("source") == "synthetic" and "episodes_per_route" in ident:  # embedded driving
-        cap = ident.get("max_demo_steps")
-        if cap is None:  # whole routes (quick and paper budgets): at most the task's longest route
-            cap = hint.demo_steps if hint is not None and hint.demo_steps is not None else 500
-        return 0.95 * ident["episodes_per_route"] * len(ident.get("train_routes", [1])) * cap
-    if ident.get("source") == "real" and ident.get("bytes"):
-        return 0.95 * ident["bytes"] / (84 * 84)  # uint8 84x84 frames dominate a GABRIL Atari file
-    return None
-
-
 def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", threads: int | None = None,
                   costs: Costs | None = None, store_root: str | Path | None = None) -> PlanEstimate:
     """Compute seconds of ``cells`` (the ones to run) here, their pretraining included; ``threads``: each
@@ -278,7 +269,7 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
     whose trained artefacts are not counted again. See the module docstring for the sources."""
     from .. import registry
     from ..training.budgets import optim_for
-    from .pretrain_estimate import estimate_pretraining
+    from .pretrain_estimate import artefacts_to_train
 
     costs = costs or Costs()
     total, notes, unknown = 0.0, [], 0
@@ -301,8 +292,11 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
     if unknown:
         notes.append(f"{unknown} cells not estimated (data size unknown before loading, or a CARLA server)")
     notes.extend(_factor_notes(factors))
-    pretraining = estimate_pretraining(cells, data_root=data_root, store_root=store_root, device=device,
-                                       threads=threads, costs=costs)
+    pretraining = artefacts_to_train(cells, data_root=data_root, store_root=store_root)
+    for pending in pretraining.pending:  # updates x batch x a BC update's per-sample cost x the artefact's factor
+        pretraining.seconds += pending.samples * cost_table.PRETRAIN_SAMPLE_FACTORS[pending.kind] * seconds_per_sample(
+            pending.obs_shape, pending.domain, "fp32", pending.threads or threads, device, costs,
+            kernels=pending.kernels)
     total += pretraining.seconds
     if (note := pretraining.note(format_duration)) is not None:
         notes.append(note)
@@ -490,7 +484,8 @@ def _cell_seconds(tspec, budget, cell, data_root, device, optim_for, threads, co
     if budget.max_updates_per_epoch is not None:
         per_epoch = min(per_epoch, budget.max_updates_per_epoch)
     train = budget.epochs * per_epoch * optim.batch_size * seconds_per_sample(
-        tuple(info.obs_shape), tspec.domain, budget.precision, budget.threads or threads, device, costs)
+        tuple(info.obs_shape), tspec.domain, budget.precision, budget.threads or threads, device, costs,
+        kernels=budget.cpu_kernels)
     episodes = int(cell.eval.get("episodes", budget.eval_episodes))
     every = cell.eval.get("every")  # --eval-every: the intermediate checkpoints are evaluated too
     evaluations = 1 + len(checkpoint_epochs(budget.epochs, int(every) if every else None))

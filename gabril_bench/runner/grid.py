@@ -213,7 +213,7 @@ def _as_dicts(resolved, config) -> tuple[dict[str, Any], dict[str, Any] | None]:
     """The identity's dicts of a (frozen) budget and optimiser config, made once per pair: ``asdict`` deep-copies
     and a plan computes thousands of keys. Callers get copies (their fields are scalars)."""
     fields = asdict(resolved)
-    for late in ("threads", "eval_every"):  # added later: budgets that leave them unset keep their earlier identity
+    for late in ("threads", "eval_every", "cpu_kernels"):  # added later: budgets that leave them unset keep their earlier identity
         if fields.get(late) is None:
             fields.pop(late, None)
     return fields, (asdict(config) if config is not None else None)
@@ -362,7 +362,7 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
                 data_root: str | None = None, with_data_identity: bool = True,
                 epochs: int | None = None, precision: str | None = None,
                 eval_every: int | None = None, predictor_epochs: int | None = None,
-                lr_schedule: str | None = None) -> list[Cell]:
+                lr_schedule: str | None = None, cpu_kernels: str | None = None) -> list[Cell]:
     """All cells of the grid; methods incompatible with a task's domain are skipped.
 
     ``epochs`` overrides the budget's training epochs and ``precision`` its training precision (``fp32`` or
@@ -373,7 +373,8 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
     in the cells whose method uses the predictor (their ``train`` holds it); the other cells keep their keys. ``lr_schedule`` overrides the budget's
     StepLR timing: ``scaled`` (the official halving with its period scaled to the budget's epochs, so a short
     run sees the whole decay) or ``first-epochs`` (the official period, so a short run is the first epochs of
-    the official schedule); only a change is an override.
+    the official schedule); only a change is an override. ``cpu_kernels`` (``native`` or ``avx2``,
+    :mod:`gabril_bench.runner.cpu_kernels`) likewise.
     """
     for name, value in (("eval_episodes", eval_episodes), ("eval_max_steps", eval_max_steps)):
         if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
@@ -399,6 +400,11 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
         scaled = LR_SCHEDULES[lr_schedule]
         if scaled != get_budget(budget).scale_lr_schedule:  # only a change is an override
             train["scale_lr_schedule"] = scaled
+    if cpu_kernels is not None:
+        from .cpu_kernels import normalise
+
+        if normalise(cpu_kernels) != get_budget(budget).cpu_kernels:  # only a change is an override
+            train["cpu_kernels"] = normalise(cpu_kernels)
     b = resolve_budget(budget, train)
     every = eval_every if eval_every is not None else b.eval_every  # the budget's own checkpoints, unless given
     evaluation_extra = {"every": int(every)} if every else {}

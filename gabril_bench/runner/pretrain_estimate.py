@@ -1,11 +1,12 @@
-"""What a plan's pretraining will cost: the gaze predictors and VQ-VAEs its cells would train first.
+"""Which gaze predictors and VQ-VAEs a plan's cells would train first, and how much training each is.
 
 A method that needs a pretrained gaze predictor or VQ-VAE trains it once per data slice, and every cell of
 that slice shares it (:mod:`gabril_bench.pretrain.artefacts`). So a plan counts each distinct artefact
-identity once, and not at all where the store already holds it done. An artefact's training is counted
-as its updates (epochs x batches of its resolved schedule) times the BC update's per-sample cost on the same
-frames (:func:`.estimate.seconds_per_sample`, fp32: pretraining does not autocast) times the artefact's
-measured cost relative to BC's update (:data:`.cost_table.PRETRAIN_SAMPLE_FACTORS`).
+identity once, and not at all where the store already holds it done. :func:`artefacts_to_train` says what
+each would train on (samples: epochs x batches x batch size of its resolved schedule);
+:func:`.estimate.estimate_plan` prices them: the BC update's per-sample cost on the same frames (fp32:
+pretraining does not autocast) times the artefact's measured cost relative to it
+(:data:`.cost_table.PRETRAIN_SAMPLE_FACTORS`).
 
 Nothing here imports torch: the artefact's identity comes from :mod:`gabril_bench.pretrain.identity`.
 """
@@ -19,17 +20,35 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
 
-from . import cost_table
+
+@dataclass(frozen=True)
+class PendingArtefact:
+    """One artefact a plan would train: its kind and how much training it is."""
+
+    kind: str
+    domain: str
+    obs_shape: tuple[int, ...]
+    samples: float  # training samples over its whole schedule
+    threads: int | None  # the budget's fixed torch threads (None: the executor's)
+    kernels: str | None  # the budget's CPU kernels (None: native)
 
 
 @dataclass
 class PretrainEstimate:
-    """The artefacts a plan would train, and their compute seconds here."""
+    """The artefacts a plan would train, and (once priced) their compute seconds here."""
 
-    seconds: float = 0.0
-    to_train: dict[str, int] = field(default_factory=dict)  # kind -> artefacts to train
+    pending: list[PendingArtefact] = field(default_factory=list)
+    seconds: float = 0.0  # filled in by the plan's estimate
     present: int = 0  # artefacts the store already holds done
     unknown: int = 0  # artefacts whose data size is unknown before loading (not counted)
+
+    @property
+    def to_train(self) -> dict[str, int]:
+        """Artefacts to train, per kind."""
+        counts: dict[str, int] = {}
+        for artefact in self.pending:
+            counts[artefact.kind] = counts.get(artefact.kind, 0) + 1
+        return counts
 
     def note(self, duration: Callable[[float], str]) -> str | None:
         """The plan's line on its pretraining (None when it pretrains nothing)."""
@@ -74,14 +93,12 @@ def _artefact_done(store_root: Path | None, kind: str, key: str) -> bool:
     return isinstance(status, dict) and status.get("state") == "done"
 
 
-def estimate_pretraining(cells: list, *, data_root: str | None, store_root: str | Path | None,
-                         device: str, threads: int | None, costs) -> PretrainEstimate:
-    """The pretraining ``cells`` would do here (see the module docstring); ``costs``: the plan's
-    :class:`.estimate.Costs`."""
+def artefacts_to_train(cells: list, *, data_root: str | None, store_root: str | Path | None) -> PretrainEstimate:
+    """The artefacts ``cells`` would train, less those the store at ``store_root`` holds done (see the module
+    docstring); not yet priced."""
     from .. import registry
     from ..pretrain.identity import artefact_identity, artefact_key, fit_config, training_episodes
-    from .data_request import data_request_for
-    from .estimate import seconds_per_sample, training_samples
+    from .data_request import data_request_for, training_samples
 
     out = PretrainEstimate()
     root = Path(store_root) if store_root else None
@@ -130,10 +147,8 @@ def estimate_pretraining(cells: list, *, data_root: str | None, store_root: str 
             per_epoch = math.ceil(samples * share / config.batch_size)
             if config.max_updates_per_epoch is not None:
                 per_epoch = min(per_epoch, config.max_updates_per_epoch)
-            per_sample = seconds_per_sample(tuple(info.obs_shape), tspec.domain, "fp32", budget.threads or threads,
-                                            device, costs)
-            out.seconds += (config.epochs * per_epoch * config.batch_size * per_sample
-                            * cost_table.PRETRAIN_SAMPLE_FACTORS[kind])
-            out.to_train[kind] = out.to_train.get(kind, 0) + 1
+            out.pending.append(PendingArtefact(kind, tspec.domain, tuple(info.obs_shape),
+                                               config.epochs * per_epoch * config.batch_size, budget.threads,
+                                               budget.cpu_kernels))
     return out
 

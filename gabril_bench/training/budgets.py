@@ -64,6 +64,9 @@ class Budget:
     threads: int | None = None
     # Also evaluate every that many epochs (`run --eval-every` overrides it); None: the final checkpoint only.
     eval_every: int | None = None
+    # CPU kernels of the cell's arithmetic: None (native: the CPU's best) or "avx2" (AVX2 code on any x86 CPU,
+    # so fp32 results equal an AVX2-only machine's; runner/cpu_kernels.py). `run --cpu-kernels` overrides it.
+    cpu_kernels: str | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -153,6 +156,10 @@ def resolve_budget(name: str, overrides: Mapping[str, Any] | None = None) -> Bud
                 raise ConfigError(f"budget override {key}={value!r} is not a number; give e.g. {key}={current}") from None
         if key == "precision" and value not in ("fp32", "bf16"):
             raise ConfigError(f"unknown precision {value!r}; choose fp32 or bf16")
+        if key == "cpu_kernels":
+            from ..runner.cpu_kernels import normalise
+
+            value = normalise(value)
         changes[key] = value
     return replace(budget, **changes) if changes else budget
 
@@ -170,7 +177,9 @@ def describe_budget(name: str, overrides: Mapping[str, Any] | None = None, domai
     epochs = f"{budget.epochs} epoch" + ("s" if budget.epochs != 1 else "")
     threads = f", {budget.threads} torch thread" + ("s" if budget.threads != 1 else "") if budget.threads else ""
     every = f", evaluated every {budget.eval_every} epochs" if budget.eval_every else ""
-    return f"{name} ({epochs}, batch {optim.batch_size}, lr {optim.lr:g} {schedule}, {precision}{threads}{every})"
+    kernels = f", {budget.cpu_kernels.upper()} kernels" if budget.cpu_kernels else ""
+    return (f"{name} ({epochs}, batch {optim.batch_size}, lr {optim.lr:g} {schedule}, {precision}{threads}{kernels}"
+            f"{every})")
 
 
 def optim_for(domain: str, budget: Budget) -> OptimConfig:

@@ -123,7 +123,8 @@ def test_execute_cell_resolves_the_spec_once_and_hands_on_the_context(monkeypatc
     monkeypatch.setattr(cell_mod, "_execute_cell", lambda cell, store, **kw: got.append(cell) or ("frame", {}))
     store = ResultStore(tmp_path)
     doc = _doc(FIXTURES / "smoke-gabril.json")
-    assert cell_mod.execute_cell(doc, store, progress=False) == ("frame", {})
+    frame, extra = cell_mod.execute_cell(doc, store, progress=False)
+    assert frame == "frame" and extra["cpu_kernels"] == "native" and extra["cpu_capability"]
     (cell,) = got
     assert len(calls) == 1 and cell.budget.name == "smoke" and cell.artefacts_dir == store.artefacts_dir
 

@@ -12,7 +12,7 @@ from gabril_bench.pretrain.identity import GAZE_PREDICTOR, VQVAE
 from gabril_bench.runner import cost_table
 from gabril_bench.runner.estimate import Costs, estimate_plan, seconds_per_sample
 from gabril_bench.runner.grid import expand_grid
-from gabril_bench.runner.pretrain_estimate import estimate_pretraining
+from gabril_bench.runner.pretrain_estimate import artefacts_to_train
 
 TASK = "Seaquest-confounded-v0"
 
@@ -28,8 +28,18 @@ def cells(methods: str, seeds: str = "0", tasks: str = TASK):
 
 
 def pretraining(methods: str, seeds: str = "0", store=None, tasks: str = TASK):
-    return estimate_pretraining(cells(methods, seeds, tasks), data_root=None, store_root=store, device="cpu",
-                                threads=1, costs=Costs())
+    """What the plan of ``methods`` would pretrain, priced as the plan prices it."""
+    est = artefacts_to_train(cells(methods, seeds, tasks), data_root=None, store_root=store)
+    with_pretraining = estimate_plan(cells(methods, seeds, tasks), data_root=None, threads=1, store_root=store)
+    est.seconds = with_pretraining.seconds - cells_only(methods, seeds, tasks)
+    return est
+
+
+def cells_only(methods: str, seeds: str, tasks: str) -> float:
+    """The plan's seconds with pretraining priced at nothing."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(cost_table, "PRETRAIN_SAMPLE_FACTORS", {"gaze_predictor": 0.0, "vqvae": 0.0})
+        return estimate_plan(cells(methods, seeds, tasks), data_root=None, threads=1).seconds
 
 
 def one_artefact_seconds(kind: str) -> float:

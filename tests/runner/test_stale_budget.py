@@ -31,10 +31,11 @@ def test_identity_holds_the_resolved_budget_and_optimiser():
     ident = cell.identity()
     expected = dataclasses.replace(get_budget("smoke"), epochs=7)
     assert ident["budget"] == "smoke" and ident["train"] == {"epochs": 7}
-    # every field after the override; ``threads`` and ``eval_every`` only when set, so stores made before they
-    # existed stay current
-    unset = {k: v for k, v in dataclasses.asdict(expected).items() if k not in ("threads", "eval_every")}
-    assert expected.threads is None and expected.eval_every is None and ident["budget_resolved"] == unset
+    # every field after the override; ``threads``, ``eval_every`` and ``cpu_kernels`` only when set, so stores
+    # made before they existed stay current
+    late = ("threads", "eval_every", "cpu_kernels")
+    unset = {k: v for k, v in dataclasses.asdict(expected).items() if k not in late}
+    assert all(getattr(expected, k) is None for k in late) and ident["budget_resolved"] == unset
     assert ident["optim"] == dataclasses.asdict(optim_for("atari", expected))
     assert ident["optim"]["batch_size"] == 32 and ident["optim"]["lr"] == 1e-3
     # cell_budget rebuilds exactly that budget from the spec the runner stores
