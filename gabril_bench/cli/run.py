@@ -42,7 +42,7 @@ def add_grid_arguments(p: argparse.ArgumentParser) -> None:
                         "docs/budgets.md); part of the cell identity")
     p.add_argument("--cpu-kernels", default=None, choices=["native", "avx2"],
                    help="CPU kernels of the arithmetic: native (the CPU's best; every budget's default) or avx2 (AVX2 "
-                        "code on any x86 CPU, so fp32 results equal an AVX2-only machine's bitwise; slower where the "
+                        "code on any x86 CPU, so fp32 results match an AVX2-only machine's; slower where the "
                         "CPU has AVX-512, and bf16 then runs fp32, as on AVX2 machines); part of the cell identity")
     p.add_argument("--eval-episodes", type=positive_int, default=None, help="override the budget's evaluation episodes")
     p.add_argument("--eval-max-steps", type=positive_int, default=None, help="override the budget's evaluation step cap")

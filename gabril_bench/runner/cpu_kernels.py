@@ -4,7 +4,7 @@ fp32 training is not the same arithmetic on every x86 CPU: torch, oneDNN and MKL
 the CPU has it, and their sums round differently from the AVX2 code. A policy trained 48 epochs then
 scores differently on an AVX-512 machine than on an AVX2-only one from the same seed. A budget's (or
 ``run --cpu-kernels``) ``cpu_kernels="avx2"`` restricts all three libraries to their AVX2 code, so a cell
-on any AVX2-capable x86 CPU does the arithmetic an AVX2-only machine does (measured bitwise equal:
+on any AVX2-capable x86 CPU does the arithmetic an AVX2-only machine does (measured: the same checkpoints,
 docs/results/2026-12-25-portable-kernels.md), at the cost of the wider machine's speed.
 
 The libraries read their limits once, at their first computation in a process, from environment

@@ -113,6 +113,7 @@ class Costs:
     _table: dict | None = None
     _fresh: dict[str, float] = field(default_factory=dict)  # measured by this object: not measured twice
     unreadable: bool = False  # costs.json exists but could not be read (then a finished cell leaves it as it is)
+    shipped_kinds: set[str] = field(default_factory=set)  # CPU kinds whose shipped rows were used (--cpu-kernels)
 
     def __post_init__(self) -> None:
         if self.measure not in MEASURE_MODES:
@@ -189,11 +190,17 @@ def seconds_per_sample(obs_shape: tuple[int, ...], domain: str, precision: str, 
                        f"BC update, {domain} frames {'x'.join(map(str, obs_shape))}, {used}, batch {MEASURE_BATCH}, "
                        f"1 thread" + (f", {kernels.upper()} kernels" if pinned else ""),
                        lambda: _measure_update(obs_shape, domain, used, device),
-                       lambda: cost_table.update_seconds(kind, domain, used, math.prod(obs_shape[-2:])))
+                       lambda: _shipped_row(costs, kind, domain, used, math.prod(obs_shape[-2:])))
     per_sample = update / MEASURE_BATCH
     if device.startswith("cuda"):
         return per_sample  # threads do not speed a GPU's update
     return per_sample / max(1, threads or os.cpu_count() or 1)
+
+
+def _shipped_row(costs: Costs, kind: str, domain: str, used: str, pixels: int) -> float:
+    """The shipped update seconds of CPU kind ``kind``, remembered for the plan's source phrase."""
+    costs.shipped_kinds.add(kind)
+    return cost_table.update_seconds(kind, domain, used, pixels)
 
 
 def _measure_update(obs_shape: tuple[int, ...], domain: str, precision: str, device: str) -> float:
@@ -434,6 +441,9 @@ def cost_source_phrase(costs: Costs, device: str = "cpu") -> str:
     """Which costs a plan used, in words: ``shipped costs for an AVX2-only CPU (no cached measurement ...)``."""
     kind = KIND_WORDS.get(costs.kind, costs.kind)
     shipped = f"shipped costs for {kind}"
+    pinned = sorted(costs.shipped_kinds - {costs.kind})  # --cpu-kernels avx2 prices cells as an AVX2 machine's
+    if pinned:
+        shipped += "".join(f" (as {KIND_WORDS.get(k, k)} for its {k.upper()} kernels)" for k in pinned)
     if device.startswith("cuda"):
         shipped += " (no shipped GPU figures: CPU ones, an upper bound)"
     if costs.skipped_load is not None:

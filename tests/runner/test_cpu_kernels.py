@@ -104,3 +104,18 @@ def test_a_pinned_run_trains_every_cell_on_avx2_kernels(tmp_path, smoke_data):
     assert len(statuses) == 2 and all(st["state"] == "done" for st in statuses)
     assert {(st["cpu_kernels"], st["cpu_capability"]) for st in statuses} == {("avx2", "AVX2")}
     assert all(st["precision_used"] == "fp32" for st in statuses)
+
+
+def test_a_pinned_plan_is_priced_as_an_avx2_machine(monkeypatch, tmp_path):
+    """Shipped costs: the AVX2 row for AVX2 kernels, whatever this CPU is, and the plan says so."""
+    from gabril_bench.runner import estimate
+    from gabril_bench.runner.cost_table import update_seconds
+
+    monkeypatch.setenv("GABRIL_BENCH_DATA", str(tmp_path / "data"))  # no cached measurement of this machine
+    costs = estimate.Costs(kind="avx512-bf16")
+    pinned = estimate.seconds_per_sample((1, 84, 84), "atari", "bf16", 1, "cpu", costs, kernels="avx2")
+    assert pinned == pytest.approx(update_seconds("avx2", "atari", "fp32", 84 * 84) / 64)
+    assert "(as an AVX2-only CPU for its AVX2 kernels)" in estimate.cost_source_phrase(costs)
+    native = estimate.Costs(kind="avx512-bf16")
+    estimate.seconds_per_sample((1, 84, 84), "atari", "fp32", 1, "cpu", native)
+    assert "AVX2 kernels" not in estimate.cost_source_phrase(native)
