@@ -15,7 +15,7 @@
   predictor run in about 5 minutes on a 2-core AVX2-only runner (docs/results/2026-12-24-ci-grid-avx2.md).
 * ``paper-cpu``: the paper's regime on a 2-core CPU: ``quick`` trained to 48 epochs in fp32 (about 4300
   updates), evaluated every 8 epochs as well as at the end. At that length confounded BC on the synthetic
-  MsPacman and Seaquest data keeps the paper's share of normal BC, above uniform-random play; at 16-40 epochs
+  MsPacman, Seaquest and Assault data keeps the paper's share of normal BC, above uniform-random play; at 16-40 epochs
   it does not (docs/budgets.md, calibrated with BC and data statistics only). The intermediate checkpoints
   are there because the ratio moves from checkpoint to checkpoint: a report can show the neighbours of the
   final one.

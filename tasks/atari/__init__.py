@@ -41,7 +41,7 @@ SUITES = [
 
 #: The games on which the ``paper-cpu`` budget puts BC in the paper's regime (confounded BC keeping the paper's
 #: share of normal BC, above uniform-random play), calibrated with BC and data statistics only (docs/budgets.md).
-PAPER_CPU_GAMES = ("MsPacman", "Seaquest")
+PAPER_CPU_GAMES = ("MsPacman", "Seaquest", "Assault")
 SUITES.append(SuiteSpec(
     name="paper-cpu", version=VERSION,
     summary="the paper's regime on a CPU: " + ", ".join(PAPER_CPU_GAMES) + " normal and confounded, every method "
