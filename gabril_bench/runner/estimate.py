@@ -25,8 +25,9 @@ method and its non-default parameters, as ``gabril[target=reg]``), and later pla
 the median of the last :data:`KEPT_CELL_RATIOS` of its own setting (:func:`finished_cell_correction`), else
 of its method's default setting. A method with no finished cell here takes BC's ratio times its shipped
 cost relative to BC (:data:`.cost_table.METHOD_CELL_FACTORS`, per setting where one was measured); a
-method with neither (a plugin's) is counted as BC, and the printout names it as a floor. Pretraining a gaze predictor or VQ-VAE (once per data slice, shared by the
-cells) is counted once per artefact the store does not hold yet (:mod:`.pretrain_estimate`).
+method with neither (a plugin's) is counted as BC, and the printout names it as a floor. Pretraining a
+gaze predictor or VQ-VAE (once per data slice, shared by the cells) is counted once per artefact the store
+does not hold yet (:mod:`.pretrain_estimate`).
 """
 
 from __future__ import annotations
@@ -40,14 +41,11 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from . import cost_table
 from .data_request import training_samples  # noqa: F401 - re-exported: the estimate's data size
 from .hardware import KIND_WORDS, cpu_kind, precision_here
-
-if TYPE_CHECKING:
-    pass
 
 #: A plan above this many compute-hours here asks for confirmation (whatever the machine's load).
 CONFIRM_HOURS = 3.0
@@ -282,6 +280,7 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
     total, notes, unknown = 0.0, [], 0
     memo: dict[tuple, float | None] = {}
     factors: dict[tuple[str, str, str], MethodFactor] = {}
+    settings: dict[tuple[str, str, str], str] = {}
     for cell in cells:
         tspec = registry.tasks.get(cell.task)
         budget = cell.resolved_budget
@@ -292,7 +291,10 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
         if memo[key] is None:
             unknown += 1
             continue
-        where = (tspec.domain, budget.name, method_setting(cell.method, cell.params, tspec.domain))
+        setting = (cell.method, json.dumps(cell.params, sort_keys=True, default=str), tspec.domain)
+        if setting not in settings:  # resolving a method's defaults once per setting, not per cell
+            settings[setting] = method_setting(cell.method, cell.params, tspec.domain)
+        where = (tspec.domain, budget.name, settings[setting])
         if where not in factors:
             factors[where] = method_factor(*where, costs)
         total += memo[key] * factors[where].factor
