@@ -26,17 +26,6 @@ MARKER_ENV = "GABRIL_BENCH_CPU_KERNELS"
 KERNEL_ENV: dict[str, dict[str, str]] = {
     "avx2": {"ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2", "MKL_ENABLE_INSTRUCTIONS": "AVX2"},
 }
-#: The values a budget's ``cpu_kernels`` (or ``--cpu-kernels``) takes; None is native.
-CHOICES = ("native", *KERNEL_ENV)
-
-
-def normalise(value: str | None) -> str | None:
-    """A budget's ``cpu_kernels`` as stored: None for native, else a key of :data:`KERNEL_ENV`."""
-    if value is None or value == "native":
-        return None
-    if value not in KERNEL_ENV:
-        raise ConfigError(f"unknown cpu_kernels {value!r}; choose {' or '.join(CHOICES)}")
-    return value
 
 
 def kernels_of_plan(cells: list) -> str | None:

@@ -401,10 +401,10 @@ def expand_grid(tasks: str, methods: str, seeds: str | int | list[int], budget: 
         if scaled != get_budget(budget).scale_lr_schedule:  # only a change is an override
             train["scale_lr_schedule"] = scaled
     if cpu_kernels is not None:
-        from .cpu_kernels import normalise
+        from ..training.budgets import normalise_cpu_kernels
 
-        if normalise(cpu_kernels) != get_budget(budget).cpu_kernels:  # only a change is an override
-            train["cpu_kernels"] = normalise(cpu_kernels)
+        if normalise_cpu_kernels(cpu_kernels) != get_budget(budget).cpu_kernels:  # only a change is an override
+            train["cpu_kernels"] = normalise_cpu_kernels(cpu_kernels)
     b = resolve_budget(budget, train)
     every = eval_every if eval_every is not None else b.eval_every  # the budget's own checkpoints, unless given
     evaluation_extra = {"every": int(every)} if every else {}

@@ -135,6 +135,19 @@ def get_budget(name: str) -> Budget:
         raise ConfigError(f"unknown budget {name!r}{why}; choose one of {sorted(BUDGETS)}") from None
 
 
+#: What a budget's ``cpu_kernels`` may be (runner/cpu_kernels.py applies it): native, or a kernel family.
+CPU_KERNEL_CHOICES = ("native", "avx2")
+
+
+def normalise_cpu_kernels(value: str | None) -> str | None:
+    """A ``cpu_kernels`` value as a budget stores it: None for native, else the kernel family's name."""
+    if value is None or value == "native":
+        return None
+    if value not in CPU_KERNEL_CHOICES:
+        raise ConfigError(f"unknown cpu_kernels {value!r}; choose {' or '.join(CPU_KERNEL_CHOICES)}")
+    return value
+
+
 def resolve_budget(name: str, overrides: Mapping[str, Any] | None = None) -> Budget:
     """The named budget with ``overrides`` (a cell's ``train``, e.g. ``{"epochs": 30}``) applied.
 
@@ -157,9 +170,7 @@ def resolve_budget(name: str, overrides: Mapping[str, Any] | None = None) -> Bud
         if key == "precision" and value not in ("fp32", "bf16"):
             raise ConfigError(f"unknown precision {value!r}; choose fp32 or bf16")
         if key == "cpu_kernels":
-            from ..runner.cpu_kernels import normalise
-
-            value = normalise(value)
+            value = normalise_cpu_kernels(value)
         changes[key] = value
     return replace(budget, **changes) if changes else budget
 

@@ -48,6 +48,13 @@ def test_native_keeps_every_budgets_identity_and_avx2_is_its_own():
         resolve_budget("quick", {"cpu_kernels": "avx512"})
 
 
+def test_every_kernel_family_a_budget_may_name_has_its_environment():
+    from gabril_bench.runner.cpu_kernels import KERNEL_ENV
+    from gabril_bench.training.budgets import CPU_KERNEL_CHOICES
+
+    assert set(CPU_KERNEL_CHOICES) - {"native"} == set(KERNEL_ENV)
+
+
 def test_a_run_that_mixes_kernels_is_refused_before_it_writes(tmp_path, smoke_data, capsys):
     from gabril_bench.cli.main import main
 
