@@ -318,7 +318,7 @@ def _teach_estimate(cell: ResolvedCell, device, *, seconds: float) -> None:
     (:func:`~gabril_bench.runner.estimate.record_finished_cell`); never fails the cell."""
     import torch
 
-    from .estimate import method_setting, predicted_cell_seconds, record_finished_cell
+    from .estimate import correction_budget, method_setting, predicted_cell_seconds, record_finished_cell
 
     try:
         predicted = predicted_cell_seconds(cell.tspec, cell.budget, dict(cell.spec.eval), data_root=cell.spec.data_root,
@@ -327,7 +327,7 @@ def _teach_estimate(cell: ResolvedCell, device, *, seconds: float) -> None:
         return
     if predicted is not None:
         setting = method_setting(cell.spec.method, dict(cell.spec.params), cell.tspec.domain)
-        record_finished_cell(cell.tspec.domain, cell.budget.name, predicted, seconds, method=setting)
+        record_finished_cell(cell.tspec.domain, correction_budget(cell.budget), predicted, seconds, method=setting)
 
 
 def save_checkpoint(path: Path, method, spec: dict) -> None:

@@ -294,7 +294,7 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
         setting = (cell.method, json.dumps(cell.params, sort_keys=True, default=str), tspec.domain)
         if setting not in settings:  # resolving a method's defaults once per setting, not per cell
             settings[setting] = method_setting(cell.method, cell.params, tspec.domain)
-        where = (tspec.domain, budget.name, settings[setting])
+        where = (tspec.domain, correction_budget(budget), settings[setting])
         if where not in factors:
             factors[where] = method_factor(*where, costs)
         total += memo[key] * factors[where].factor
@@ -379,6 +379,13 @@ def _factor_notes(factors: dict[tuple[str, str, str], MethodFactor]) -> list[str
 MIN_LEARNING_SECONDS = 60.0
 #: How many finished cells per (domain, budget) the correction keeps (the most recent).
 KEPT_CELL_RATIOS = 10
+
+
+def correction_budget(budget) -> str:
+    """The budget name a cell's learned ratio is kept under: ``paper-cpu``, or ``paper-cpu@avx2`` for a cell
+    pinned to AVX2 kernels (its updates cost another machine's, so it must not teach the native ratio)."""
+    kernels = getattr(budget, "cpu_kernels", None)
+    return f"{budget.name}@{kernels}" if kernels else budget.name
 
 
 def _correction_key(domain: str, budget: str, method: str) -> str:

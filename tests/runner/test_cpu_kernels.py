@@ -126,3 +126,20 @@ def test_a_pinned_plan_is_priced_as_an_avx2_machine(monkeypatch, tmp_path):
     native = estimate.Costs(kind="avx512-bf16")
     estimate.seconds_per_sample((1, 84, 84), "atari", "fp32", 1, "cpu", native)
     assert "AVX2 kernels" not in estimate.cost_source_phrase(native)
+
+
+def test_a_pinned_cell_keeps_its_own_learned_ratio(monkeypatch, tmp_path):
+    """A cell on AVX2 kernels costs another machine's updates: it teaches, and is corrected by, its own ratio."""
+    from gabril_bench.runner import estimate
+
+    monkeypatch.setenv("GABRIL_BENCH_DATA", str(tmp_path / "data"))
+    monkeypatch.setattr(estimate, "oversubscribed", lambda: False)
+    native = expand_grid(TASK, "bc", "0", "quick")
+    pinned = expand_grid(TASK, "bc", "0", "quick", cpu_kernels="avx2")
+    assert estimate.correction_budget(pinned[0].resolved_budget) == "quick@avx2"
+    assert estimate.correction_budget(native[0].resolved_budget) == "quick"
+    before = estimate.estimate_plan(native, data_root=None, threads=1).seconds
+    estimate.record_finished_cell("atari", "quick@avx2", 100.0, 200.0)
+    assert estimate.estimate_plan(native, data_root=None, threads=1).seconds == pytest.approx(before)
+    plan = estimate.estimate_plan(pinned, data_root=None, threads=1)
+    assert any("quick@avx2 bc: x2.00 from 1 cell" in n for n in plan.notes), plan.notes
