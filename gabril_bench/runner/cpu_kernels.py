@@ -80,9 +80,7 @@ def ensure_kernels(kernels: str | None) -> str:
 
 def _cpu_lacks(kernels: str) -> bool:
     """Whether the CPU lacks ``kernels``' instructions (unknown: False)."""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            flags = fh.read()
-    except OSError:
-        return False
-    return kernels not in flags.split()
+    from .hardware import cpu_flags
+
+    flags = cpu_flags()
+    return flags is not None and kernels not in flags
