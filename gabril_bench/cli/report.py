@@ -49,6 +49,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "confounder draws its digits in, with a margin; the report names it)")
     p.add_argument("--games", default=None, metavar="G1,G2",
                    help="without-digit, digit-attention: only these games (default: every confounded game)")
+    p.add_argument("--checkpoints", default="final", metavar="final|last:K",
+                   help="scores: which evaluated checkpoints a cell's score comes from: final (the paper's, "
+                        "default) or last:K, the mean over each cell's last K checkpoints (cells trained with "
+                        "--eval-every or a budget's eval_every; docs/reports.md)")
     p.add_argument("--plots", default=None, metavar="DIR",
                    help="write figures (PNG and PDF) into DIR: per-game scores, aggregate intervals, "
                         "performance profiles, scaling curves, driving scores")
@@ -134,19 +138,22 @@ def _precision_used_note(store, cells, described: str) -> str:
 
 def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, allow_incomplete: bool = False,
                  keys: set[str] | None = None, stats: bool = False, bootstrap_reps: int = 2000,
-                 bootstrap_seed: int = 0, random_reference: bool = True) -> str:
+                 bootstrap_seed: int = 0, random_reference: bool = True, checkpoints: str = "final") -> str:
     """The report text for all done cells (or only ``keys``); ``fmt`` markdown, csv, latex or json.
 
     Markdown Atari tables are followed by each seed's mean and, with ``random_reference``, uniform-random
     play measured under the cells' own protocol (:mod:`gabril_bench.report.random_reference`, cached).
 
     Scaling-study tasks (Fig. 5, e.g. ``DemonAttack-confounded-gaze0.4-v0``) get their own section and are
-    kept out of the per-game tables and aggregates. ``stats`` appends the aggregate statistics. Stale cells
+    kept out of the per-game tables and aggregates. ``stats`` appends the aggregate statistics.
+    ``checkpoints`` (``final`` or ``last:K``, :mod:`gabril_bench.report.checkpoints`) picks the evaluated
+    checkpoints each cell's score averages. Stale cells
     (made under an older budget definition) are left out, and the text says how many; degenerate results
     are marked in the tables and listed under them."""
     import json
 
     from ..errors import ConfigError
+    from ..report.checkpoints import parse_checkpoints
     from ..report.degenerate import entry_flags, footnote
     from ..report.settings import gaze_settings_line
     from ..report.tables import abc_table, completeness_problems, render_variant, score_table
@@ -154,8 +161,10 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
     from ..stats.scaling import split_scaling
 
     if fmt == "json":
-        return json.dumps(build_report_data(store, keys=keys), indent=2, sort_keys=True, default=str) + "\n"
-    df, _, left_out = _report_rows(store, keys)
+        return json.dumps(build_report_data(store, keys=keys, checkpoints=checkpoints), indent=2, sort_keys=True,
+                          default=str) + "\n"
+    choice = parse_checkpoints(checkpoints)
+    df, _, left_out, epochs_used = _report_rows(store, keys, choice)
     df, scaling = split_scaling(df)
     sections = []
     if left_out and fmt == "markdown":
@@ -195,12 +204,15 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
                               + ". Finish the grid, or pass --allow-incomplete.")
         abc = abc_table(scores) if "bc" in scores.mean.columns else None
         seeds = sorted(set(scores.seeds.stack().dropna().astype(int)))
-        episodes = sorted(set(scores.episodes.stack().dropna().astype(int)))
+        # episodes per seed at each checkpoint: with last:K a seed's rows span K checkpoints
+        episodes = sorted(set(scores.episodes.stack().dropna().astype(int) // choice.last))
+        checkpoint_text = (checkpoint_note(store, block["cell"].unique()) if choice.final_only
+                           else choice.describe(epochs_used))
         head = [f"data: {', '.join(scores.sources)}"
                 + ("  ** SYNTHETIC demonstrations, not the paper's human data **" if "synthetic" in scores.sources
                    else ""),
                 f"budget: {budget_line(block, store)}; seeds per cell: {seeds}; evaluation episodes per seed: "
-                f"{episodes}; {checkpoint_note(store, block['cell'].unique())}; score = mean over seeds of "
+                f"{episodes}; {checkpoint_text}; score = mean over seeds of "
                 "per-seed episode means",
                 "ABC = (Score(M) - Score(BC)) / Score(BC) per game; Mean/Median across games"
                 + ("; paper values in parentheses" if compare_paper else "")]
@@ -247,9 +259,11 @@ def stale_note(store, keys: set[str] | None = None) -> tuple[int, str]:
                         + "; ".join(stale_lines([{"reason": r, "cells": n} for r, n in sorted(counts.items())])))
 
 
-def _report_rows(store, keys: set[str] | None):
-    """(rows of the done cells to report, how many stale cells are left out, the note saying so or "")."""
+def _report_rows(store, keys: set[str] | None, choice=None):
+    """(rows of the done cells to report, how many stale cells are left out, the note saying so or "", the
+    epochs the rows come from: [] for the final checkpoint, else those of ``choice``'s last K checkpoints)."""
     from ..errors import ConfigError
+    from ..report.checkpoints import CheckpointChoice, late_checkpoint_rows
 
     count, note = stale_note(store, keys)
     damaged = {k: r for k, r in store.damaged_cells().items() if keys is None or k in keys}
@@ -263,18 +277,21 @@ def _report_rows(store, keys: set[str] | None):
     if df.empty:
         raise ConfigError(f"store {store.root} has no finished cells"
                           + (f" ({note})" if note else "; run `gabril-bench run` first"))
-    return df, count, note
+    df, epochs = late_checkpoint_rows(store, df, choice or CheckpointChoice())
+    return df, count, note, epochs
 
 
-def build_report_data(store, *, keys: set[str] | None = None) -> dict:
+def build_report_data(store, *, keys: set[str] | None = None, checkpoints: str = "final") -> dict:
     """The report as plain data (``--json``): per cell and per (task, method column) the score, the seed and
-    episode counts and the ``degenerate`` flags, plus how many stale cells were left out."""
+    episode counts and the ``degenerate`` flags, plus how many stale cells were left out and the checkpoint
+    epochs the scores average (``checkpoints``: ``final`` or ``last:K``; [] for the final checkpoint)."""
     import json
 
+    from ..report.checkpoints import parse_checkpoints
     from ..stats.columns import method_columns
     from ..stats.degenerate import flag_cells, group_flags
 
-    df, count, note = _report_rows(store, keys)
+    df, count, note, epochs = _report_rows(store, keys, parse_checkpoints(checkpoints))
     df = df.assign(column=method_columns(df))
     by_cell = flag_cells(df)
     cells = []
@@ -298,7 +315,7 @@ def build_report_data(store, *, keys: set[str] | None = None) -> dict:
                        "seed_std": float(per_seed.std(ddof=1)) if len(per_seed) > 1 else None,
                        "degenerate": group_flags(block), "degenerate_cells": flagged})
     return {"store": str(store.root), "stale_left_out": count, "stale_note": note,
-            "cells": cells, "groups": groups}
+            "checkpoint_epochs": epochs, "cells": cells, "groups": groups}
 
 
 def render_stats_section(block, *, fmt: str, reps: int, seed: int, problems: list[str]) -> str:
@@ -324,18 +341,27 @@ def print_default_report(store, *, allow_incomplete: bool = True, cells=None) ->
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..errors import ConfigError
+    from ..report.checkpoints import parse_checkpoints
+
     store = existing_store(args.store)
-    if getattr(args, "metrics", "scores") == "validation":
+    choice = parse_checkpoints(getattr(args, "checkpoints", "final"))
+    metrics = getattr(args, "metrics", "scores")
+    if not choice.final_only and metrics != "scores":
+        raise ConfigError(f"--checkpoints applies to the score tables only; --metrics {metrics} reads each "
+                          "cell's own checkpoints (drop --checkpoints, or use --metrics scores)")
+    if metrics == "validation":
         return run_validation_report(store, args)
-    if getattr(args, "metrics", "scores") == "regime":
+    if metrics == "regime":
         return run_regime_report(store, args)
-    if getattr(args, "metrics", "scores") in ("without-digit", "digit-attention"):
+    if metrics in ("without-digit", "digit-attention"):
         return run_confounded_report(store, args)
     fmt = "json" if getattr(args, "json", False) else args.format
     opts = {"compare_paper": args.compare_paper, "allow_incomplete": args.allow_incomplete,
             "stats": getattr(args, "stats", False), "bootstrap_reps": getattr(args, "bootstrap_reps", 2000),
             "bootstrap_seed": getattr(args, "bootstrap_seed", 0),
-            "random_reference": not getattr(args, "no_random", False)}
+            "random_reference": not getattr(args, "no_random", False),
+            "checkpoints": getattr(args, "checkpoints", "final")}
     text = build_report(store, fmt=fmt, **opts)
     print(text)
     if fmt == "csv":  # the CSV stays a table: the note on left-out stale cells goes to stderr
@@ -347,7 +373,7 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, "plots", None):
         from ..report.plots import write_all_plots
 
-        written = write_all_plots(store.collect(), args.plots, reps=opts["bootstrap_reps"],
+        written = write_all_plots(_report_rows(store, None, choice)[0], args.plots, reps=opts["bootstrap_reps"],
                                   seed=opts["bootstrap_seed"])
         print(f"wrote {len(written)} figures to {args.plots}: " + ", ".join(p.name for p in written))
     return 0

@@ -69,7 +69,7 @@ def test_the_store_report_appends_it(monkeypatch, stats):
 
     df = _rows({("driving-seen-merge-v0", "bc"): [[40, 60], [20, 40]],
                 ("driving-seen-merge-confounded-v0", "bc"): [[10, 20], [30, 40]]})
-    monkeypatch.setattr(report_cli, "_report_rows", lambda store, keys: (df, 0, ""))
+    monkeypatch.setattr(report_cli, "_report_rows", lambda store, keys, choice=None: (df, 0, "", []))
     text = report_cli.build_report(None, stats=stats, bootstrap_reps=50)
     assert text.index("## Driving, seen routes: driving-seen-merge-v0") < text.index("causal confusion")
     assert "| driving-seen-merge | seen | 40.0 ± 14.1 (2) | 25.0 ± 14.1 (2) | -15.0 |" in text
