@@ -54,12 +54,12 @@ def main() -> int:
     parser.add_argument("--epochs", type=int, default=48, help="the final epoch of the cells read (48)")
     args = parser.parse_args()
     table = spread(load(args.csv, args.epochs), args.epochs, args.last)
-    print("| game | variant | seeds | final: mean (seed cv) | last %d: mean (seed cv) |" % args.last)
+    print(f"| game | variant | seeds | final: mean (seed cv) | last {args.last}: mean (seed cv) |")
     print("|---|---|---|---|---|")
     for r in table.itertuples():
         print(f"| {r.game} | {r.variant} | {r.seeds} | {r.final_mean:.1f} ({r.final_cv:.2f}) | "
               f"{r.late_mean:.1f} ({r.late_cv:.2f}) |")
-    print("\n| game | ratio at the final checkpoint | ratio over the last %d |" % args.last)
+    print(f"\n| game | ratio at the final checkpoint | ratio over the last {args.last} |")
     print("|---|---|---|")
     wide = table.set_index(["game", "variant"])
     for game in sorted({g for g, _ in wide.index}):
