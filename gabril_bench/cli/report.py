@@ -235,7 +235,8 @@ def build_report(store, *, fmt: str = "markdown", compare_paper: bool = False, a
                 sections.append(table)
         if stats:
             sections.append(render_stats_section(block, fmt=fmt, reps=bootstrap_reps, seed=bootstrap_seed,
-                                                 problems=problems))
+                                                 problems=problems,
+                                                 checkpoint=None if choice.final_only else checkpoint_text))
     if not scaling.empty:
         from ..stats.scaling import render_scaling
 
@@ -318,11 +319,14 @@ def build_report_data(store, *, keys: set[str] | None = None, checkpoints: str =
             "checkpoint_epochs": epochs, "cells": cells, "groups": groups}
 
 
-def render_stats_section(block, *, fmt: str, reps: int, seed: int, problems: list[str]) -> str:
-    """The aggregate statistics of one domain block (markdown or CSV; LaTeX gets the markdown as comments)."""
+def render_stats_section(block, *, fmt: str, reps: int, seed: int, problems: list[str],
+                         checkpoint: str | None = None) -> str:
+    """The aggregate statistics of one domain block (markdown or CSV; LaTeX gets the markdown as comments).
+    ``checkpoint``: the line naming the evaluated checkpoints the rows come from (default: the final one)."""
     from ..stats.aggregate import render_stats
 
-    text = render_stats(block, fmt="csv" if fmt == "csv" else "markdown", reps=reps, seed=seed)
+    text = render_stats(block, fmt="csv" if fmt == "csv" else "markdown", reps=reps, seed=seed,
+                        checkpoint=checkpoint)
     if problems:
         text = "INCOMPLETE: " + "; ".join(problems) + "\n\n" + text
     if fmt == "latex":

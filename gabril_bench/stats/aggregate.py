@@ -105,6 +105,7 @@ class AggregateTable:
     seed: int
     ci: float
     notes: list[str] = field(default_factory=list)
+    checkpoint: str = "checkpoint: final epoch"  # which evaluated checkpoints the scores come from
 
     def header_lines(self) -> list[str]:
         seeds = sorted({n for r in self.rows for n in r.seeds})
@@ -115,7 +116,7 @@ class AggregateTable:
             f"normalisation: {norm}",
             f"tasks: {len(self.tasks)} ({', '.join(g for _, _, g in self.tasks)}); training seeds per task: "
             f"{seeds}; unit of replication: training seed (evaluation episodes averaged within a seed first)",
-            "checkpoint: final epoch",
+            self.checkpoint,
             f"intervals: {100 * self.ci:.0f}% percentile stratified bootstrap over seeds within tasks, "
             f"{self.reps} resamples, numpy default_rng seed {self.seed}",
             "IQM = 25% trimmed mean over all runs; optimality gap at gamma = 1; P(>BC) = probability of "
@@ -212,8 +213,13 @@ def render_table(table: AggregateTable, fmt: str = "markdown") -> str:
 
 def render_stats(df: pd.DataFrame, *, fmt: str = "markdown", reps: int = bs.DEFAULT_REPS,
                  seed: int = bs.DEFAULT_SEED, ci: float = bs.DEFAULT_CI,
-                 normalisations: tuple[str, ...] = NORMALISATIONS) -> str:
+                 normalisations: tuple[str, ...] = NORMALISATIONS, checkpoint: str | None = None) -> str:
+    """The aggregate tables of ``df`` as text; ``checkpoint`` replaces the line saying which evaluated
+    checkpoints the rows come from (default: the final one)."""
     tables = aggregate_tables(df, normalisations=normalisations, reps=reps, seed=seed, ci=ci)
+    if checkpoint:
+        for table in tables:
+            table.checkpoint = checkpoint
     if not tables:
         return "(no aggregate statistics: they need BC results or games with reference scores)\n"
     return "\n".join(render_table(t, fmt) for t in tables)

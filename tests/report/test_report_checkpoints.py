@@ -70,6 +70,10 @@ def test_the_score_table_and_json_use_the_chosen_checkpoints(tmp_path, capsys):
     assert "last 2 evaluated checkpoints (epochs 12, 17)" in out
     assert "evaluation episodes per seed: [2]" in out
     assert "| MsPacman | 100.0 | 185.0 |" in out  # final alone: 100.0 and 200.0
+    assert main(["report", str(store.root), "--checkpoints", "last:2", "--no-random", "--stats"]) == 0
+    stats = capsys.readouterr().out.split("## Aggregate statistics")[1]
+    assert "checkpoint: final epoch" not in stats and "last 2 evaluated checkpoints" in stats
+    assert "| GABRIL | 1 | 2 | 185.0% [185.0, 185.0]" in stats
     assert main(["report", str(store.root), "--checkpoints", "last:2", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     groups = {g["method"]: g["score"] for g in data["groups"]}
