@@ -52,7 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--checkpoints", default="final", metavar="final|last:K",
                    help="scores: which evaluated checkpoints a cell's score comes from: final (the paper's, "
                         "default) or last:K, the mean over each cell's last K checkpoints (cells trained with "
-                        "--eval-every or a budget's eval_every; docs/reports.md)")
+                        "--eval-every or a budget's eval_every); regime: also a row per game over the last K")
     p.add_argument("--plots", default=None, metavar="DIR",
                    help="write figures (PNG and PDF) into DIR: per-game scores, aggregate intervals, "
                         "performance profiles, scaling curves, driving scores")
@@ -351,9 +351,9 @@ def run(args: argparse.Namespace) -> int:
     store = existing_store(args.store)
     choice = parse_checkpoints(getattr(args, "checkpoints", "final"))
     metrics = getattr(args, "metrics", "scores")
-    if not choice.final_only and metrics != "scores":
-        raise ConfigError(f"--checkpoints applies to the score tables only; --metrics {metrics} reads each "
-                          "cell's own checkpoints (drop --checkpoints, or use --metrics scores)")
+    if not choice.final_only and metrics not in ("scores", "regime"):
+        raise ConfigError(f"--checkpoints applies to the score tables and --metrics regime only; --metrics "
+                          f"{metrics} reads each cell's final policy (drop --checkpoints)")
     if metrics == "validation":
         return run_validation_report(store, args)
     if metrics == "regime":
@@ -408,7 +408,8 @@ def run_regime_report(store, args: argparse.Namespace) -> int:
     with ``--out``); ``--allow-incomplete`` also reads the checkpoints of cells still running."""
     from ..report.regime import render_regime
 
-    opts = {"include_unfinished": args.allow_incomplete, "with_random": not args.no_random}
+    opts = {"include_unfinished": args.allow_incomplete, "with_random": not args.no_random,
+            "checkpoints": getattr(args, "checkpoints", "final")}
     print(render_regime(store, fmt="json" if getattr(args, "json", False) else args.format, **opts))
     if args.out:
         write_formats(args.out, "regime", lambda fmt: render_regime(store, fmt=fmt, **opts))

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import pandas as pd
 
 from ..errors import ConfigError
+from ..stats.degenerate import CHECKPOINT_COLUMN
 
 #: Columns that are the same on every row of a cell: taken from its final rows, so intermediate rows (read
 #: back from CSV, where an empty JSON field becomes NaN) carry exactly the final rows' values.
@@ -59,7 +60,8 @@ def _cell_epochs(store, key: str) -> int:
 
 def late_checkpoint_rows(store, df: pd.DataFrame, choice: CheckpointChoice) -> tuple[pd.DataFrame, list[int]]:
     """``df`` (the final rows of done cells) with each cell's rows of its ``choice.last - 1`` latest
-    intermediate checkpoints added, and the sorted epochs used across the cells.
+    intermediate checkpoints added, and the sorted epochs used across the cells. Each row names its
+    checkpoint's epoch in ``checkpoint_epoch``, so a degenerate flag at any one checkpoint is the cell's.
 
     Every cell must have that many checkpoints: a score averaged over 3 checkpoints for one method and 1 for
     another would not be comparable, so a shortfall is an error naming the cells and the fix."""
@@ -79,11 +81,13 @@ def late_checkpoint_rows(store, df: pd.DataFrame, choice: CheckpointChoice) -> t
                          f"(checkpoints at epochs {earlier + [last_epoch]})")
             continue
         chosen = earlier[len(earlier) - (choice.last - 1):]
-        rows = inter[inter["epoch"].isin(chosen)].drop(columns="epoch")
+        rows = inter[inter["epoch"].isin(chosen)].rename(columns={"epoch": CHECKPOINT_COLUMN})
         for column in _CELL_COLUMNS:
             if column in final.columns:
                 rows[column] = final[column].iloc[0]
-        parts += [final, rows[[c for c in final.columns if c in rows.columns]].astype(final.dtypes.to_dict())]
+        rows = rows[[c for c in final.columns if c in rows.columns] + [CHECKPOINT_COLUMN]]
+        final = final.assign(**{CHECKPOINT_COLUMN: last_epoch})
+        parts += [final, rows.astype(final.dtypes.to_dict())]
         epochs.update(chosen + [last_epoch])
     if short:
         raise ConfigError(f"--checkpoints last:{choice.last}: {len(short)} cell{'s' if len(short) != 1 else ''} "
@@ -92,3 +96,31 @@ def late_checkpoint_rows(store, df: pd.DataFrame, choice: CheckpointChoice) -> t
                           + ". Train them with intermediate evaluations (`gabril-bench run --eval-every N`, or a "
                             "budget with eval_every such as paper-cpu), or report with --checkpoints final.")
     return pd.concat(parts, ignore_index=True), sorted(epochs)
+
+
+def late_regime_rows(rows: pd.DataFrame, choice: CheckpointChoice) -> pd.DataFrame:
+    """The regime report's rows (every checkpoint of each BC cell, with ``epoch``, ``val_acc`` and
+    ``val_copy_acc``) cut to each cell's last ``choice.last`` checkpoints, relabelled as one checkpoint
+    ``"last K (E1-E2)"`` whose held-out accuracies are the means over those epochs. A cell with fewer
+    checkpoints is an error naming it and the fix, as in :func:`late_checkpoint_rows`."""
+    parts, short = [], []
+    for _, cell in rows.groupby("cell", sort=True):
+        epochs = sorted(int(e) for e in cell["epoch"].unique())
+        if len(epochs) < choice.last:
+            first = cell.iloc[0]
+            short.append(f"{first['task']} / seed {int(first['train_seed'])} (checkpoints at epochs {epochs})")
+            continue
+        chosen = epochs[-choice.last:]
+        part = cell[cell["epoch"].isin(chosen)].copy()
+        part[CHECKPOINT_COLUMN] = part["epoch"].astype(int)
+        per_epoch = part.groupby("epoch")[["val_acc", "val_copy_acc"]].first()
+        for column in ("val_acc", "val_copy_acc"):
+            part[column] = float(per_epoch[column].mean())
+        part["epoch"] = f"last {choice.last} ({chosen[0]}-{chosen[-1]})"
+        parts.append(part)
+    if short:
+        raise ConfigError(f"--checkpoints last:{choice.last}: {len(short)} BC cell{'s' if len(short) != 1 else ''} "
+                          f"evaluated fewer than {choice.last} checkpoints: " + "; ".join(short[:5])
+                          + ("; ..." if len(short) > 5 else "")
+                          + ". Train them with `gabril-bench run --eval-every N`, or drop --checkpoints.")
+    return pd.concat(parts, ignore_index=True) if parts else rows.iloc[0:0]

@@ -158,7 +158,7 @@ def regime_rows(store, *, include_unfinished: bool = False) -> pd.DataFrame:
 
 def regime_table(rows: pd.DataFrame, random: dict[str, tuple[float, int]] | None = None) -> pd.DataFrame:
     """One row per (setting, budget, BC label, epoch) that has both variants' cells: the module docstring's columns."""
-    from ..stats.degenerate import cell_flags
+    from ..stats.degenerate import flag_cells
     from ..stats.sizing import seeds_for_sd
 
     paper = paper_ratios()
@@ -169,7 +169,7 @@ def regime_table(rows: pd.DataFrame, random: dict[str, tuple[float, int]] | None
             continue
         game = str(block["game"].iloc[0])
         entry: dict[str, Any] = {"setting": setting, "game": game, "budget": budget, "method": label,
-                                 "epoch": int(epoch)}
+                                 "epoch": epoch if isinstance(epoch, str) else int(epoch)}
         runs = []
         for variant in VARIANTS:
             part = block[block["variant"] == variant]
@@ -179,7 +179,7 @@ def regime_table(rows: pd.DataFrame, random: dict[str, tuple[float, int]] | None
             sd = float(per_seed.std(ddof=1)) if len(per_seed) > 1 else math.nan
             entry[f"{variant}_mean"], entry[f"{variant}_sd"] = mean, sd
             entry[f"{variant}_seeds"] = int(len(per_seed))
-            entry[f"{variant}_flags"] = sorted({f for _, cell in part.groupby("cell") for f in cell_flags(cell)})
+            entry[f"{variant}_flags"] = sorted({f for flags in flag_cells(part).values() for f in flags})
             per_cell = part.groupby("cell")[["val_acc", "val_copy_acc"]].first()
             entry[f"{variant}_val_acc"] = float(per_cell["val_acc"].mean())
             entry[f"{variant}_copy_acc"] = float(per_cell["val_copy_acc"].mean())
@@ -243,8 +243,13 @@ def _num(value: float, digits: int = 1) -> str:
 
 
 def render_regime(store, *, fmt: str = "markdown", include_unfinished: bool = False,
-                  with_random: bool = True) -> str:
-    """The regime report of a store (markdown, CSV or JSON)."""
+                  with_random: bool = True, checkpoints: str = "final") -> str:
+    """The regime report of a store (markdown, CSV or JSON). ``checkpoints="last:K"`` adds, per game, a row
+    over each cell's last K checkpoints (:func:`gabril_bench.report.checkpoints.late_regime_rows`) after
+    the per-checkpoint rows."""
+    from .checkpoints import late_regime_rows, parse_checkpoints
+
+    choice = parse_checkpoints(checkpoints)
     if fmt not in ("markdown", "csv", "json", "latex"):
         raise ConfigError(f"unknown format {fmt!r}; use markdown, csv, latex or json")
     rows = regime_rows(store, include_unfinished=include_unfinished)
@@ -261,6 +266,10 @@ def render_regime(store, *, fmt: str = "markdown", include_unfinished: bool = Fa
 
         random = random_scores(Path(store.root), rows.drop_duplicates(["cell", "episode"]))
     table = regime_table(rows, random)
+    if not choice.final_only and not table.empty:
+        late = regime_table(late_regime_rows(rows, choice), random)
+        table = pd.concat([table, late], ignore_index=True).sort_values(
+            ["setting", "budget", "method"], kind="stable", ignore_index=True)
     if table.empty:
         raise ConfigError(f"store {store.root} has BC cells on only one variant of each game; the regime "
                           "compares BC on the normal and the confounded variant of the same game: run both")

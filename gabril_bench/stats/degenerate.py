@@ -96,11 +96,21 @@ def group_flags(rows: Any) -> list[str]:
     return [CONSTANT_SCORE] if _constant_score([r["score"] for r in _records(rows)]) else []
 
 
+#: A per-episode frame that holds several evaluated checkpoints of a cell names each row's in this column
+#: (``report --checkpoints last:K``); a flag at any one checkpoint is then the cell's.
+CHECKPOINT_COLUMN = "checkpoint_epoch"
+
+
 def flag_cells(df) -> dict[str, list[str]]:
     """``{cell key: flags}`` for every cell in a per-episode frame (empty lists for healthy cells)."""
     if df.empty:
         return {}
-    return {str(key): cell_flags(block) for key, block in df.groupby("cell", sort=True)}
+    if CHECKPOINT_COLUMN not in df.columns:
+        return {str(key): cell_flags(block) for key, block in df.groupby("cell", sort=True)}
+    found: dict[str, set[str]] = {}
+    for (key, _), block in df.groupby(["cell", CHECKPOINT_COLUMN], sort=True):
+        found.setdefault(str(key), set()).update(cell_flags(block))
+    return {key: [f for f in (CONSTANT_ACTION, CONSTANT_SCORE) if f in flags] for key, flags in found.items()}
 
 
 def flag_groups(df, by: Iterable[str] = GROUP_COLUMNS) -> dict[tuple, list[str]]:
