@@ -62,9 +62,25 @@ class PlanEstimate:
     seconds: float  # compute seconds, summed over cells (each on its own worker)
     notes: list[str]
     source: str = ""  # where the costs came from, one phrase (cost_source_phrase)
+    cell_seconds: list[float] = field(default_factory=list)  # each estimated cell's seconds, in plan order
+    pretrain_seconds: float = 0.0  # part of ``seconds``: the artefacts trained before the cells that need them
+    pretrain_artefacts: int = 0  # how many artefacts that is (distinct ones build side by side)
 
     def wall_seconds(self, workers: int) -> float:
-        return self.seconds / max(1, workers)
+        """Wall time on ``workers`` local workers: the pretraining, then the cells handed out in plan order
+        to whichever worker frees first.
+
+        Pretraining counts as a prefix, spread over as many workers as there are artefacts: a cell that
+        needs an artefact another worker is building waits for it (pretrain/artefacts.py). So 3 cells on 2
+        workers take two rounds, not 1.5, and one predictor holds both workers for its whole training."""
+        workers = max(1, workers)
+        if not self.cell_seconds:
+            return self.seconds / workers
+        free = [0.0] * workers
+        for seconds in self.cell_seconds:
+            free[free.index(min(free))] += seconds
+        side_by_side = max(1, min(workers, self.pretrain_artefacts))
+        return self.pretrain_seconds / side_by_side + max(free)
 
 
 def cache_file() -> Path:
@@ -278,6 +294,7 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
 
     costs = costs or Costs()
     total, notes, unknown = 0.0, [], 0
+    per_cell: list[float] = []
     memo: dict[tuple, float | None] = {}
     factors: dict[tuple[str, str, str], MethodFactor] = {}
     settings: dict[tuple[str, str, str], str] = {}
@@ -297,7 +314,8 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
         where = (tspec.domain, correction_budget(budget), settings[setting])
         if where not in factors:
             factors[where] = method_factor(*where, costs)
-        total += memo[key] * factors[where].factor
+        per_cell.append(memo[key] * factors[where].factor)
+        total += per_cell[-1]
     if unknown:
         notes.append(f"{unknown} cells not estimated (data size unknown before loading, or a CARLA server)")
     notes.extend(_factor_notes(factors))
@@ -309,7 +327,8 @@ def estimate_plan(cells: list, *, data_root: str | None, device: str = "cpu", th
     total += pretraining.seconds
     if (note := pretraining.note(format_duration)) is not None:
         notes.append(note)
-    return PlanEstimate(len(cells), total, notes, source=cost_source_phrase(costs, device))
+    return PlanEstimate(len(cells), total, notes, source=cost_source_phrase(costs, device), cell_seconds=per_cell,
+                        pretrain_seconds=pretraining.seconds, pretrain_artefacts=len(pretraining.pending))
 
 
 @dataclass(frozen=True)
