@@ -292,6 +292,8 @@ def build_artefacts(needs: MethodRequirements, *, task: Any, demo: Any, info: An
             curve = directory / CURVE_FILE
             out.extra[kind].update(val_kl=status.get("val_kl"), val_cc=status.get("val_cc"),
                                    curve=str(curve) if curve.is_file() else None)
+        else:  # its held-out loss, by which the report tells a diverged VQ-VAE (pretrain/quality.py)
+            out.extra[kind].update(val_loss=status.get("val_loss"))
     return out
 
 

@@ -29,6 +29,12 @@ and a copy of the predictor's per-epoch curve as ``predictor_validation.csv`` in
   Eye-Tracking and Demonstration Dataset", AAAI 2020, supplementary table: CC 0.45 on Ms. Pac-Man to 0.70 on
   Enduro; bottom-up saliency scores about 0). Their maps and ours are made differently, so this is a floor of
   plausibility, not a target.
+
+A cell whose method uses the pretrained VQ-VAE (OREO, OREO + GABRIL) records ``vqvae_val_loss``: the
+VQ-VAE's held-out loss, MSE(reconstruction) / Var(training frames) + the quantiser loss. **Diverged**
+(:func:`vqvae_diverged`): that loss is at least :data:`VQVAE_MAX_LOSS` = 1, what reconstructing every frame
+as the training mean scores with a zero quantiser term. Such a VQ-VAE models the frames no better than
+their mean; its codes (OREO's dropout units) and encoder (the policy's initialisation) carry nothing.
 """
 
 from __future__ import annotations
@@ -45,6 +51,7 @@ MAX_LAST_GAIN = 0.01
 #: The copy of the predictor's curve in a cell folder.
 CELL_CURVE_FILE = "predictor_validation.csv"
 FIELDS = ("predictor_val_kl", "predictor_val_cc", "predictor_epochs", "predictor_cc_gain")
+VQVAE_MAX_LOSS = 1.0
 
 
 def _finite(value: Any) -> float | None:
@@ -74,6 +81,22 @@ def undertrained(cc: float | None, epochs: float | None, domain: str = "atari",
     if cc is not None and cc < MIN_CC:
         reasons.append(f"held-out CC {cc:.2f} < {MIN_CC}")
     return "; ".join(reasons) or None
+
+
+def vqvae_diverged(val_loss: float | None) -> str | None:
+    """Why a VQ-VAE with held-out loss ``val_loss`` counts as diverged (None: it does not, or it is unknown)."""
+    loss = _finite(val_loss)
+    if loss is None or loss < VQVAE_MAX_LOSS:
+        return None
+    return f"VQ-VAE held-out loss {loss:.3g} >= {VQVAE_MAX_LOSS:g} (the mean frame's)"
+
+
+def cell_vqvae_fields(extra: dict[str, Any]) -> dict[str, float | None]:
+    """The ``vqvae_val_loss`` validation field of a cell from ``Artefacts.extra`` ({} without a VQ-VAE)."""
+    info = (extra or {}).get("vqvae")
+    if not info:
+        return {}
+    return {"vqvae_val_loss": _finite(info.get("val_loss"))}
 
 
 def cell_predictor_fields(extra: dict[str, Any], cell_dir: Path | None = None) -> dict[str, float | None]:

@@ -13,7 +13,9 @@ mean-action baseline) and ``val_gaze_alignment``. Values come from each done cel
 Cells whose method uses the pretrained gaze predictor also show that predictor's final held-out CC and KL
 with human gaze and its epochs (``predictor_*``, :mod:`gabril_bench.pretrain.quality`); a row whose predictor
 is undertrained by the rule of :func:`~gabril_bench.pretrain.quality.undertrained` (fewer than a tenth of
-the official epochs, or CC below 0.45) is marked, with the rule in the notes.
+the official epochs, or CC below 0.45) is marked, with the rule in the notes. Cells whose method uses the
+VQ-VAE show its held-out loss (``vqvae_val_loss``); a row whose VQ-VAE diverged
+(:func:`~gabril_bench.pretrain.quality.vqvae_diverged`: no better than the mean frame) is marked too.
 """
 
 from __future__ import annotations
@@ -38,10 +40,14 @@ COLUMNS = {
 #: The gaze predictor's columns, shown where a cell of the domain trained with one.
 PREDICTOR_COLUMNS = [("predictor_val_cc", "predictor CC"), ("predictor_val_kl", "predictor KL"),
                      ("predictor_epochs", "predictor epochs"), ("predictor_cc_gain", "predictor CC gain, last epoch")]
+#: The VQ-VAE's column, shown where a cell of the domain trained with one.
+VQVAE_COLUMNS = [("vqvae_val_loss", "VQ-VAE held-out loss")]
 ALL_METRICS = sorted({c for cols in COLUMNS.values() for c, _ in cols} | {"val_gaze_kl"}
-                     | {c for c, _ in PREDICTOR_COLUMNS})
+                     | {c for c, _ in PREDICTOR_COLUMNS} | {c for c, _ in VQVAE_COLUMNS})
 #: The mark of a row whose gaze predictor is undertrained.
 UNDERTRAINED_MARK = "†"
+#: The mark of a row whose VQ-VAE diverged.
+DIVERGED_MARK = "‡"
 
 
 def _float(value) -> float:
@@ -108,6 +114,7 @@ def validation_table(rows: pd.DataFrame) -> pd.DataFrame:
             entry[f"{metric}_mean"] = float(vals.mean()) if vals.size else math.nan
             entry[f"{metric}_sd"] = float(vals.std(ddof=1)) if vals.size > 1 else math.nan
         entry["predictor_flag"] = _predictor_flag(block, domain)
+        entry["vqvae_flag"] = _vqvae_flag(block)
         out.append(entry)
     table = pd.DataFrame(out)
     table["_order"] = table["method"].map(order)
@@ -126,12 +133,26 @@ def _predictor_flag(block: pd.DataFrame, domain: str) -> str:
     return "; ".join(reasons)
 
 
+def _vqvae_flag(block: pd.DataFrame) -> str:
+    """Why the block's VQ-VAE diverged ("" if it did not, or if the block trained none)."""
+    from ..pretrain.quality import vqvae_diverged
+
+    reasons = {why for loss in block["vqvae_val_loss"] if (why := vqvae_diverged(loss))}
+    return "; ".join(sorted(reasons))
+
+
+def _has_vqvae(table: pd.DataFrame) -> bool:
+    """Whether any row of ``table`` records a VQ-VAE's held-out loss (then its column is shown)."""
+    col = table.get("vqvae_val_loss_mean")
+    return col is not None and bool(np.isfinite(col.to_numpy(dtype=float)).any())
+
+
 def _cell(mean: float, sd: float, pm: str, column: str = "") -> str:
     if not math.isfinite(mean):
         return "-"
     if column == "predictor_epochs":
         return f"{mean:g}"
-    if column.startswith("predictor_"):  # one seed-1 predictor serves every policy seed: no spread to show
+    if column.startswith(("predictor_", "vqvae_")):  # one seed-1 artefact serves every policy seed: no spread
         return f"{mean:.3f}"
     return f"{mean:.3f}" + (f" {pm} {sd:.3f}" if math.isfinite(sd) else "")
 
@@ -172,20 +193,28 @@ def render_validation(store, *, fmt: str = "markdown", keys: set[str] | None = N
                          | {"val_gaze_kl"})
         if _has_predictor(table):
             metrics += [c for c, _ in PREDICTOR_COLUMNS]
+        if _has_vqvae(table):
+            metrics += [c for c, _ in VQVAE_COLUMNS]
         keep = ["domain", "task", "method", "seeds"] + [f"{m}_{s}" for m in metrics for s in ("mean", "sd")]
         if _has_predictor(table):
             keep.append("predictor_flag")
+        if _has_vqvae(table):
+            keep.append("vqvae_flag")
         return table[keep].to_csv(index=False)
     pm = "$\\pm$" if fmt == "latex" else "±"
     sections = []
     for domain, block in table.groupby("domain", sort=True):
         cols = list(COLUMNS.get(domain, COLUMNS["atari"]))
-        predictor = _has_predictor(block)
+        predictor, vqvae = _has_predictor(block), _has_vqvae(block)
         if predictor:
             cols += PREDICTOR_COLUMNS
+        if vqvae:
+            cols += VQVAE_COLUMNS
         mark = "\\dag" if fmt == "latex" else UNDERTRAINED_MARK
+        vq_mark = "\\ddag" if fmt == "latex" else DIVERGED_MARK
         header = ["Task", "Method", "seeds", *[h for _, h in cols]]
-        body = [[str(r.task), display_name(r.method) + (f" {mark}" if r.predictor_flag else ""), str(r.seeds),
+        body = [[str(r.task), display_name(r.method) + (f" {mark}" if r.predictor_flag else "")
+                 + (f" {vq_mark}" if r.vqvae_flag else ""), str(r.seeds),
                  *[_cell(getattr(r, f"{c}_mean"), getattr(r, f"{c}_sd"), pm, c) for c, _ in cols]]
                 for r in block.itertuples()]
         if fmt == "latex":
@@ -203,6 +232,15 @@ def render_validation(store, *, fmt: str = "markdown", keys: set[str] | None = N
             notes.append(undertrained_note(mark))
             notes.extend(f"{mark} {r.task} / {display_name(r.method)}: {r.predictor_flag}" for r in block.itertuples()
                          if r.predictor_flag)
+        if vqvae:
+            from ..pretrain.quality import VQVAE_MAX_LOSS
+
+            notes.append(f"VQ-VAE held-out loss: MSE(reconstruction) / Var(training frames) + quantiser loss on its "
+                         f"held-out frames; {vq_mark}: diverged, at least {VQVAE_MAX_LOSS:g}, what reconstructing "
+                         "every frame as the training mean scores: its codes and encoder carry nothing "
+                         "(docs/methods.md, OREO)")
+            notes.extend(f"{vq_mark} {r.task} / {display_name(r.method)}: {r.vqvae_flag}" for r in block.itertuples()
+                         if r.vqvae_flag)
         if missing:
             notes.append(f"{missing} done cells without validation metrics (trained before they were logged) "
                          "are left out")

@@ -251,7 +251,7 @@ def _execute_cell(cell: ResolvedCell, store: ResultStore, *, progress: bool, dev
 
     from ..errors import UnavailableError
     from ..method import Artefacts
-    from ..pretrain.quality import cell_predictor_fields
+    from ..pretrain.quality import cell_predictor_fields, cell_vqvae_fields
     from ..training.engine import check_finite_weights, default_device, policy_fn, train_cell
     from ..training.precision import effective_precision
     from ..training.train_state import STATE_FILE
@@ -305,8 +305,10 @@ def _execute_cell(cell: ResolvedCell, store: ResultStore, *, progress: bool, dev
              "precision": budget.precision,
              # bf16 runs fp32 on hardware without native bf16 kernels (training/precision.py)
              "precision_used": effective_precision(dev, budget.precision),
-             # the final epoch's held-out metrics, and the gaze predictor's (pretrain/quality.py); NaN -> null
-             "validation": {**finite_or_none(result.validation), **cell_predictor_fields(artefacts.extra, cell_dir)},
+             # the final epoch's held-out metrics, the gaze predictor's and the VQ-VAE's (pretrain/quality.py);
+             # NaN -> null
+             "validation": {**finite_or_none(result.validation), **cell_predictor_fields(artefacts.extra, cell_dir),
+                            **cell_vqvae_fields(artefacts.extra)},
              "validation_seconds": result.validation_seconds,
              # degenerate results (constant action/score), so status.json shows them without recomputing
              "degenerate": cell_flags(frame)}

@@ -54,9 +54,11 @@ def _check_validation(s: ResultStore, capsys) -> None:
         recorded = s.read_status(key)["validation"]
         logged = {k: v for k, v in recorded.items() if k.startswith("val_")}
         assert logged == pytest.approx(last, rel=1e-12), spec["method"]
-        # besides the engine's metrics, only the gaze predictor's (cells whose method trains one)
+        # besides the engine's metrics, only the gaze predictor's and the VQ-VAE's (cells whose method uses one)
         assert set(recorded) - set(logged) <= {"predictor_val_kl", "predictor_val_cc", "predictor_epochs",
-                                               "predictor_cc_gain"}
+                                               "predictor_cc_gain", "vqvae_val_loss"}
+        if spec["method"] in ("oreo", "oreo+gabril"):  # the VQ-VAE's held-out loss, read from its artefact
+            assert recorded["vqvae_val_loss"] is not None and recorded["vqvae_val_loss"] > 0, spec["method"]
         again = heldout_metrics(s.cell_dir(key) / "policy.pt")  # rebuilt from the checkpoint alone
         # a policy loaded back declares its device (so re-evaluations fork it, as the cell's own) and its file
         loaded = load_policy(s.cell_dir(key) / "policy.pt")

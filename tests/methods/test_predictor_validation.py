@@ -17,7 +17,14 @@ from gabril_bench.pretrain import artefacts as art
 from gabril_bench.pretrain.fit import FitConfig
 from gabril_bench.pretrain.heldout import CURVE_COLUMNS, CURVE_FILE, HeldOutGaze, saliency_metrics
 from gabril_bench.pretrain.predictor import GazePredictor, train_gaze_predictor
-from gabril_bench.pretrain.quality import CELL_CURVE_FILE, cell_predictor_fields, last_cc_gain, undertrained
+from gabril_bench.pretrain.quality import (
+    CELL_CURVE_FILE,
+    cell_predictor_fields,
+    cell_vqvae_fields,
+    last_cc_gain,
+    undertrained,
+    vqvae_diverged,
+)
 from gabril_bench.registry import MethodRequirements
 from gabril_bench.training.budgets import Budget
 
@@ -148,3 +155,22 @@ def test_last_cc_gain_reads_the_curve(tmp_path):
     path.write_text("epoch,train_loss,val_mse,val_kl,val_cc,val_frames\n1,0.1,0.1,0.2,0.85,291\n")
     assert last_cc_gain(path) is None  # one epoch: nothing to compare
     assert last_cc_gain(tmp_path / "missing.csv") is None
+
+
+def test_a_cell_records_its_vqvaes_held_out_loss(tiny_atari, tmp_path):
+    info, demo, _ = tiny_atari
+    store = SimpleNamespace(artefacts_dir=tmp_path / "artefacts")
+    ctx = dict(task=_FakeTask(), demo=demo, info=info, budget=TINY,
+               request=SimpleNamespace(gaze_fraction=1.0, num_episodes=demo.num_episodes))
+    out = art.build_artefacts(MethodRequirements(vqvae=True), store=store, device="cpu", progress=False, **ctx)
+    (folder,) = list((tmp_path / "artefacts" / "vqvae").iterdir())
+    status = json.loads((folder / "status.json").read_text())
+    assert cell_vqvae_fields(out.extra) == {"vqvae_val_loss": pytest.approx(status["val_loss"])}
+    assert cell_vqvae_fields({}) == {}
+
+
+def test_the_diverged_vqvae_rule():
+    assert vqvae_diverged(0.29) is None and vqvae_diverged(None) is None and vqvae_diverged(float("nan")) is None
+    assert vqvae_diverged(935.8) == "VQ-VAE held-out loss 936 >= 1 (the mean frame's)"
+    assert vqvae_diverged(1.0) is not None  # no better than the mean frame
+

@@ -58,3 +58,24 @@ def test_no_predictor_columns_without_a_predictor(tmp_path):
     md = render_validation(store)
     assert "predictor" not in md
     assert "predictor" not in render_validation(store, fmt="csv")
+
+
+def test_the_vqvae_column_and_the_diverged_flag(tmp_path):
+    store = ResultStore(tmp_path / "store")
+    store.write_status(add_cell(store, TASK, "bc", 0, [1.0]), validation=_val())
+    store.write_status(add_cell(store, TASK, "oreo", 0, [1.0]), validation=_val(vqvae_val_loss=0.29))
+    store.write_status(add_cell(store, "Breakout-normal-v0", "oreo", 0, [1.0]), validation=_val(vqvae_val_loss=935.8))
+    md = render_validation(store)
+    assert "| VQ-VAE held-out loss |" in md
+    lines = {line.split(" | ")[0][2:]: line for line in md.splitlines() if line.startswith("| Breakout-")
+             and "OREO" in line}
+    assert "OREO ‡" not in lines[TASK] and lines[TASK].endswith("| 0.290 |")
+    assert "OREO ‡" in lines["Breakout-normal-v0"] and lines["Breakout-normal-v0"].endswith("| 935.800 |")
+    assert "‡ Breakout-normal-v0 / OREO: VQ-VAE held-out loss 936 >= 1 (the mean frame's)" in md
+    rows = {(r["task"], r["method"]): r for r in csv.DictReader(io.StringIO(render_validation(store, fmt="csv")))}
+    assert rows[("Breakout-normal-v0", "oreo")]["vqvae_flag"] and not rows[(TASK, "oreo")]["vqvae_flag"]
+    assert "\\ddag" in render_validation(store, fmt="latex")
+    bc_only = ResultStore(tmp_path / "bc")
+    bc_only.write_status(add_cell(bc_only, TASK, "bc", 0, [1.0]), validation=_val())
+    assert "VQ-VAE" not in render_validation(bc_only)
+
