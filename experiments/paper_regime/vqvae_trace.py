@@ -66,7 +66,7 @@ def main() -> int:
             if step % args.every == 0 or float(loss.detach()) > args.loud:
                 print(f"epoch {epoch + 1} update {step}: loss {float(loss.detach()):.3f} = reconstruction "
                       f"{float(reconstruction.detach()):.3f} + quantiser {float(quantiser.mean().detach()):.3f}; "
-                      f"max |z| {float(z.abs().max()):.1f}")
+                      f"max |z| {float(z.detach().abs().max()):.1f}")
     print(f"largest loss of any update: {worst:.1f} (a mean-frame reconstruction scores 1.0)")
     return 0
 
