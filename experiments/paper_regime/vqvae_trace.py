@@ -1,10 +1,11 @@
-"""A VQ-VAE trained as a cell would train it, with its loss split into its terms at every update.
+"""A VQ-VAE trained exactly as a cell's artefact is, with its loss split into its terms at every update.
 
-Trains the VQ-VAE of one Atari task at a budget's pretraining schedule (the same data slice, seed,
-initialisation and Adam settings as ``gabril_bench.pretrain``; ``--lr`` overrides the rate) and prints, every
-``--every`` updates and at every update whose loss exceeds ``--loud``, the reconstruction term
+Runs the pretraining code itself (``gabril_bench.pretrain.vqvae.train_vqvae`` on the artefact builder's data
+slice and seed, at a budget's schedule; ``--lr`` overrides the rate), with its loss wrapped so that every
+``--every`` updates, and at every update whose loss exceeds ``--loud``, it prints the reconstruction term
 (MSE / Var(training frames)), the quantiser term (q_latent + 0.25 e_latent) and the largest encoder output.
-A VQ-VAE whose quantiser term grows with the encoder's output has diverged, whatever its reconstruction.
+At the schedule's own rate the final losses equal those in the artefact's ``status.json``. A VQ-VAE whose
+quantiser term grows with the encoder's output has diverged, whatever its reconstruction.
 
     python experiments/paper_regime/vqvae_trace.py --task Assault-confounded-v0 --budget paper-cpu [--lr 1e-4]
 """
@@ -12,14 +13,14 @@ A VQ-VAE whose quantiser term grows with the encoder's output has diverged, what
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
 import torch
 import torch.nn.functional as F
 
+from gabril_bench.pretrain import vqvae
 from gabril_bench.pretrain.artefacts import _slice_data
 from gabril_bench.pretrain.identity import PRETRAIN_SEED, VQVAE, fit_config
-from gabril_bench.pretrain.vqvae import VQVAE as VQVAEModel
-from gabril_bench.pretrain.vqvae import data_variance
 from gabril_bench.runner.cell_context import resolve_cell
 from gabril_bench.runner.grid import expand_grid
 from gabril_bench.training.engine import seed_everything
@@ -36,38 +37,38 @@ def main() -> int:
     (cell,) = expand_grid(args.task, "oreo", "0", args.budget)
     resolved = resolve_cell({**cell.identity(), "key": cell.key})
     config = fit_config(VQVAE, "atari", resolved.budget)
-    lr = args.lr or config.lr
+    if args.lr is not None:
+        config = replace(config, lr=args.lr)
     torch.set_num_threads(1)
-    seed_everything(PRETRAIN_SEED)
     demo = resolved.demo()
+    seed_everything(PRETRAIN_SEED)  # as the artefact builder: seeded, then the data slice, then training
     data = _slice_data(VQVAE, demo, resolved.info, demo.num_episodes)
-    torch.manual_seed(config.seed)
-    model = VQVAEModel(data.stack, domain="atari").to(memory_format=torch.channels_last)
-    variance = data_variance(data, data.train_idx)
-    optimizer = torch.optim.Adam(model.parameters(), lr=lr)
-    print(f"{args.task} at {args.budget}: frame variance {variance:.4f}; lr {lr:g}, batch {config.batch_size}, "
-          f"{config.epochs} epochs of {len(data.train_idx)} frames")
-    shuffle = torch.Generator().manual_seed(config.seed)
     step, worst = 0, 0.0
-    for epoch in range(config.epochs):
-        order = data.train_idx[torch.randperm(len(data.train_idx), generator=shuffle)]
-        for start in range(0, len(order), config.batch_size):
-            x = data.obs_uint8(order[start:start + config.batch_size]).float().div_(255)
-            x = x.contiguous(memory_format=torch.channels_last)
-            z = model.encoder(x)
-            q, quantiser, _ = model.quantizer(z)
-            reconstruction = F.mse_loss(model.decoder(q), x) / variance
-            loss = reconstruction + quantiser.mean()
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-            step += 1
-            worst = max(worst, float(loss.detach()))
-            if step % args.every == 0 or float(loss.detach()) > args.loud:
-                print(f"epoch {epoch + 1} update {step}: loss {float(loss.detach()):.3f} = reconstruction "
-                      f"{float(reconstruction.detach()):.3f} + quantiser {float(quantiser.mean().detach()):.3f}; "
-                      f"max |z| {float(z.detach().abs().max()):.1f}")
-    print(f"largest loss of any update: {worst:.1f} (a mean-frame reconstruction scores 1.0)")
+
+    def traced_loss(model: vqvae.VQVAE, x: torch.Tensor, variance: float) -> torch.Tensor:
+        """``vqvae.vqvae_loss``, the same operations in the same order, with its terms printed."""
+        nonlocal step, worst
+        z = model.encoder(x)
+        q, quantiser, _ = model.quantizer(z)
+        reconstruction = F.mse_loss(model.decoder(q), x) / variance
+        loss = reconstruction + quantiser.mean()
+        if not torch.is_grad_enabled():  # the held-out pass after training: not an update
+            return loss
+        step += 1
+        value = float(loss.detach())
+        worst = max(worst, value)
+        if step % args.every == 0 or value > args.loud:
+            print(f"update {step}: loss {value:.3f} = reconstruction {float(reconstruction.detach()):.3f} + "
+                  f"quantiser {float(quantiser.mean().detach()):.3f}; max |z| {float(z.detach().abs().max()):.1f}")
+        return loss
+
+    print(f"{args.task} at {args.budget}: lr {config.lr:g}, batch {config.batch_size}, {config.epochs} epochs of "
+          f"{len(data.train_idx)} frames")
+    vqvae.vqvae_loss = traced_loss  # train_vqvae's loss, looked up at each call
+    _, logs = vqvae.train_vqvae(data, config)
+    print(f"frame variance {logs['data_variance']:.4f}; final epoch's mean loss {logs['train_loss']:.3f}; "
+          f"held-out loss {logs['val_loss']:.3f}; largest loss of any update {worst:.1f} "
+          "(a mean-frame reconstruction scores 1.0)")
     return 0
 
 

@@ -66,6 +66,7 @@ def fit(model: nn.Module, loss_fn: Callable[[torch.Tensor], torch.Tensor], train
 
 
 @torch.no_grad()
+@torch.no_grad()  # an evaluation: no graph to keep
 def mean_over(fn: Callable[[torch.Tensor], torch.Tensor], idx: torch.Tensor, batch_size: int = 256,
               limit: int | None = 4096) -> float:
     """Sample-weighted mean of a per-batch mean ``fn(batch_indices)`` over (at most ``limit`` of) ``idx``."""

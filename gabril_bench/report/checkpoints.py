@@ -89,13 +89,18 @@ def late_checkpoint_rows(store, df: pd.DataFrame, choice: CheckpointChoice) -> t
         final = final.assign(**{CHECKPOINT_COLUMN: last_epoch})
         parts += [final, rows.astype(final.dtypes.to_dict())]
         epochs.update(chosen + [last_epoch])
-    if short:
-        raise ConfigError(f"--checkpoints last:{choice.last}: {len(short)} cell{'s' if len(short) != 1 else ''} "
-                          f"evaluated fewer than {choice.last} checkpoints: " + "; ".join(short[:5])
-                          + ("; ..." if len(short) > 5 else "")
-                          + ". Train them with intermediate evaluations (`gabril-bench run --eval-every N`, or a "
-                            "budget with eval_every such as paper-cpu), or report with --checkpoints final.")
+    _refuse_shortfall(choice, short, "cell", "Train them with intermediate evaluations (`gabril-bench run "
+                      "--eval-every N`, or a budget with eval_every such as paper-cpu), or report with --checkpoints "
+                      "final.")
     return pd.concat(parts, ignore_index=True), sorted(epochs)
+
+
+def _refuse_shortfall(choice: CheckpointChoice, short: list[str], what: str, fix: str) -> None:
+    """A ConfigError naming the cells (up to 5) that evaluated fewer than ``choice.last`` checkpoints."""
+    if short:
+        raise ConfigError(f"--checkpoints last:{choice.last}: {len(short)} {what}{'s' if len(short) != 1 else ''} "
+                          f"evaluated fewer than {choice.last} checkpoints: " + "; ".join(short[:5])
+                          + ("; ..." if len(short) > 5 else "") + f". {fix}")
 
 
 def late_regime_rows(rows: pd.DataFrame, choice: CheckpointChoice) -> pd.DataFrame:
@@ -118,9 +123,6 @@ def late_regime_rows(rows: pd.DataFrame, choice: CheckpointChoice) -> pd.DataFra
             part[column] = float(per_epoch[column].mean())
         part["epoch"] = f"last {choice.last} ({chosen[0]}-{chosen[-1]})"
         parts.append(part)
-    if short:
-        raise ConfigError(f"--checkpoints last:{choice.last}: {len(short)} BC cell{'s' if len(short) != 1 else ''} "
-                          f"evaluated fewer than {choice.last} checkpoints: " + "; ".join(short[:5])
-                          + ("; ..." if len(short) > 5 else "")
-                          + ". Train them with `gabril-bench run --eval-every N`, or drop --checkpoints.")
+    _refuse_shortfall(choice, short, "BC cell", "Train them with `gabril-bench run --eval-every N`, or drop "
+                      "--checkpoints.")
     return pd.concat(parts, ignore_index=True) if parts else rows.iloc[0:0]
